@@ -1,0 +1,41 @@
+"""Controllers for ``MRQuarterCar-v0`` behind one protocol (SB3's ``predict``) and the
+standard benchmark that scores them all on the same roads."""
+
+import warnings
+
+from .baselines import (
+    ADD,
+    SHADD,
+    BaselineController,
+    ClippedLQR,
+    Groundhook,
+    Hybrid,
+    OnOffSkyhook,
+    Passive,
+    Skyhook,
+)
+from .evaluate import EVAL_SEED, all_baselines, bump_test, compare, evaluate, robustness
+
+# ``python -m agents.evaluate`` runs a module this package has already imported; runpy warns
+# about that after the import, harmlessly (the command line only calls the module's functions).
+warnings.filterwarnings(
+    "ignore", message="'agents.evaluate' found in sys.modules", category=RuntimeWarning
+)
+
+__all__ = [
+    "ADD",
+    "EVAL_SEED",
+    "SHADD",
+    "BaselineController",
+    "ClippedLQR",
+    "Groundhook",
+    "Hybrid",
+    "OnOffSkyhook",
+    "Passive",
+    "Skyhook",
+    "all_baselines",
+    "bump_test",
+    "compare",
+    "evaluate",
+    "robustness",
+]

@@ -1,9 +1,25 @@
 """mr_suspension_env: the 3-DOF quarter car of an in-wheel-motor EV with an MR semi-active
-damper (seed paper in ``shared/seed``) as a physics core and a Gymnasium benchmark."""
+damper (seed paper in ``shared/seed``) as a physics core and a Gymnasium benchmark.
+
+Importing the package registers ``MRQuarterCar-v0`` (``gym.make`` and ``gym.make_vec``).
+"""
 
 from __future__ import annotations
 
+import gymnasium as gym
+
 from .params import GRAVITY, ISO8608_G0, QuarterCarParams, RoadParams
 
-__all__ = ["GRAVITY", "ISO8608_G0", "QuarterCarParams", "RoadParams"]
+__all__ = ["ENV_ID", "GRAVITY", "ISO8608_G0", "QuarterCarParams", "RoadParams"]
 __version__ = "0.1.0"
+
+ENV_ID = "MRQuarterCar-v0"
+
+if ENV_ID not in gym.registry:
+    # No max_episode_steps: the env truncates itself at episode_seconds, a constructor argument
+    # (the road of each episode is generated for exactly that length).
+    gym.register(
+        id=ENV_ID,
+        entry_point="mr_suspension_env.env:MRQuarterCarEnv",
+        vector_entry_point="mr_suspension_env.env:MRQuarterCarVectorEnv",
+    )

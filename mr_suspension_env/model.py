@@ -40,6 +40,7 @@ __all__ = [
     "advance",
     "discretize",
     "energy",
+    "passive_stationary_rms",
     "road_augmented_system",
     "settled_states",
     "state_space",
@@ -335,3 +336,27 @@ def settled_states(
     cond = P[:6, :6] - np.outer(P[:6, 6], P[6, :6]) / P[6, 6]
     L = np.linalg.cholesky(cond + 1e-30 * np.eye(6))
     return np.asarray(road_now)[:, None] * gain + normals @ L.T
+
+
+def passive_stationary_rms(params: QuarterCarParams, road_params) -> dict[str, float]:
+    """Exact RMS of the passive car's signals on an ISO 8608 road (Lyapunov), in SI units.
+
+    Keys: ``wheel_vel, body_vel, motor_vel, susp_defl, susp_vel, motor_defl, tire_defl,
+    tire_load, body_acc, wheel_acc``. The envs use these as reward and noise scales.
+    """
+    P = stationary_covariance(params, road_params.decay_rate, road_params.diffusion)
+    A, B, C, D = state_space(params)
+    rows = {
+        "wheel_vel": np.eye(7)[0],
+        "body_vel": np.eye(7)[1],
+        "motor_vel": np.eye(7)[2],
+        "susp_defl": np.eye(7)[4] - np.eye(7)[3],
+        "susp_vel": np.eye(7)[1] - np.eye(7)[0],
+        "motor_defl": np.eye(7)[5] - np.eye(7)[3],
+        "tire_defl": np.eye(7)[3] - np.eye(7)[6],
+        "body_acc": np.append(C[0], D[0, 1]),
+        "wheel_acc": np.append(C[1], D[1, 1]),
+    }
+    rms = {k: float(np.sqrt(v @ P @ v)) for k, v in rows.items()}
+    rms["tire_load"] = params.k1 * rms["tire_defl"]
+    return rms

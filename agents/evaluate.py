@@ -1,0 +1,472 @@
+"""The standard benchmark (``shared/DESIGN.md`` §4): every controller on the same roads.
+
+Scenario: ISO 8608 class C at 20 m/s, ``n_roads = 20`` road realisations of 10 s, control period
+5 ms (the env's defaults). Car ``i`` of the batch is reset with seed ``EVAL_SEED + i``, so every
+policy meets exactly the same roads (and the same settled initial state). **Training and tuning
+code must use seeds below** ``EVAL_SEED = 10_000``; the evaluation seeds are
+``EVAL_SEED, ..., EVAL_SEED + n_roads - 1``.
+
+Metrics (SI units) pool all samples of all roads: ``rms_x = sqrt(mean over roads and steps of
+x^2)``, one sample per control period after each step (the reset instant is not counted). The
+``*_std`` entries are the standard deviation over roads of the per-road value. A policy is
+anything with SB3's ``predict(obs, state, episode_start, deterministic) -> (action, state)``
+that takes a batch ``(N, 9)`` of raw observations and returns yield forces in N, ``(N, 1)``.
+
+Command line::
+
+    python -m agents.evaluate [--n-roads 20] [--out results/baselines] [--no-robustness]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import mr_suspension_env
+from mr_suspension_env import metrics, road
+from mr_suspension_env.params import QuarterCarParams
+
+from .baselines import (
+    ADD,
+    SHADD,
+    ClippedLQR,
+    Groundhook,
+    Hybrid,
+    OnOffSkyhook,
+    Passive,
+    Skyhook,
+)
+
+__all__ = [
+    "BENCHMARK_METRICS",
+    "BUMP_METRICS",
+    "ROBUSTNESS_METRICS",
+    "EVAL_SEED",
+    "all_baselines",
+    "bump_table",
+    "bump_test",
+    "compare",
+    "evaluate",
+    "format_pivot",
+    "format_table",
+    "main",
+    "relative_to",
+    "robustness",
+    "robustness_scenarios",
+    "run_episode",
+    "save_results",
+]
+
+EVAL_SEED = 10_000
+"""First evaluation seed; evaluation uses ``EVAL_SEED + i`` for road ``i``. Train below it."""
+
+# metric key -> column label (with unit) of the benchmark table
+BENCHMARK_METRICS = {
+    "rms_body_acc": "body acc RMS (m/s²)",
+    "rms_body_acc_wk": "body acc Wk RMS (m/s²)",
+    "rms_tire_load": "dyn. tire load RMS (N)",
+    "tire_load_ratio": "tire load ratio (-)",
+    "rms_susp_defl": "susp. defl. RMS (mm)",
+    "peak_susp_defl": "susp. defl. peak (mm)",
+    "rms_wheel_acc": "wheel acc RMS (m/s²)",
+    "mean_return": "mean return (-)",
+}
+BUMP_METRICS = {
+    "peak_body_acc": "peak body acc (m/s²)",
+    "peak_susp_defl": "peak susp. defl. (mm)",
+    "peak_tire_load": "peak dyn. tire load (N)",
+    "settling_time": "settling time (s)",
+}
+# shown in mm in the tables (values stay in m in the rows)
+_MM = {"rms_susp_defl", "peak_susp_defl"}
+
+Policy = Any  # anything with SB3's predict()
+
+
+def all_baselines(params: QuarterCarParams | None = None) -> dict[str, Policy]:
+    """The eight baselines with their default gains, by benchmark name."""
+    return {
+        "passive": Passive(params=params),
+        "skyhook": Skyhook(params=params),
+        "onoff_skyhook": OnOffSkyhook(params=params),
+        "groundhook": Groundhook(params=params),
+        "hybrid": Hybrid(params=params),
+        "add": ADD(params=params),
+        "sh_add": SHADD(params=params),
+        "clipped_lqr": ClippedLQR(params=params),
+    }
+
+
+def run_episode(
+    policy: Policy,
+    n_cars: int,
+    seed: int | None,
+    options: Mapping[str, Any] | None = None,
+    **env_kwargs,
+) -> dict[str, np.ndarray]:
+    """One episode of ``n_cars`` cars in one batched env (car ``i`` seeded ``seed + i``).
+
+    Returns arrays of shape ``(n_cars, n_steps)``: the info signals ``body_acc, wheel_acc,
+    susp_defl, tire_load, yield_force, mr_force, road``, the ``reward``, and the scalar
+    ``control_dt`` (s).
+    """
+    envs = gym.make_vec(mr_suspension_env.ENV_ID, num_envs=n_cars, **env_kwargs)
+    try:
+        obs, _ = envs.reset(seed=seed, options=dict(options or {}))
+        n_steps = envs.unwrapped.config.n_steps
+        keys = (
+            "body_acc",
+            "wheel_acc",
+            "susp_defl",
+            "tire_load",
+            "yield_force",
+            "mr_force",
+            "road",
+        )
+        trace = {k: np.empty((n_cars, n_steps)) for k in (*keys, "reward")}
+        state, episode_start = None, np.ones(n_cars, dtype=bool)
+        for t in range(n_steps):
+            action, state = policy.predict(
+                obs, state=state, episode_start=episode_start, deterministic=True
+            )
+            obs, reward, _, truncated, info = envs.step(np.asarray(action).reshape(n_cars, 1))
+            episode_start[:] = False
+            for k in keys:
+                trace[k][:, t] = info[k]
+            trace["reward"][:, t] = reward
+        if not truncated.all():  # the env's own time limit must end the episode here
+            raise RuntimeError("episode did not truncate after episode_seconds")
+        trace["control_dt"] = envs.unwrapped.config.control_dt
+    finally:
+        envs.close()
+    return trace
+
+
+def _pooled_rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x))))
+
+
+def evaluate(
+    policy: Policy, n_roads: int = 20, seed: int = EVAL_SEED, **env_kwargs
+) -> dict[str, float]:
+    """Score ``policy`` on the standard benchmark (or the scenario ``env_kwargs`` set).
+
+    Parameters
+    ----------
+    policy
+        Batched SB3-style policy (see module docstring).
+    n_roads : int
+        Road realisations, one 10 s episode each (``episode_seconds`` in ``env_kwargs``).
+    seed : int
+        Road ``i`` uses seed ``seed + i``; keep the default for reported numbers.
+    **env_kwargs
+        Passed to ``gym.make_vec("MRQuarterCar-v0", ...)``: ``road_class``, ``speed``,
+        ``params``, ``episode_seconds``, ``control_dt``, ...
+
+    Returns
+    -------
+    dict
+        ``rms_body_acc`` (m/s^2), ``rms_body_acc_wk`` (ISO 2631-1 Wk-weighted, m/s^2; each
+        road's record weighted at ``fs = 1/control_dt``, then pooled), ``rms_tire_load`` (N,
+        dynamic), ``tire_load_ratio`` (``rms_tire_load`` / static load), ``rms_susp_defl``
+        (m), ``peak_susp_defl`` (m, the mean over roads of each road's largest ``|x2 - x1|``;
+        the largest over all roads is often one road's settled start, the same for every
+        policy), ``rms_wheel_acc`` (m/s^2), ``mean_return`` (mean over roads of the
+        undiscounted episode return), ``mean_yield_force`` (N, mean command), each with
+        ``*_std`` (standard deviation over roads of the per-road value), and ``n_roads``.
+        The Wk weighting is circular over each 10 s record
+        (:func:`mr_suspension_env.metrics.wk_weight`); its end effect is the same for every
+        policy on the same roads.
+    """
+    if int(n_roads) != n_roads or n_roads < 1:
+        raise ValueError(f"n_roads must be an integer >= 1, got {n_roads!r}")
+    params = env_kwargs.get("params") or QuarterCarParams()
+    tr = run_episode(policy, int(n_roads), seed, **env_kwargs)
+    wk = metrics.wk_weight(tr["body_acc"], fs=1.0 / tr["control_dt"])
+    per_road = {
+        "rms_body_acc": metrics.rms(tr["body_acc"]),
+        "rms_body_acc_wk": metrics.rms(wk),
+        "rms_tire_load": metrics.rms(tr["tire_load"]),
+        "tire_load_ratio": metrics.tire_load_ratio(tr["tire_load"], params.static_tire_load),
+        "rms_susp_defl": metrics.rms(tr["susp_defl"]),
+        "peak_susp_defl": metrics.peak(tr["susp_defl"]),
+        "rms_wheel_acc": metrics.rms(tr["wheel_acc"]),
+        "mean_return": tr["reward"].sum(axis=1),
+        "mean_yield_force": tr["yield_force"].mean(axis=1),
+    }
+    pooled = {
+        "rms_body_acc": _pooled_rms(tr["body_acc"]),
+        "rms_body_acc_wk": _pooled_rms(wk),
+        "rms_tire_load": _pooled_rms(tr["tire_load"]),
+        "tire_load_ratio": _pooled_rms(tr["tire_load"]) / params.static_tire_load,
+        "rms_susp_defl": _pooled_rms(tr["susp_defl"]),
+        "peak_susp_defl": float(np.mean(per_road["peak_susp_defl"])),
+        "rms_wheel_acc": _pooled_rms(tr["wheel_acc"]),
+        "mean_return": float(np.mean(per_road["mean_return"])),
+        "mean_yield_force": float(np.mean(tr["yield_force"])),
+    }
+    result: dict[str, float] = {}
+    for k, v in pooled.items():
+        result[k] = v
+        result[f"{k}_std"] = float(np.std(per_road[k]))
+    result["n_roads"] = int(n_roads)
+    return result
+
+
+def relative_to(
+    rows: list[dict], reference: Mapping[str, float], keys: Iterable[str]
+) -> list[dict]:
+    """Add ``{key}_vs_passive_pct = 100 (value / reference - 1)`` to each row (in place).
+
+    Negative is better for every benchmark metric: for ``mean_return`` (negative, a cost) the
+    ratio is that of the costs ``-return``.
+    """
+    for row in rows:
+        for k in keys:
+            ref = reference[k]
+            row[f"{k}_vs_passive_pct"] = 100.0 * (row[k] / ref - 1.0) if ref != 0 else math.nan
+    return rows
+
+
+def _score_all(
+    policies: Mapping[str, Policy],
+    scorer: Callable[[Policy], dict],
+    keys: Iterable[str],
+    params: QuarterCarParams | None,
+) -> list[dict]:
+    """Score each policy, plus a Passive reference if ``policies`` has no ``"passive"``."""
+    rows = [{"policy": name, **scorer(p)} for name, p in policies.items()]
+    named = [r for r in rows if r["policy"] == "passive"]
+    reference = named[0] if named else scorer(Passive(params=params))
+    return relative_to(rows, reference, list(keys))
+
+
+def compare(
+    policies: Mapping[str, Policy], n_roads: int = 20, seed: int = EVAL_SEED, **env_kwargs
+) -> list[dict]:
+    """:func:`evaluate` every policy on the same roads; one row per policy, with
+    ``*_vs_passive_pct`` columns relative to the policy named ``"passive"`` (or a
+    :class:`~agents.baselines.Passive` run when there is none)."""
+    return _score_all(
+        policies,
+        lambda p: evaluate(p, n_roads=n_roads, seed=seed, **env_kwargs),
+        BENCHMARK_METRICS,
+        env_kwargs.get("params"),
+    )
+
+
+def bump_test(
+    policy: Policy,
+    height: float = 0.05,
+    length: float = 0.5,
+    speed: float = 10.0,
+    shape: str = "cosine",
+    start_time: float = 0.5,
+    episode_seconds: float = 4.0,
+    settle_threshold: float = 0.1,
+    **env_kwargs,
+) -> dict[str, float]:
+    """Drive once over a single bump from rest (static equilibrium on a flat road).
+
+    The bump (:func:`mr_suspension_env.road.bump`, ``height`` and ``length`` in m, ``shape``
+    ``"cosine"`` or ``"half-sine"``) starts ``start_time`` s into the episode, at ``speed`` m/s;
+    the env replays it through its ``road_profile`` reset option. Default: a 5 cm, 0.5 m
+    speed bump at 36 km/h.
+
+    Returns
+    -------
+    dict
+        ``peak_body_acc`` (m/s^2), ``peak_susp_defl`` (m), ``peak_tire_load`` (N, dynamic; above
+        the static load the real tire would leave the road, the linear model does not),
+        ``settling_time`` (s): from the instant the tire leaves the bump until ``|x2''|`` stays
+        below ``settle_threshold`` (m/s^2; default 0.1, about the threshold of perception in
+        ISO 2631-1 Annex C) for the rest of the record (``inf`` if it never does). A threshold
+        relative to the peak would not do: the peak is a jolt during the bump, tens of m/s^2.
+    """
+    spacing = 0.01  # m between profile samples; the tire moves 0.01-0.03 m per physics step
+    distance = speed * episode_seconds + 1.0
+    n_points = math.ceil(distance / spacing) + 1
+    # road.bump samples in time; with dt = spacing and unit speed its samples are metres.
+    profile = road.bump(
+        spacing, n_points, 1.0, height=height, length=length, start=speed * start_time, shape=shape
+    )
+    tr = run_episode(
+        policy,
+        1,
+        seed=None,
+        options={"road_profile": profile, "road_spacing": spacing, "speed": speed},
+        episode_seconds=episode_seconds,
+        speed=speed,
+        **env_kwargs,
+    )
+    acc = np.abs(tr["body_acc"][0])
+    t = tr["control_dt"] * np.arange(1, acc.size + 1)
+    peak = float(acc.max())
+    t_off = start_time + length / speed
+    above = np.flatnonzero(acc >= settle_threshold)
+    if above.size and above[-1] == acc.size - 1:
+        settling = math.inf
+    else:
+        settling = max(0.0, float(t[above[-1]] - t_off)) if above.size else 0.0
+    return {
+        "peak_body_acc": peak,
+        "peak_susp_defl": float(metrics.peak(tr["susp_defl"][0])),
+        "peak_tire_load": float(metrics.peak(tr["tire_load"][0])),
+        "settling_time": settling,
+    }
+
+
+def bump_table(policies: Mapping[str, Policy], **bump_kwargs) -> list[dict]:
+    """:func:`bump_test` for every policy, with ``*_vs_passive_pct`` columns."""
+    return _score_all(
+        policies,
+        lambda p: bump_test(p, **bump_kwargs),
+        BUMP_METRICS,
+        bump_kwargs.get("params"),
+    )
+
+
+ROBUSTNESS_METRICS = ("rms_body_acc", "rms_tire_load", "rms_susp_defl")
+
+
+def robustness_scenarios(
+    road_classes: Sequence[str] = ("B", "C", "D"),
+    speeds: Sequence[float] = (10.0, 20.0, 30.0),
+    scales: Sequence[float] = (0.8, 1.2),
+) -> dict[str, dict]:
+    """One-at-a-time departures from the standard scenario (class C, 20 m/s, nominal car):
+    each road class, each speed, all masses times each scale, all stiffnesses times each
+    scale. Keys are scenario labels, values the ``env_kwargs`` of :func:`evaluate`."""
+    nominal = QuarterCarParams()
+    scenarios: dict[str, dict] = {"nominal": {}}
+    for c in road_classes:
+        scenarios.setdefault(f"class {c}", {"road_class": c})
+    for v in speeds:
+        scenarios.setdefault(f"{v:g} m/s", {"speed": float(v)})
+    for s in scales:
+        scenarios[f"mass x{s:g}"] = {"params": nominal.scaled(mass=s)}
+        scenarios[f"stiffness x{s:g}"] = {"params": nominal.scaled(stiffness=s)}
+    # the standard scenario appears once, whatever the lists hold
+    return {k: v for k, v in scenarios.items() if k not in ("class C", "20 m/s")}
+
+
+def robustness(
+    policies: Mapping[str, Policy],
+    n_roads: int = 20,
+    seed: int = EVAL_SEED,
+    scenarios: Mapping[str, dict] | None = None,
+) -> list[dict]:
+    """The benchmark under departures from the standard scenario (:func:`robustness_scenarios`
+    by default), the controllers keeping the gains they were designed with (a model
+    mismatch for the parameter scalings). One row per (scenario, policy): the benchmark
+    metrics and their ``*_vs_passive_pct`` against the passive car *in the same scenario*."""
+    rows = []
+    for label, kwargs in (scenarios or robustness_scenarios()).items():
+        for row in compare(policies, n_roads=n_roads, seed=seed, **kwargs):
+            rows.append({"scenario": label, **row})
+    return rows
+
+
+def _cell(row: Mapping[str, Any], key: str) -> str:
+    value = row[key]
+    scale = 1e3 if key in _MM else 1.0
+    text = "inf" if math.isinf(value) else f"{value * scale:.4g}"
+    pct = row.get(f"{key}_vs_passive_pct")
+    if pct is not None and math.isfinite(pct) and row.get("policy") != "passive":
+        text += f" ({pct:+.1f} %)"
+    return text
+
+
+def format_table(
+    rows: Sequence[Mapping[str, Any]], columns: Mapping[str, str] | None = None
+) -> str:
+    """Markdown table, one row per policy; cells ``value (+x.x % vs passive)``.
+
+    ``columns`` maps row keys to headers (default :data:`BENCHMARK_METRICS`, or
+    :data:`BUMP_METRICS` for :func:`bump_test` rows). Deflections are shown in mm.
+    """
+    if columns is None:
+        columns = BENCHMARK_METRICS if "rms_body_acc" in rows[0] else BUMP_METRICS
+    lines = [
+        "| policy | " + " | ".join(columns.values()) + " |",
+        "|---|" + "---:|" * len(columns),
+    ]
+    for row in rows:
+        cells = [_cell(row, k) for k in columns]
+        lines.append(f"| {row['policy']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def format_pivot(rows: Sequence[Mapping[str, Any]], metric: str) -> str:
+    """Markdown table of :func:`robustness` rows: scenario x policy, cells ``metric`` in % vs
+    passive in the same scenario."""
+    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
+    names = [n for n in dict.fromkeys(r["policy"] for r in rows) if n != "passive"]
+    cell = {(r["scenario"], r["policy"]): r[f"{metric}_vs_passive_pct"] for r in rows}
+    lines = [
+        f"| {metric} vs passive (%) | " + " | ".join(names) + " |",
+        "|---|" + "---:|" * len(names),
+    ]
+    for s in scenarios:
+        lines.append(f"| {s} | " + " | ".join(f"{cell[s, n]:+.1f}" for n in names) + " |")
+    return "\n".join(lines)
+
+
+def save_results(rows: Sequence[Mapping[str, Any]], directory, name: str = "benchmark") -> Path:
+    """Write ``rows`` to ``directory/name.csv`` and ``directory/name.json``; returns the
+    directory."""
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    fields = list(dict.fromkeys(k for r in rows for k in r))
+    with open(out / f"{name}.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
+    with open(out / f"{name}.json", "w") as f:
+        # inf (a bump that never settles) is not JSON: store it as null
+        clean = [{k: _json_value(v) for k, v in r.items()} for r in rows]
+        json.dump(clean, f, indent=2)
+    return out
+
+
+def _json_value(v):
+    return None if isinstance(v, float) and not math.isfinite(v) else v
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Command line: the benchmark, bump and robustness tables for all baselines."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--n-roads", type=int, default=20, help="road realisations (20)")
+    parser.add_argument("--out", default="results/baselines", help="directory for CSV/JSON")
+    parser.add_argument("--no-robustness", action="store_true", help="skip the robustness run")
+    args = parser.parse_args(argv)
+    t0 = time.perf_counter()
+    policies = all_baselines()
+    rows = compare(policies, n_roads=args.n_roads)
+    print(f"## Benchmark: class C, 20 m/s, {args.n_roads} roads x 10 s (seeds {EVAL_SEED}+i)\n")
+    print(format_table(rows) + "\n")
+    bumps = bump_table(policies)
+    print("## Bump: 5 cm x 0.5 m cosine bump at 10 m/s\n")
+    print(format_table(bumps) + "\n")
+    save_results(rows, args.out, "benchmark")
+    save_results(bumps, args.out, "bump")
+    if not args.no_robustness:
+        rob = robustness(policies, n_roads=args.n_roads)
+        print("## Robustness (gains fixed; each cell vs passive in the same scenario)\n")
+        for metric in ROBUSTNESS_METRICS:
+            print(format_pivot(rob, metric) + "\n")
+        save_results(rob, args.out, "robustness")
+    print(f"results written to {args.out} ({time.perf_counter() - t0:.1f} s)")
+
+
+if __name__ == "__main__":
+    main()

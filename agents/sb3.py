@@ -1,0 +1,209 @@
+"""Stable-Baselines3 glue: an SB3 ``VecEnv`` over the native vector env, the policy-output to
+yield-force map, and a raw-observation policy wrapper for trained models.
+
+SB3 cannot take a Gymnasium ``VectorEnv`` (it wants its own ``VecEnv`` with per-env info dicts,
+``terminal_observation`` and ``TimeLimit.truncated``), so :class:`MRQuarterCarSB3VecEnv` adapts
+:class:`mr_suspension_env.env.MRQuarterCarVectorEnv` (same-step autoreset) to that contract
+while every car is still stepped in one batched call.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode
+from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
+
+from mr_suspension_env.env import OBSERVATION_NAMES, MRQuarterCarVectorEnv
+
+__all__ = [
+    "LearnedPolicy",
+    "MRQuarterCarSB3VecEnv",
+    "YieldForceMap",
+    "make_sb3_vec_env",
+]
+
+
+_SUSP_VEL = OBSERVATION_NAMES.index("susp_vel")
+
+
+@dataclass(frozen=True)
+class YieldForceMap:
+    """Map a policy output ``a`` in [-1, 1] to a commanded yield force in N.
+
+    ``mode="force"``: ``Fy = cap ((a + 1) / 2)^p`` with ``cap`` in N.
+    ``mode="damping"``: the policy picks a damping coefficient
+    ``c = cap ((a + 1) / 2)^p`` (``cap`` in N s/m) and ``Fy = c |x2' - x1'|`` with the
+    relative velocity observed at the start of the period: the classic variable-damping view
+    of a semi-active damper, in which exploration noise scales with the motion instead of
+    kicking the body with random forces.
+
+    Why not a linear map onto [0, Fy_max]: on a class C road the forces that matter are a few
+    hundred newtons, under 5 % of Fy_max ~ 12.9 kN; a policy whose initial exploration spans
+    the whole range spends its time locking the suspension. ``a`` outside [-1, 1] is clipped
+    (SAC squashes, PPO's Gaussian does not). Forces beyond Fy_max are clipped by the env.
+    """
+
+    cap: float = 4000.0
+    exponent: float = 1.0
+    mode: str = "damping"
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.cap) and self.cap > 0):
+            raise ValueError(f"cap must be a finite number > 0, got {self.cap!r}")
+        if not (np.isfinite(self.exponent) and self.exponent > 0):
+            raise ValueError(f"exponent must be a finite number > 0, got {self.exponent!r}")
+        if self.mode not in ("force", "damping"):
+            raise ValueError(f"mode must be 'force' or 'damping', got {self.mode!r}")
+
+    def to_force(self, action: np.ndarray, obs: np.ndarray) -> np.ndarray:
+        """Yield forces (N,) for policy outputs (N,) or (N, 1) and raw observations (N, 9)."""
+        a = np.clip(np.asarray(action, dtype=np.float64).reshape(-1), -1.0, 1.0)
+        level = self.cap * ((a + 1.0) / 2.0) ** self.exponent
+        if self.mode == "force":
+            return level
+        return level * np.abs(np.asarray(obs, dtype=np.float64).reshape(a.size, -1)[:, _SUSP_VEL])
+
+
+class MRQuarterCarSB3VecEnv(VecEnv):
+    """SB3 ``VecEnv`` over ``num_envs`` cars of the native vector env.
+
+    Actions are policy outputs in [-1, 1], mapped to newtons by ``force_map``. Episodes end by
+    truncation only, so ``dones`` marks truncations and each ending car's info holds
+    ``terminal_observation`` and ``TimeLimit.truncated = True`` (what SB3 needs to bootstrap
+    the value of a truncated episode correctly).
+    """
+
+    def __init__(
+        self,
+        num_envs: int,
+        env_kwargs: Mapping[str, Any] | None = None,
+        force_map: YieldForceMap | None = None,
+        seed: int | None = None,
+    ) -> None:
+        self.venv = MRQuarterCarVectorEnv(
+            num_envs=num_envs, autoreset_mode=AutoresetMode.SAME_STEP, **dict(env_kwargs or {})
+        )
+        self.force_map = force_map or YieldForceMap()
+        action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+        super().__init__(num_envs, self.venv.single_observation_space, action_space)
+        self._first_seed = seed
+        self._actions: np.ndarray | None = None
+        self._obs: np.ndarray | None = None  # raw observations the actions respond to
+
+    def reset(self) -> np.ndarray:
+        seed = self._seeds[0] if self._seeds and self._seeds[0] is not None else None
+        if seed is None and self._first_seed is not None:
+            seed, self._first_seed = self._first_seed, None
+        obs, _ = self.venv.reset(seed=seed, options=self._options[0] if self._options else None)
+        self._reset_seeds()
+        self._reset_options()
+        self._obs = obs
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions).reshape(self.num_envs)
+
+    def step_wait(self):
+        forces = self.force_map.to_force(self._actions, self._obs)
+        obs, rewards, terminated, truncated, info = self.venv.step(forces)
+        self._obs = obs
+        dones = terminated | truncated
+        infos: list[dict] = [{} for _ in range(self.num_envs)]
+        for i in np.flatnonzero(dones):
+            infos[i]["terminal_observation"] = info["final_obs"][i]
+            infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+        return obs, rewards.astype(np.float32), dones, infos
+
+    def close(self) -> None:
+        self.venv.close()
+
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        return [getattr(self.venv, attr_name)] * len(self._indices(indices))
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        setattr(self.venv, attr_name, value)
+
+    def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list[Any]:
+        return [getattr(self.venv, method_name)(*args, **kwargs)] * len(self._indices(indices))
+
+    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices=None) -> list[bool]:
+        return [False] * len(self._indices(indices))
+
+    def _indices(self, indices) -> Sequence[int]:
+        if indices is None:
+            return range(self.num_envs)
+        return [indices] if isinstance(indices, int) else list(indices)
+
+
+def make_sb3_vec_env(
+    num_envs: int,
+    seed: int,
+    env_kwargs: Mapping[str, Any] | None = None,
+    force_map: YieldForceMap | None = None,
+    normalize: bool = True,
+    gamma: float = 0.99,
+) -> VecEnv:
+    """``VecNormalize(VecMonitor(MRQuarterCarSB3VecEnv))``: the training stack."""
+    venv: VecEnv = VecMonitor(MRQuarterCarSB3VecEnv(num_envs, env_kwargs, force_map, seed))
+    if normalize:
+        venv = VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=gamma)
+    return venv
+
+
+class LearnedPolicy:
+    """A trained SB3 model behind the baselines' ``predict`` protocol.
+
+    Takes raw env observations (shape (9,) or (N, 9)) and returns yield forces in newtons
+    (shape (1,) or (N, 1), float32): the observation normalisation and the force map of
+    training are applied inside, so it plugs into :func:`agents.evaluate.evaluate` like any
+    hand-written controller.
+    """
+
+    def __init__(
+        self,
+        model,
+        obs_mean: np.ndarray | None,
+        obs_var: np.ndarray | None,
+        force_map: YieldForceMap,
+        clip_obs: float = 10.0,
+        epsilon: float = 1e-8,
+    ) -> None:
+        self.model = model
+        self.obs_mean = None if obs_mean is None else np.asarray(obs_mean, dtype=np.float64)
+        self.obs_var = None if obs_var is None else np.asarray(obs_var, dtype=np.float64)
+        self.force_map = force_map
+        self.clip_obs = float(clip_obs)
+        self.epsilon = float(epsilon)
+
+    @classmethod
+    def from_vec_normalize(cls, model, venv: VecNormalize | None, force_map: YieldForceMap):
+        if venv is None:
+            return cls(model, None, None, force_map)
+        return cls(
+            model, venv.obs_rms.mean, venv.obs_rms.var, force_map, venv.clip_obs, venv.epsilon
+        )
+
+    def normalize(self, obs: np.ndarray) -> np.ndarray:
+        if self.obs_mean is None:
+            return np.asarray(obs, dtype=np.float32)
+        z = (np.asarray(obs, dtype=np.float64) - self.obs_mean) / np.sqrt(
+            self.obs_var + self.epsilon
+        )
+        return np.clip(z, -self.clip_obs, self.clip_obs).astype(np.float32)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        obs = np.asarray(observation)
+        single = obs.ndim == 1
+        raw = obs.reshape(-1, obs.shape[-1])
+        action, _ = self.model.predict(self.normalize(raw), deterministic=deterministic)
+        force = self.force_map.to_force(action, raw).astype(np.float32)[:, None]
+        return (force[0] if single else force), state
+
+    def force_map_dict(self) -> dict[str, float]:
+        return asdict(self.force_map)

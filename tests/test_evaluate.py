@@ -1,0 +1,121 @@
+"""The standard benchmark: keys, determinism, common roads, bump test, tables and files."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+
+from agents.baselines import ADD, Passive, Skyhook
+from agents.evaluate import (
+    BENCHMARK_METRICS,
+    EVAL_SEED,
+    bump_test,
+    compare,
+    evaluate,
+    format_pivot,
+    format_table,
+    main,
+    robustness,
+    run_episode,
+    save_results,
+)
+
+SHORT = {"episode_seconds": 1.0}
+
+
+def test_evaluate_returns_all_metrics_finite():
+    result = evaluate(Skyhook(), n_roads=2, **SHORT)
+    for key in BENCHMARK_METRICS:
+        assert math.isfinite(result[key]) and math.isfinite(result[f"{key}_std"])
+    assert result["n_roads"] == 2
+    assert result["rms_body_acc"] > 0 and result["mean_return"] < 0
+    assert result["tire_load_ratio"] == pytest.approx(result["rms_tire_load"] / 1912.95)
+    assert result["peak_susp_defl"] >= result["rms_susp_defl"]
+    with pytest.raises(ValueError, match="n_roads"):
+        evaluate(Passive(), n_roads=0)
+
+
+def test_evaluate_is_deterministic():
+    assert evaluate(ADD(), n_roads=2, **SHORT) == evaluate(ADD(), n_roads=2, **SHORT)
+
+
+def test_every_policy_meets_the_same_roads():
+    a = run_episode(Passive(), 2, EVAL_SEED, **SHORT)
+    b = run_episode(Skyhook(), 2, EVAL_SEED, **SHORT)
+    np.testing.assert_array_equal(a["road"], b["road"])
+    assert not np.array_equal(a["body_acc"], b["body_acc"])
+    assert not np.array_equal(a["road"][0], a["road"][1])  # car i gets seed + i
+
+
+def test_road_class_only_scales_a_homogeneous_law():
+    """Same seeds, class D vs C (G0 x 4): roads and settled starts scale by exactly 2, and so
+    does every signal of a law that is positively homogeneous in the state (sky-hook)."""
+    c = evaluate(Skyhook(), n_roads=2, road_class="C", **SHORT)
+    d = evaluate(Skyhook(), n_roads=2, road_class="D", **SHORT)
+    for key in ("rms_body_acc", "rms_tire_load", "rms_susp_defl"):
+        assert d[key] / c[key] == pytest.approx(2.0, rel=1e-9)
+
+
+def test_compare_is_relative_to_passive():
+    rows = compare({"passive": Passive(), "skyhook": Skyhook()}, n_roads=2, **SHORT)
+    assert [r["policy"] for r in rows] == ["passive", "skyhook"]
+    for key in BENCHMARK_METRICS:
+        assert rows[0][f"{key}_vs_passive_pct"] == 0.0
+    sky = rows[1]
+    expected = 100 * (sky["rms_susp_defl"] / rows[0]["rms_susp_defl"] - 1)
+    assert sky["rms_susp_defl_vs_passive_pct"] == pytest.approx(expected)
+    # without a "passive" entry a Passive run is the reference
+    (alone,) = compare({"sky": Skyhook()}, n_roads=2, **SHORT)
+    assert alone["rms_body_acc_vs_passive_pct"] == pytest.approx(sky["rms_body_acc_vs_passive_pct"])
+    table = format_table(rows)
+    assert table.count("\n") == 3 and "| skyhook |" in table and "%)" in table
+
+
+def test_bump_test_passive():
+    result = bump_test(Passive(), episode_seconds=3.0)
+    assert 1.0 < result["peak_body_acc"] < 100.0
+    assert 0.0 < result["peak_susp_defl"] < 0.1
+    assert result["peak_tire_load"] > 0
+    assert 0.0 < result["settling_time"] < 2.0  # the passive car settles (damping ratio ~0.4)
+    # a bump twice as high: the passive car is linear
+    double = bump_test(Passive(), height=0.1, episode_seconds=3.0)
+    assert double["peak_body_acc"] == pytest.approx(2 * result["peak_body_acc"], rel=1e-9)
+
+
+def test_robustness_rows_and_pivot():
+    scenarios = {"class B": {"road_class": "B", **SHORT}, "mass x1.2": SHORT}
+    rows = robustness({"passive": Passive(), "skyhook": Skyhook()}, 1, scenarios=scenarios)
+    assert [(r["scenario"], r["policy"]) for r in rows] == [
+        ("class B", "passive"),
+        ("class B", "skyhook"),
+        ("mass x1.2", "passive"),
+        ("mass x1.2", "skyhook"),
+    ]
+    pivot = format_pivot(rows, "rms_body_acc")
+    assert "| class B |" in pivot and "skyhook" in pivot and "passive |" not in pivot
+
+
+def test_save_results_roundtrip(tmp_path):
+    rows = [{"policy": "a", "x": 1.5, "settling_time": math.inf}, {"policy": "b", "x": 2.0}]
+    save_results(rows, tmp_path / "out", "t")
+    with open(tmp_path / "out" / "t.csv") as f:
+        back = list(csv.DictReader(f))
+    assert back[0]["policy"] == "a" and float(back[1]["x"]) == 2.0
+    data = json.loads((tmp_path / "out" / "t.json").read_text())
+    assert data[0]["settling_time"] is None and data[1]["x"] == 2.0
+
+
+def test_command_line(tmp_path, capsys):
+    main(["--n-roads", "1", "--out", str(tmp_path), "--no-robustness"])
+    printed = capsys.readouterr().out
+    assert "| clipped_lqr |" in printed and "settling time" in printed
+    assert {p.name for p in tmp_path.iterdir()} == {
+        "benchmark.csv",
+        "benchmark.json",
+        "bump.csv",
+        "bump.json",
+    }
