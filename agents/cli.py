@@ -56,8 +56,11 @@ def _parser() -> argparse.ArgumentParser:
         p.add_argument("--env-kwargs", default=None, help="JSON or key=value,key=value")
         p.add_argument("--run-dir", default=None, help="default results/<algo>-seed<seed>")
         p.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
-        p.add_argument("--randomize", action="store_true",
-                       help="domain randomisation: classes B-D, 10-30 m/s, +-20%% mass/stiffness")  # fmt: skip
+        p.add_argument(
+            "--randomize",
+            action="store_true",
+            help="domain randomisation: classes B-D, 10-30 m/s, +-20%% mass and stiffness",
+        )
         p.add_argument("--no-progress", action="store_true", help="no progress bar")
         _add_common(p)
     ev = sub.add_parser("evaluate", help="standard benchmark of a saved or the shipped policy")

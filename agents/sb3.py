@@ -19,11 +19,13 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
+from mr_suspension_env import QuarterCarParams
 from mr_suspension_env.env import OBSERVATION_NAMES, MRQuarterCarVectorEnv
 
 __all__ = [
     "LearnedPolicy",
     "MRQuarterCarSB3VecEnv",
+    "Randomization",
     "YieldForceMap",
     "make_sb3_vec_env",
 ]
@@ -69,6 +71,39 @@ class YieldForceMap:
             return level
         return level * np.abs(np.asarray(obs, dtype=np.float64).reshape(a.size, -1)[:, _SUSP_VEL])
 
+    def to_action(self, force: np.ndarray, obs: np.ndarray) -> np.ndarray:
+        """The policy output that :meth:`to_force` maps to ``force`` (clipped to what the map
+        can reach), e.g. to imitate a hand-written controller."""
+        f = np.asarray(force, dtype=np.float64).reshape(-1)
+        if self.mode == "damping":
+            v = np.abs(np.asarray(obs, dtype=np.float64).reshape(f.size, -1)[:, _SUSP_VEL])
+            f = np.divide(f, v, out=np.zeros_like(f), where=v > 0)
+        level = np.clip(f / self.cap, 0.0, 1.0)
+        return 2.0 * level ** (1.0 / self.exponent) - 1.0
+
+
+@dataclass(frozen=True)
+class Randomization:
+    """Domain randomisation for training: each group of cars draws, per episode, a road class,
+    a speed (uniform) and mass and stiffness scale factors (uniform, all three masses and all
+    three stiffnesses together, as in the robustness table)."""
+
+    road_classes: tuple[str, ...] = ("B", "C", "D")
+    speed: tuple[float, float] = (10.0, 30.0)
+    mass: tuple[float, float] = (0.8, 1.2)
+    stiffness: tuple[float, float] = (0.8, 1.2)
+    group_size: int = 2
+
+    def sample(self, rng: np.random.Generator) -> tuple[QuarterCarParams, dict[str, Any]]:
+        params = QuarterCarParams().scaled(
+            mass=float(rng.uniform(*self.mass)), stiffness=float(rng.uniform(*self.stiffness))
+        )
+        options = {
+            "road_class": str(rng.choice(self.road_classes)),
+            "speed": float(rng.uniform(*self.speed)),
+        }
+        return params, options
+
 
 class MRQuarterCarSB3VecEnv(VecEnv):
     """SB3 ``VecEnv`` over ``num_envs`` cars of the native vector env.
@@ -76,7 +111,9 @@ class MRQuarterCarSB3VecEnv(VecEnv):
     Actions are policy outputs in [-1, 1], mapped to newtons by ``force_map``. Episodes end by
     truncation only, so ``dones`` marks truncations and each ending car's info holds
     ``terminal_observation`` and ``TimeLimit.truncated = True`` (what SB3 needs to bootstrap
-    the value of a truncated episode correctly).
+    the value of a truncated episode correctly). With ``randomize``, the cars are split into
+    groups of ``randomize.group_size`` (one batched env each) whose car parameters and road
+    are redrawn at every episode.
     """
 
     def __init__(
@@ -85,55 +122,109 @@ class MRQuarterCarSB3VecEnv(VecEnv):
         env_kwargs: Mapping[str, Any] | None = None,
         force_map: YieldForceMap | None = None,
         seed: int | None = None,
+        randomize: Randomization | None = None,
     ) -> None:
-        self.venv = MRQuarterCarVectorEnv(
-            num_envs=num_envs, autoreset_mode=AutoresetMode.SAME_STEP, **dict(env_kwargs or {})
-        )
+        self.env_kwargs = dict(env_kwargs or {})
+        self.randomize = randomize
+        sizes = [num_envs]
+        if randomize is not None:
+            g = max(1, min(int(randomize.group_size), num_envs))
+            sizes = [g] * (num_envs // g) + ([num_envs % g] if num_envs % g else [])
+        self.groups = [self._make_group(n) for n in sizes]
+        self.slices = np.cumsum([0] + sizes)
         self.force_map = force_map or YieldForceMap()
         action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
-        super().__init__(num_envs, self.venv.single_observation_space, action_space)
+        obs_space = self.groups[0].single_observation_space
+        super().__init__(num_envs, obs_space, action_space)
         self._first_seed = seed
+        self._domain_rng = np.random.default_rng(seed)
         self._actions: np.ndarray | None = None
         self._obs: np.ndarray | None = None  # raw observations the actions respond to
+
+    def _make_group(self, n: int, params: QuarterCarParams | None = None):
+        kw = dict(self.env_kwargs)
+        if params is not None:
+            kw["params"] = params
+        return MRQuarterCarVectorEnv(num_envs=n, autoreset_mode=AutoresetMode.SAME_STEP, **kw)
+
+    @property
+    def venv(self) -> MRQuarterCarVectorEnv:
+        """The (first) native vector env."""
+        return self.groups[0]
+
+    def _redraw(self, k: int) -> None:
+        """New car and road for group ``k``; its generators carry over."""
+        params, options = self.randomize.sample(self._domain_rng)
+        old = self.groups[k]
+        new = self._make_group(old.num_envs, params)
+        new._rngs = old._rngs
+        self.groups[k] = new
+        return new.reset(options=options)[0]
 
     def reset(self) -> np.ndarray:
         seed = self._seeds[0] if self._seeds and self._seeds[0] is not None else None
         if seed is None and self._first_seed is not None:
             seed, self._first_seed = self._first_seed, None
-        obs, _ = self.venv.reset(seed=seed, options=self._options[0] if self._options else None)
+        if seed is not None:
+            self._domain_rng = np.random.default_rng(seed)
+        options = self._options[0] if self._options else None
+        obs = np.empty((self.num_envs, *self.observation_space.shape), np.float32)
+        for k, group in enumerate(self.groups):
+            sl = slice(self.slices[k], self.slices[k + 1])
+            group_seed = None if seed is None else seed + int(self.slices[k])
+            obs[sl] = group.reset(seed=group_seed, options=options)[0]
+            if self.randomize is not None:
+                obs[sl] = self._redraw(k)
         self._reset_seeds()
         self._reset_options()
         self._obs = obs
-        return obs
+        return obs.copy()
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = np.asarray(actions).reshape(self.num_envs)
 
     def step_wait(self):
         forces = self.force_map.to_force(self._actions, self._obs)
-        obs, rewards, terminated, truncated, info = self.venv.step(forces)
-        self._obs = obs
-        dones = terminated | truncated
+        obs = np.empty_like(self._obs)
+        rewards = np.empty(self.num_envs, np.float32)
+        dones = np.zeros(self.num_envs, dtype=bool)
         infos: list[dict] = [{} for _ in range(self.num_envs)]
-        for i in np.flatnonzero(dones):
-            infos[i]["terminal_observation"] = info["final_obs"][i]
-            infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
-        return obs, rewards.astype(np.float32), dones, infos
+        for k, group in enumerate(self.groups):
+            lo, hi = self.slices[k], self.slices[k + 1]
+            o, r, terminated, truncated, info = group.step(forces[lo:hi])
+            obs[lo:hi], rewards[lo:hi] = o, r
+            done = terminated | truncated
+            dones[lo:hi] = done
+            for i in np.flatnonzero(done):
+                infos[lo + i]["terminal_observation"] = info["final_obs"][i]
+                infos[lo + i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+            if self.randomize is not None and done.all():
+                obs[lo:hi] = self._redraw(k)
+        self._obs = obs
+        return obs.copy(), rewards, dones, infos
 
     def close(self) -> None:
-        self.venv.close()
+        for group in self.groups:
+            group.close()
 
     def get_attr(self, attr_name: str, indices=None) -> list[Any]:
-        return [getattr(self.venv, attr_name)] * len(self._indices(indices))
+        return [getattr(self._group_of(i), attr_name) for i in self._indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
-        setattr(self.venv, attr_name, value)
+        for group in self.groups:
+            setattr(group, attr_name, value)
 
     def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list[Any]:
-        return [getattr(self.venv, method_name)(*args, **kwargs)] * len(self._indices(indices))
+        return [
+            getattr(self._group_of(i), method_name)(*args, **kwargs)
+            for i in self._indices(indices)
+        ]
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices=None) -> list[bool]:
         return [False] * len(self._indices(indices))
+
+    def _group_of(self, i: int) -> MRQuarterCarVectorEnv:
+        return self.groups[int(np.searchsorted(self.slices, i, side="right")) - 1]
 
     def _indices(self, indices) -> Sequence[int]:
         if indices is None:
@@ -148,9 +239,12 @@ def make_sb3_vec_env(
     force_map: YieldForceMap | None = None,
     normalize: bool = True,
     gamma: float = 0.99,
+    randomize: Randomization | None = None,
 ) -> VecEnv:
     """``VecNormalize(VecMonitor(MRQuarterCarSB3VecEnv))``: the training stack."""
-    venv: VecEnv = VecMonitor(MRQuarterCarSB3VecEnv(num_envs, env_kwargs, force_map, seed))
+    venv: VecEnv = VecMonitor(
+        MRQuarterCarSB3VecEnv(num_envs, env_kwargs, force_map, seed, randomize)
+    )
     if normalize:
         venv = VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=gamma)
     return venv

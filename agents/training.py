@@ -15,7 +15,7 @@ import yaml
 
 from mr_suspension_env import ENV_ID
 
-from .sb3 import LearnedPolicy, YieldForceMap, make_sb3_vec_env
+from .sb3 import LearnedPolicy, Randomization, YieldForceMap, make_sb3_vec_env
 
 __all__ = [
     "HYPERPARAMS_DIR",
@@ -83,6 +83,7 @@ def resolve_config(
         "normalize": bool(hp.pop("normalize", True)),
         "force_map": dict(hp.pop("force_map", {}) or {}),
         "checkpoint_freq": int(hp.pop("checkpoint_freq", 100_000)),
+        "randomize": bool(hp.pop("randomize", False)),
         "env_kwargs": env_kw,
         "algo_kwargs": hp,
     }
@@ -97,6 +98,7 @@ def _make_env(config: dict[str, Any]):
         force_map=YieldForceMap(**config["force_map"]),
         normalize=config["normalize"],
         gamma=gamma,
+        randomize=Randomization() if config.get("randomize") else None,
     )
 
 
