@@ -22,6 +22,15 @@ warnings.filterwarnings(
     "ignore", message="'agents.evaluate' found in sys.modules", category=RuntimeWarning
 )
 
+
+def load_pretrained():
+    """The shipped trained policy (``agents/pretrained``) behind the ``predict`` protocol:
+    raw env observations in, yield forces in newtons out (normalisation inside)."""
+    from .training import load_pretrained as _load
+
+    return _load()
+
+
 __all__ = [
     "ADD",
     "EVAL_SEED",
@@ -37,5 +46,6 @@ __all__ = [
     "bump_test",
     "compare",
     "evaluate",
+    "load_pretrained",
     "robustness",
 ]

@@ -62,6 +62,13 @@ def _parser() -> argparse.ArgumentParser:
             help="domain randomisation: classes B-D, 10-30 m/s, +-20%% mass and stiffness",
         )
         p.add_argument("--no-progress", action="store_true", help="no progress bar")
+        p.add_argument(
+            "--set",
+            action="append",
+            default=[],
+            metavar="KEY=VALUE",
+            help="override a hyperparameter (dotted keys, JSON values), e.g. pretrain.samples=2000",
+        )
         _add_common(p)
     ev = sub.add_parser("evaluate", help="standard benchmark of a saved or the shipped policy")
     ev.add_argument("--model", default=None, help="run directory (default: shipped policy)")
@@ -81,7 +88,30 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _benchmark(policy, name: str, out_dir: Path, n_roads: int, robustness: bool) -> list[dict]:
+def _teacher_of(run_dir: Path | None) -> dict[str, Any]:
+    """The behaviour-cloning teacher of a run, as an extra benchmark row, so every table
+    shows what the learned policy started from."""
+    import yaml
+
+    from .training import PRETRAINED_DIR, _teacher
+
+    cfg_path = (run_dir or PRETRAINED_DIR) / "config.yml"
+    if not cfg_path.exists():
+        return {}
+    pre = (yaml.safe_load(cfg_path.read_text()) or {}).get("pretrain") or {}
+    if not pre:
+        return {}
+    return {"bc_teacher": _teacher(pre["teacher"], dict(pre.get("teacher_kwargs") or {}))}
+
+
+def _benchmark(
+    policy,
+    name: str,
+    out_dir: Path,
+    n_roads: int,
+    robustness: bool,
+    extra: dict[str, Any] | None = None,
+) -> list[dict]:
     from .evaluate import (
         all_baselines,
         bump_table,
@@ -93,6 +123,7 @@ def _benchmark(policy, name: str, out_dir: Path, n_roads: int, robustness: bool)
     from .evaluate import robustness as robustness_table
 
     policies = dict(all_baselines())
+    policies.update(extra or {})
     policies[name] = policy
     rows = compare(policies, n_roads=n_roads)
     save_results(rows, out_dir, "benchmark")
@@ -123,28 +154,36 @@ def _bump_columns():
 
 
 def _verdict(rows: list[dict], name: str) -> str:
-    """Pareto check against sky-hook and the return ranking, as the issue defines them."""
+    """Pareto check against sky-hook and the return ranking against the eight baselines, as
+    the issue defines them; a behaviour-cloning teacher is compared on its own line."""
+    from .evaluate import all_baselines
+
     by = {r["policy"]: r for r in rows}
     me, sky = by[name], by["skyhook"]
     keys = ("rms_body_acc", "rms_tire_load", "rms_susp_defl")
     no_worse = all(me[k] <= sky[k] for k in keys)
     better = any(me[k] < sky[k] for k in keys)
-    best_other = max((r for r in rows if r["policy"] != name), key=lambda r: r["mean_return"])
+    baselines = [by[b] for b in all_baselines() if b in by]
+    best = max(baselines, key=lambda r: r["mean_return"])
+    higher = me["mean_return"] > best["mean_return"]
     lines = [
         f"{name} vs skyhook: "
         + ", ".join(f"{k} {100 * (me[k] / sky[k] - 1):+.2f} %" for k in keys)
         + f" -> {'Pareto-dominates' if no_worse and better else 'does NOT Pareto-dominate'}",
-        f"{name} mean return {me['mean_return']:.1f}; best baseline {best_other['policy']} "
-        f"{best_other['mean_return']:.1f} -> "
-        + (
-            "higher than every baseline"
-            if me["mean_return"] > best_other["mean_return"]
-            else "NOT higher than every baseline"
-        ),  # fmt: skip
+        f"{name} mean return {me['mean_return']:.1f}; best of the {len(baselines)} baselines "
+        f"{best['policy']} {best['mean_return']:.1f} -> "
+        + ("higher than every baseline" if higher else "NOT higher than every baseline"),
         f"{name} vs passive: body acc {me['rms_body_acc_vs_passive_pct']:+.2f} %, "
         f"susp. defl. {me['rms_susp_defl_vs_passive_pct']:+.2f} % (skyhook "
         f"{sky['rms_susp_defl_vs_passive_pct']:+.2f} %)",
     ]
+    if "bc_teacher" in by:
+        t = by["bc_teacher"]
+        lines.append(
+            f"{name} vs its behaviour-cloning teacher: cost (-return) "
+            f"{100 * (me['mean_return'] / t['mean_return'] - 1):+.2f} %, "
+            + ", ".join(f"{k} {100 * (me[k] / t[k] - 1):+.2f} %" for k in keys)
+        )
     return "\n".join(lines)
 
 
@@ -152,16 +191,50 @@ def _train(args) -> int:
     from .training import resolve_config, train
 
     env_kwargs = parse_env_kwargs(args.env_kwargs)
-    overrides = {"randomize": True} if args.randomize else None
+    overrides = _overrides(args.algo, args.set)
+    if args.randomize:
+        overrides["randomize"] = True
     config = resolve_config(args.algo, args.seed, args.timesteps, env_kwargs, overrides)
     run_dir = Path(args.run_dir or f"results/{args.algo}-seed{args.seed}")
     print(f"training {args.algo} for {config['n_timesteps']} steps into {run_dir}")
     start = time.perf_counter()
     policy, seconds = train(config, run_dir, resume=args.resume, progress_bar=not args.no_progress)
     print(f"trained in {seconds:.0f} s")
-    _benchmark(policy, args.algo, run_dir, args.n_roads, not args.no_robustness)
+    _benchmark(
+        policy, args.algo, run_dir, args.n_roads, not args.no_robustness, _teacher_of(run_dir)
+    )
     print(f"\nresults in {run_dir}/ (total {time.perf_counter() - start:.0f} s)")
     return 0
+
+
+def _overrides(algo: str, items: list[str]) -> dict[str, Any]:
+    """Top-level hyperparameter overrides from ``--set a.b=value`` (nested keys merged into
+    the YAML entry)."""
+    from .training import load_hyperparams
+
+    base = load_hyperparams(algo)
+    out: dict[str, Any] = {}
+    for item in items:
+        if "=" not in item:
+            raise SystemExit(f"--set: expected KEY=VALUE, got {item!r}")
+        key, raw = item.split("=", 1)
+        try:
+            value = json.loads(raw)
+        except json.JSONDecodeError:
+            value = raw
+        path = key.strip().split(".")
+        top = path[0]
+        if top not in out:
+            out[top] = base.get(top) if len(path) > 1 else None
+        if len(path) == 1:
+            out[top] = value
+            continue
+        node = out[top] = dict(out[top] or {})
+        for part in path[1:-1]:
+            node[part] = dict(node.get(part) or {})
+            node = node[part]
+        node[path[-1]] = value
+    return out
 
 
 def _load(model: str | None):
@@ -173,7 +246,15 @@ def _load(model: str | None):
 def _evaluate(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    _benchmark(_load(args.model), "learned", out, args.n_roads, not args.no_robustness)
+    model_dir = None if args.model is None else Path(args.model)
+    _benchmark(
+        _load(args.model),
+        "learned",
+        out,
+        args.n_roads,
+        not args.no_robustness,
+        _teacher_of(model_dir),
+    )
     print(f"\nresults in {out}/")
     return 0
 
@@ -181,7 +262,8 @@ def _evaluate(args) -> int:
 def _report(args) -> int:
     from .report import make_report
 
-    path = make_report(_load(args.model), args.out, n_roads=args.n_roads)
+    source = args.model or "shipped policy (agents/pretrained)"
+    path = make_report(_load(args.model), args.out, n_roads=args.n_roads, source=source)
     print(f"report written to {path}")
     return 0
 

@@ -216,8 +216,7 @@ class MRQuarterCarSB3VecEnv(VecEnv):
 
     def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list[Any]:
         return [
-            getattr(self._group_of(i), method_name)(*args, **kwargs)
-            for i in self._indices(indices)
+            getattr(self._group_of(i), method_name)(*args, **kwargs) for i in self._indices(indices)
         ]
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices=None) -> list[bool]:

@@ -84,6 +84,7 @@ def resolve_config(
         "force_map": dict(hp.pop("force_map", {}) or {}),
         "checkpoint_freq": int(hp.pop("checkpoint_freq", 100_000)),
         "randomize": bool(hp.pop("randomize", False)),
+        "pretrain": dict(hp.pop("pretrain", {}) or {}),
         "env_kwargs": env_kw,
         "algo_kwargs": hp,
     }
@@ -151,6 +152,10 @@ def train(
             policy, venv, seed=config["seed"], device="cpu", verbose=0, tensorboard_log=tb,
             **kwargs,
         )  # fmt: skip
+    if checkpoint is None and config.get("pretrain"):
+        if config["algo"] != "ppo":
+            raise ValueError("pretrain (behaviour cloning) is implemented for ppo only")
+        behaviour_clone(model, venv, YieldForceMap(**config["force_map"]), **config["pretrain"])
     remaining = config["n_timesteps"] - model.num_timesteps
     callback = CheckpointCallback(
         save_freq=max(config["checkpoint_freq"] // config["n_envs"], 1),
@@ -164,7 +169,7 @@ def train(
             remaining,
             callback=callback,
             progress_bar=progress_bar,
-            reset_num_timesteps=checkpoint is None,
+            reset_num_timesteps=checkpoint is None and not config.get("pretrain"),
             tb_log_name=config["algo"],
         )
     seconds = time.perf_counter() - start
@@ -173,6 +178,89 @@ def train(
         venv.save(str(run_dir / "vecnormalize.pkl"))
     venv.close()
     return load_policy(run_dir), seconds
+
+
+def _teacher(name: str, kwargs: dict[str, Any]):
+    from . import baselines
+
+    classes = {
+        "clipped_lqr": baselines.ClippedLQR,
+        "skyhook": baselines.Skyhook,
+        "sh_add": baselines.SHADD,
+        "hybrid": baselines.Hybrid,
+    }
+    if name not in classes:
+        raise ValueError(f"pretrain teacher must be one of {sorted(classes)}, got {name!r}")
+    return classes[name](**kwargs)
+
+
+def behaviour_clone(
+    model,
+    venv,
+    force_map: YieldForceMap,
+    teacher: str = "clipped_lqr",
+    teacher_kwargs: dict[str, Any] | None = None,
+    samples: int = 320_000,
+    epochs: int = 15,
+    critic_warmup: int = 100_000,
+    learning_rate: float = 1e-3,
+) -> dict[str, float]:
+    """Warm-start a PPO actor by imitating a hand-written controller, then fit the critic.
+
+    Why: PPO from scratch on this task collapses to "do nothing" (the exploration noise of
+    a random yield force costs more comfort than any law gains; measured in the README), so
+    the actor is first regressed onto the teacher's actions, mapped into the policy's output
+    space by ``force_map.to_action``, on ``samples`` transitions of the teacher driving the
+    training envs. Then ``critic_warmup`` PPO steps train the value function with the actor
+    frozen, so the first policy updates see a sensible advantage. Returns the final BC loss.
+    """
+    import torch as th
+
+    teacher_policy = _teacher(teacher, dict(teacher_kwargs or {}))
+    venv.reset()
+    raw_obs, targets = [], []
+    for _ in range(max(1, samples // venv.num_envs)):
+        raw = venv.get_original_obs() if hasattr(venv, "get_original_obs") else venv._obs
+        force, _ = teacher_policy.predict(raw)
+        action = force_map.to_action(np.asarray(force).reshape(-1), raw)
+        raw_obs.append(raw.copy())
+        targets.append(action)
+        venv.step(action[:, None].astype(np.float32))
+    raw_obs = np.concatenate(raw_obs)
+    x = np.asarray(venv.normalize_obs(raw_obs) if hasattr(venv, "normalize_obs") else raw_obs)
+    X = th.as_tensor(x, dtype=th.float32)
+    Y = th.as_tensor(np.concatenate(targets), dtype=th.float32)[:, None]
+    pol = model.policy
+    actor = [
+        *pol.features_extractor.parameters(),
+        *pol.mlp_extractor.policy_net.parameters(),
+        *pol.action_net.parameters(),
+    ]
+    opt = th.optim.Adam(actor, lr=learning_rate)
+    gen = th.Generator().manual_seed(int(model.seed or 0))
+    loss_value = float("nan")
+    for _ in range(epochs):
+        perm = th.randperm(len(X), generator=gen)
+        total = 0.0
+        for i in range(0, len(X), 1024):
+            idx = perm[i : i + 1024]
+            latent = pol.mlp_extractor.forward_actor(
+                pol.extract_features(X[idx], pol.pi_features_extractor)
+            )
+            loss = ((pol.action_net(latent) - Y[idx]) ** 2).mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            total += loss.item() * len(idx)
+        loss_value = total / len(X)
+    frozen = [*actor, pol.log_std]
+    for p in frozen:
+        p.requires_grad_(False)
+    if critic_warmup > 0:
+        model.learn(critic_warmup, reset_num_timesteps=True, tb_log_name="critic_warmup")
+    for p in frozen:
+        p.requires_grad_(True)
+    return {"bc_loss": loss_value, "samples": len(X)}
 
 
 def load_policy(run_dir: str | Path) -> LearnedPolicy:

@@ -1,0 +1,117 @@
+"""The training pipeline end to end on tiny budgets: CLI smoke run, save/load, resume, and the
+shipped policy's contract."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agents.evaluate import evaluate
+from agents.training import PRETRAINED_DIR, load_policy, load_pretrained, resolve_config, train
+from mr_suspension_env import QuarterCarParams
+
+ROOT = Path(__file__).resolve().parent.parent
+TINY = {
+    "n_envs": 4,
+    "n_steps": 64,
+    "batch_size": 128,
+    "checkpoint_freq": 512,
+    "pretrain": {
+        "teacher": "clipped_lqr",
+        "teacher_kwargs": {"q_susp_defl": 2.5, "r_force": 2.0},
+        "samples": 2000,
+        "epochs": 2,
+        "critic_warmup": 256,
+    },
+}
+SHORT = {"episode_seconds": 0.5}
+
+
+def _tiny_config(timesteps=1024, seed=1):
+    return resolve_config("ppo", seed=seed, timesteps=timesteps, env_kwargs=SHORT, overrides=TINY)
+
+
+def test_cli_smoke_run_writes_results(tmp_path):
+    run = tmp_path / "run"
+    cmd = [
+        sys.executable, str(ROOT / "train.py"), "--timesteps", "1024", "--n-roads", "2",
+        "--no-robustness", "--no-progress", "--run-dir", str(run),
+        "--set", "n_envs=4", "--set", "n_steps=64", "--set", "batch_size=128",
+        "--set", "pretrain.samples=2000", "--set", "pretrain.epochs=2",
+        "--set", "pretrain.critic_warmup=256",
+    ]  # fmt: skip
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "Standard benchmark" in out.stdout and "ppo vs skyhook" in out.stdout
+    for name in ("model.zip", "vecnormalize.pkl", "config.yml", "benchmark.csv", "benchmark.json"):
+        assert (run / name).exists(), name
+    rows = json.loads((run / "benchmark.json").read_text())
+    assert {r["policy"] for r in rows} >= {"passive", "skyhook", "clipped_lqr", "ppo"}
+    assert any((run / "tb").rglob("events.out.tfevents.*"))
+
+
+def test_save_load_round_trip_reproduces_evaluation_exactly(tmp_path):
+    policy, _ = train(_tiny_config(), tmp_path, progress_bar=False, tensorboard=False)
+    again = load_policy(tmp_path)
+    a = evaluate(policy, n_roads=2, **SHORT)
+    b = evaluate(again, n_roads=2, **SHORT)
+    assert a == b
+
+
+def test_resume_continues_from_the_last_checkpoint(tmp_path):
+    train(_tiny_config(timesteps=1024), tmp_path, progress_bar=False, tensorboard=False)
+    ckpts = sorted((tmp_path / "checkpoints").glob("model_*_steps.zip"))
+    assert ckpts, "checkpoints are written during training"
+    # "interrupted": the final model is lost, only checkpoints remain; resume to a larger budget
+    (tmp_path / "model.zip").unlink()
+    train(
+        _tiny_config(timesteps=2048), tmp_path, resume=True, progress_bar=False, tensorboard=False
+    )
+    from stable_baselines3 import PPO
+
+    model = PPO.load(tmp_path / "model.zip", device="cpu")
+    assert 2048 <= model.num_timesteps < 2048 + 4 * 64  # continued, not restarted from zero
+
+
+def test_training_seeds_exclude_evaluation_seeds():
+    with pytest.raises(ValueError, match="seed"):
+        resolve_config("ppo", seed=10_000)
+
+
+@pytest.mark.skipif(not (PRETRAINED_DIR / "model.zip").exists(), reason="no shipped policy")
+def test_load_pretrained_contract():
+    pol = load_pretrained()
+    fmax = QuarterCarParams().max_yield_force
+    rng = np.random.default_rng(0)
+    obs = (rng.normal(size=(5, 9)) * [0.2, 0.4, 0.3, 0.01, 0.3, 0.01, 0.003, 3, 100]).astype(
+        np.float32
+    )
+    force, state = pol.predict(obs, deterministic=True)
+    assert state is None and force.shape == (5, 1) and force.dtype == np.float32
+    assert np.all((force >= 0) & (force <= fmax))
+    single, _ = pol.predict(obs[0])
+    assert single.shape == (1,)
+    # float32 matmuls round differently for a batch of 1 and of 5: ~1e-6 relative
+    np.testing.assert_allclose(single, force[0], rtol=1e-5)
+    np.testing.assert_array_equal(pol.predict(obs)[0], force)  # deterministic
+
+
+def test_sac_runs_through_the_same_pipeline(tmp_path):
+    cfg = resolve_config(
+        "sac",
+        seed=2,
+        timesteps=600,
+        env_kwargs=SHORT,
+        overrides={"n_envs": 2, "learning_starts": 100, "buffer_size": 1000, "batch_size": 32},
+    )
+    policy, _ = train(cfg, tmp_path, progress_bar=False, tensorboard=False)
+    force, _ = policy.predict(np.zeros((3, 9), np.float32))
+    assert force.shape == (3, 1) and np.all(force >= 0)
+    assert evaluate(load_policy(tmp_path), n_roads=1, **SHORT) == evaluate(
+        policy, n_roads=1, **SHORT
+    )
