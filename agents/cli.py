@@ -138,9 +138,9 @@ def _benchmark(
     print(format_table(bumps, _bump_columns()))
     if robustness:
         chosen = {k: policies[k] for k in ("passive", "skyhook", name)}
-        rob = robustness_table(chosen, n_roads=max(4, n_roads // 2))
+        rob = robustness_table(chosen, n_roads=n_roads)
         save_results(rob, out_dir, "robustness")
-        print("\n## Robustness (relative to passive, %)\n")
+        print(f"\n## Robustness (relative to passive on the same {n_roads} roads, %)\n")
         for metric in ("rms_body_acc", "rms_tire_load", "rms_susp_defl"):
             print(f"\n### {metric}\n")
             print(format_pivot(rob, metric))

@@ -115,3 +115,22 @@ def test_sac_runs_through_the_same_pipeline(tmp_path):
     assert evaluate(load_policy(tmp_path), n_roads=1, **SHORT) == evaluate(
         policy, n_roads=1, **SHORT
     )
+
+
+def test_tune_runs_a_trial_into_sqlite_storage(tmp_path, monkeypatch):
+    import agents.tuning as tuning
+
+    real = tuning.sample_overrides
+
+    def tiny(trial):
+        hp, env_kwargs = real(trial)
+        hp.update(n_envs=4, n_steps=64, batch_size=128)
+        hp["pretrain"].update(samples=1000, epochs=1, critic_warmup=256)
+        return hp, dict(env_kwargs, **SHORT)
+
+    monkeypatch.setattr(tuning, "sample_overrides", tiny)
+    storage = f"sqlite:///{tmp_path}/optuna.db"
+    study = tuning.tune(1, storage, "t", trial_timesteps=512, n_roads=1)
+    assert len(study.trials) == 1 and np.isfinite(study.best_value)
+    again = tuning.tune(1, storage, "t", trial_timesteps=512, n_roads=1)  # joins the study
+    assert len(again.trials) == 2
