@@ -147,6 +147,10 @@ def train(
         if stats_path is not None and isinstance(venv, VecNormalize):
             venv = VecNormalize.load(str(stats_path), venv.venv)
         model = algo_cls.load(str(model_path), env=venv, device="cpu", tensorboard_log=tb)
+        steps = model_path.stem.split("_")[-2]
+        buffer = run_dir / "checkpoints" / f"model_replay_buffer_{steps}_steps.pkl"
+        if buffer.exists():
+            model.load_replay_buffer(str(buffer))
     else:
         model = algo_cls(
             policy, venv, seed=config["seed"], device="cpu", verbose=0, tensorboard_log=tb,
@@ -162,6 +166,7 @@ def train(
         save_path=str(run_dir / "checkpoints"),
         name_prefix="model",
         save_vecnormalize=True,
+        save_replay_buffer=config["algo"] == "sac",  # off-policy: resume needs the buffer
     )
     start = time.perf_counter()
     if remaining > 0:

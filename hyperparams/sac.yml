@@ -1,7 +1,9 @@
-# SAC from scratch (no warm start). Measured: ~1 400 env steps/s on one core.
+# SAC from scratch (no warm start): the shipped policy (`python train.py --algo sac`, ~18 min on
+# 2 cores, ~1 400 env steps/s). Validation return by budget (seeds 2000-2039, 40 roads):
+# 300 k -5645, 600 k -5662, 900 k -5605, 1.2 M -5554, 1.5 M -5552 (clipped LQR -5651).
 MRQuarterCar-v0:
   policy: MlpPolicy
-  n_timesteps: 300_000
+  n_timesteps: 1_500_000
   n_envs: 8
   learning_rate: 3.0e-4
   buffer_size: 300_000
@@ -15,5 +17,5 @@ MRQuarterCar-v0:
   policy_kwargs:
     net_arch: [64, 64]
   normalize: true
-  checkpoint_freq: 100_000
+  checkpoint_freq: 300_000
   force_map: {cap: 3000.0, exponent: 2.0, mode: force}

@@ -10,6 +10,7 @@ from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
+import numba
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
@@ -52,6 +53,114 @@ INFO_KEYS = (
     "road",
 )
 _NOISE_SCALE_KEYS = OBSERVATION_NAMES[:-1]  # no noise on the damper's own force
+_COMPONENTS = ("comfort", "road_holding", "travel")
+
+# Rows of the info array the compiled step writes: INFO_KEYS, the reward components, the reward.
+_ROW_COMPONENTS = len(INFO_KEYS)
+_ROW_REWARD = _ROW_COMPONENTS + len(_COMPONENTS)
+_N_INFO_ROWS = _ROW_REWARD + 1
+# The env's constants the compiled code reads, in one array.
+_K_MAX_YIELD, _K_K1, _K_SCALE, _K_WEIGHT = 0, 1, 2, 5
+_N_K = 8
+
+# -- compiled observation, reward and info ----------------------------------------------------
+# A step is two compiled calls, the physics (model.step_batch: checks, clipping, all cars)
+# and _observe (every car's observation, reward and info into preallocated arrays), and a
+# little Python: at N = 1 a step's cost is Python and dispatch overhead, not arithmetic, and
+# at N = 1024 a dozen numpy passes over the batch would cost more than the physics. The
+# formulas are the class docstrings', evaluated in the order numpy did.
+#
+# Compiled code here calls only compiled code of this module and reads only this module's
+# constants: numba's on-disk cache notices edits to a function's own file only. So the rows of
+# the simulator's buffer (model.ROW_*) are spelled out here, and checked against model's.
+_V1, _V2, _V3, _X1, _X3 = 0, 1, 2, 3, 5  # wheel, body, motor velocity; wheel, motor position
+_COMMAND = 7
+_BODY_ACC, _WHEEL_ACC, _SUSP, _TIRE, _MR_FORCE, _YIELD, _ROAD = range(8, 15)
+_OUTPUTS = (model.OUT_BODY_ACC, model.OUT_WHEEL_ACC, model.OUT_SUSP_DEFL, model.OUT_TIRE_DEFL)
+_OUTPUTS += (model.OUT_MR_FORCE, model.OUT_YIELD, model.OUT_ROAD)
+if (model.ROW_STATE, model.ROW_COMMAND, *(model.ROW_OUT + j for j in _OUTPUTS)) != (
+    _V1,
+    _COMMAND,
+    *range(_BODY_ACC, _ROAD + 1),
+):  # pragma: no cover - a guard for whoever edits model.ROW_*
+    raise ImportError("env.py's copy of the simulator's buffer layout (model.ROW_*) is stale")
+
+
+@numba.njit(cache=True, nogil=True)
+def _observe(k, buf, obs, info):  # pragma: no cover - compiled
+    """Every car's observation (row ``i`` of ``obs``) and info, reward components and reward
+    (column ``i`` of ``info``)."""
+    n = buf.shape[1]
+    for i in range(n):
+        obs[i, 0] = buf[_V2, i]
+        obs[i, 1] = buf[_V1, i]
+        obs[i, 2] = buf[_V3, i]
+        obs[i, 3] = buf[_SUSP, i]
+        obs[i, 4] = buf[_V2, i] - buf[_V1, i]
+        obs[i, 5] = buf[_X3, i] - buf[_X1, i]
+        obs[i, 6] = buf[_TIRE, i]
+        obs[i, 7] = buf[_BODY_ACC, i]
+        obs[i, 8] = buf[_MR_FORCE, i]
+    # row by row: a loop with one output stream vectorises
+    for row, src in ((0, _BODY_ACC), (1, _WHEEL_ACC), (2, _SUSP), (4, _TIRE), (6, _COMMAND)):
+        info[row] = buf[src]
+    for row, src in ((7, _YIELD), (8, _MR_FORCE), (9, _ROAD)):
+        info[row] = buf[src]
+    for i in range(n):
+        info[3, i] = buf[_V2, i] - buf[_V1, i]
+    for i in range(n):
+        info[5, i] = k[_K_K1] * buf[_TIRE, i]
+    for i in range(n):
+        comfort, road_holding, travel = _components(k, buf, i)
+        info[_ROW_COMPONENTS, i] = comfort
+        info[_ROW_COMPONENTS + 1, i] = road_holding
+        info[_ROW_COMPONENTS + 2, i] = travel
+        info[_ROW_REWARD, i] = -(
+            k[_K_WEIGHT] * comfort + k[_K_WEIGHT + 1] * road_holding + k[_K_WEIGHT + 2] * travel
+        )
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _components(k, buf, i):  # pragma: no cover - compiled
+    """Reward components of car ``i``: squared body acceleration, dynamic tire load and
+    suspension deflection over their reference values."""
+    body_acc, tire_load, susp = buf[_BODY_ACC, i], k[_K_K1] * buf[_TIRE, i], buf[_SUSP, i]
+    return (
+        body_acc * body_acc * k[_K_SCALE],
+        tire_load * tire_load * k[_K_SCALE + 1],
+        susp * susp * k[_K_SCALE + 2],
+    )
+
+
+def _info_dict(v) -> dict:
+    """The info dict from the rows of an info array: Python floats (the scalar env: its info
+    column as a list) or the rows themselves (the vector env: views of this step's fresh
+    info array). A literal, three times faster than a dict built from INFO_KEYS, and
+    checked against them below."""
+    return {
+        "body_acc": v[0],
+        "wheel_acc": v[1],
+        "susp_defl": v[2],
+        "susp_vel": v[3],
+        "tire_defl": v[4],
+        "tire_load": v[5],
+        "yield_force": v[6],
+        "applied_yield_force": v[7],
+        "mr_force": v[8],
+        "road": v[9],
+        "reward_components": {"comfort": v[10], "road_holding": v[11], "travel": v[12]},
+    }
+
+
+_probe = _info_dict(list(range(_N_INFO_ROWS)))
+if (
+    list(_probe) != [*INFO_KEYS, "reward_components"]
+    or list(_probe.values())[:-1] != list(range(len(INFO_KEYS)))
+    or list(_probe["reward_components"].items())
+    != [(c, _ROW_COMPONENTS + j) for j, c in enumerate(_COMPONENTS)]
+):  # pragma: no cover - a guard for whoever edits INFO_KEYS
+    raise ImportError("env._info_dict is out of date with INFO_KEYS")
+del _probe
 
 
 class _Shared:
@@ -103,6 +212,14 @@ class _Shared:
         self.max_yield_force = self.params.max_yield_force
         self._single_obs_space = spaces.Box(-np.inf, np.inf, (len(OBSERVATION_NAMES),), np.float32)
         self._single_act_space = spaces.Box(0.0, self.max_yield_force, (1,), np.float32)
+        self._k = np.zeros(_N_K)
+        self._k[_K_MAX_YIELD], self._k[_K_K1] = self.max_yield_force, self.params.k1
+        self._k[_K_SCALE : _K_SCALE + 3] = self._reward_scale
+        self._k[_K_WEIGHT : _K_WEIGHT + 3] = [weights[c] for c in _COMPONENTS]
+        # Written in place by every step: the last observations (kept for partial resets);
+        # the flags [active, truncated] of each car are the simulator's.
+        self._obs = np.zeros((num_cars, len(OBSERVATION_NAMES)), dtype=np.float32)
+        self._flags = self.sim.flags
 
     def _episode_road(self, options: dict | None):
         opts = dict(options or {})
@@ -119,65 +236,57 @@ class _Shared:
         )
         return rp, opts.get("road_profile"), opts.get("road_spacing")
 
-    def _check_action(self, action, n: int) -> np.ndarray:
-        a = np.asarray(action, dtype=np.float64)
+    def _action_array(self, action, n: int) -> np.ndarray:
+        """The action as a 1-D float array of ``n`` yield forces (N) for the step kernel, which
+        checks that they are finite and clips them to the damper's range [0, Fy_max]."""
+        a = action
+        if type(a) is not np.ndarray or a.dtype.char not in "fd":
+            a = np.asarray(a, dtype=np.float64)
         if a.size != n:
             raise ValueError(f"action must hold {n} yield force(s) in N, got shape {a.shape}")
-        a = a.reshape(n)
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action (yield force, N) must be finite, got {a}")
-        # The damper's physical range: a yield force is >= 0 and at most the full-field value.
-        return np.clip(a, 0.0, self.max_yield_force)
+        if a.ndim != 1 or a.strides[0] != a.itemsize:
+            a = np.ascontiguousarray(a.reshape(n))
+        return a
 
-    def _observe(self, rngs, cars: np.ndarray | None = None) -> np.ndarray:
-        """Observations of ``cars`` (all by default); noise is drawn from each car's own
-        generator (``rngs`` indexed by car)."""
-        x = self.sim.state if cars is None else self.sim.state[cars]
-        out = self.sim.out if cars is None else self.sim.out[cars]
-        obs = np.empty((x.shape[0], len(OBSERVATION_NAMES)), dtype=np.float32)
-        obs[:, 0] = x[:, 1]
-        obs[:, 1] = x[:, 0]
-        obs[:, 2] = x[:, 2]
-        obs[:, 3] = out[:, model.OUT_SUSP_DEFL]
-        obs[:, 4] = x[:, 1] - x[:, 0]
-        obs[:, 5] = x[:, 5] - x[:, 3]
-        obs[:, 6] = out[:, model.OUT_TIRE_DEFL]
-        obs[:, 7] = out[:, model.OUT_BODY_ACC]
-        obs[:, 8] = out[:, model.OUT_MR_FORCE]
-        if self.observation_noise > 0:
-            index = range(x.shape[0]) if cars is None else cars
-            for row, car in enumerate(index):
-                obs[row] += self._noise_std * rngs[car].standard_normal(len(OBSERVATION_NAMES))
-        return obs
-
-    def _reward(self, commanded: np.ndarray) -> tuple[np.ndarray, dict, dict]:
-        out = self.sim.out.copy()  # info arrays must not alias the simulator's buffers
-        tire_load = self.params.k1 * out[:, model.OUT_TIRE_DEFL]
-        comp = {
-            "comfort": out[:, model.OUT_BODY_ACC] ** 2 * self._reward_scale[0],
-            "road_holding": tire_load**2 * self._reward_scale[1],
-            "travel": out[:, model.OUT_SUSP_DEFL] ** 2 * self._reward_scale[2],
-        }
-        w = self.reward_weights
-        reward = -(
-            w["comfort"] * comp["comfort"]
-            + w["road_holding"] * comp["road_holding"]
-            + w["travel"] * comp["travel"]
+    def _step(self, a: np.ndarray, info: np.ndarray) -> int:
+        """Step the active cars, then write observations and info; returns the number of
+        truncated cars."""
+        sim = self.sim
+        status = model.step_batch(
+            sim.coef,
+            sim.n_sub,
+            sim.n_steps,
+            self.max_yield_force,
+            a,
+            sim.buf,
+            sim.step_index,
+            sim.road,
+            self._flags,
         )
-        x = self.sim.state
-        info = {
-            "body_acc": out[:, model.OUT_BODY_ACC],
-            "wheel_acc": out[:, model.OUT_WHEEL_ACC],
-            "susp_defl": out[:, model.OUT_SUSP_DEFL],
-            "susp_vel": x[:, 1] - x[:, 0],
-            "tire_defl": out[:, model.OUT_TIRE_DEFL],
-            "tire_load": tire_load,
-            "yield_force": commanded.copy(),
-            "applied_yield_force": out[:, model.OUT_YIELD],
-            "mr_force": out[:, model.OUT_MR_FORCE],
-            "road": out[:, model.OUT_ROAD],
-        }
-        return reward, comp, info
+        if status == model.NOT_FINITE:
+            raise ValueError(
+                f"action (yield force, N) must be finite, got {np.asarray(a, dtype=np.float64)}"
+            )
+        if status == model.EPISODE_OVER:
+            self._episode_over()
+        _observe(self._k, sim.buf, self._obs, info)
+        return status
+
+    def _observe_cars(self, cars: np.ndarray, info: np.ndarray | None = None) -> None:
+        """After resetting ``cars``: their observations (no noise yet) into the last
+        observations, the others' are kept; with ``info``, every car's info into it."""
+        obs = np.empty_like(self._obs)
+        if info is None:
+            info = np.empty((_N_INFO_ROWS, self.sim.n))
+        _observe(self._k, self.sim.buf, obs, info)
+        self._obs[cars] = obs[cars]
+
+    def _add_noise(self, rngs, cars) -> None:
+        """Observation noise for ``cars``, each from its own generator (``rngs`` by car)."""
+        if self.observation_noise > 0:
+            for car in cars:
+                noise = rngs[car].standard_normal(len(OBSERVATION_NAMES))
+                self._obs[car] += self._noise_std * noise
 
 
 class MRQuarterCarEnv(_Shared, gym.Env):
@@ -301,31 +410,47 @@ class MRQuarterCarEnv(_Shared, gym.Env):
         self.render_mode = render_mode
         self._renderer = None
         self._zero = np.zeros(1, dtype=np.int64)
+        self._info = np.zeros((_N_INFO_ROWS, 1))
+        self._bind_views()
+
+    def _bind_views(self) -> None:
+        # views of the one car's column and row, made once (the step reads them every time)
+        self._info_column = self._info[:, 0]
+        self._obs_row = self._obs[0]
+
+    # Pickling and deepcopy copy arrays, not views: rebind the views to the copy's arrays.
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k not in ("_info_column", "_obs_row")}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bind_views()
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         rp, profile, spacing = self._episode_road(options)
-        self.sim.reset_cars(self._zero, [self.np_random], rp, profile, spacing)
+        sim = self.sim
+        sim.reset_cars(self._zero, [self.np_random], rp, profile, spacing)
         self._episode_speed = rp.speed
-        obs = self._observe([self.np_random])[0]
-        _, comp, info = self._reward(np.zeros(1))
+        _observe(self._k, sim.buf, self._obs, self._info)
+        self._add_noise([self.np_random], self._zero)
         if self.render_mode == "human":
             self.render()
-        return obs, _scalar_info(info, comp)
+        return self._obs_row.copy(), _info_dict(self._info_column.tolist())
 
     def step(self, action):
-        cmd = self._check_action(action, 1)
-        if self.sim.done[0]:
-            raise gym.error.ResetNeeded(
-                "the episode is over (episode_seconds reached): call reset() before step()"
-            )
-        self.sim.step(cmd)
-        reward, comp, info = self._reward(cmd)
-        obs = self._observe([self.np_random])[0]
-        truncated = bool(self.sim.step_index[0] >= self.config.n_steps)
+        truncated = self._step(self._action_array(action, 1), self._info) > 0
+        if self.observation_noise > 0:
+            self._add_noise([self.np_random], self._zero)
         if self.render_mode == "human":
             self.render()
-        return obs, float(reward[0]), False, truncated, _scalar_info(info, comp)
+        values = self._info_column.tolist()
+        return self._obs_row.copy(), values[_ROW_REWARD], False, truncated, _info_dict(values)
+
+    def _episode_over(self):
+        raise gym.error.ResetNeeded(
+            "the episode is over (episode_seconds reached): call reset() before step()"
+        )
 
     def render(self):
         if self.render_mode is None:
@@ -338,7 +463,7 @@ class MRQuarterCarEnv(_Shared, gym.Env):
         sim, cfg = self.sim, self.config
         return self._renderer.draw(
             state=sim.state[0],
-            road=sim.road[0],
+            road=sim.road[:, 0],
             road_index=int(sim.step_index[0]) * cfg.n_sub,
             physics_dt=cfg.physics_dt,
             speed=self._episode_speed,
@@ -350,12 +475,6 @@ class MRQuarterCarEnv(_Shared, gym.Env):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
-
-
-def _scalar_info(info: dict, comp: dict) -> dict:
-    d = {k: float(v[0]) for k, v in info.items()}
-    d["reward_components"] = {k: float(v[0]) for k, v in comp.items()}
-    return d
 
 
 class MRQuarterCarVectorEnv(_Shared, VectorEnv):
@@ -415,10 +534,8 @@ class MRQuarterCarVectorEnv(_Shared, VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.render_mode = None
         self._rngs: list[np.random.Generator] | None = None
-        self._needs_reset = np.zeros(self.num_envs, dtype=bool)
         self._all = np.arange(self.num_envs)
-        self._last_obs: np.ndarray | None = None
-        self._last_cmd = np.zeros(self.num_envs)
+        self._restarting = False  # next-step autoreset: some cars start a new episode next step
 
     def _seed_rngs(self, seed) -> None:
         if seed is None:
@@ -437,49 +554,46 @@ class MRQuarterCarVectorEnv(_Shared, VectorEnv):
         mask = (options or {}).get("reset_mask")
         cars = self._all if mask is None else np.flatnonzero(np.asarray(mask, dtype=bool))
         rp, profile, spacing = self._episode_road(options)
-        self.sim.reset_cars(cars, [self._rngs[i] for i in cars], rp, profile, spacing)
-        self._needs_reset[cars] = False
-        self._last_cmd[cars] = 0.0
-        _, comp, info = self._reward(self._last_cmd)
-        info = dict(info, reward_components=comp)
-        if self._last_obs is None:
-            self._last_obs = np.zeros((self.num_envs, len(OBSERVATION_NAMES)), np.float32)
+        sim = self.sim
+        sim.reset_cars(cars, [self._rngs[i] for i in cars], rp, profile, spacing)
+        self._flags[0, cars] = True
+        self._restarting = not self._flags[0].all()
+        info = np.empty((_N_INFO_ROWS, self.num_envs))
+        self._observe_cars(cars, info)
         # noise only for the cars being reset: the others' streams stay untouched
-        self._last_obs[cars] = self._observe(self._rngs, cars)
-        return self._last_obs.copy(), info
+        self._add_noise(self._rngs, cars)
+        return self._obs.copy(), _info_dict(tuple(info))
 
     def step(self, actions):
-        cmd = self._check_action(actions, self.num_envs)
-        mode = self.metadata["autoreset_mode"]
-        rewards = np.zeros(self.num_envs)
-        if mode == AutoresetMode.NEXT_STEP and self._needs_reset.any():
-            restart = np.flatnonzero(self._needs_reset)
-            self.sim.reset_cars(restart, [self._rngs[i] for i in restart])
-            cmd[restart] = 0.0
-            running = np.flatnonzero(~self._needs_reset)
-            self._needs_reset[:] = False
-            if running.size:
-                self.sim.step_subset(cmd, running)
-            r, comp, info = self._reward(cmd)
-            rewards[running] = r[running]
-            for v in comp.values():
-                v[restart] = 0.0
-            truncated = self.sim.done.copy()
-        else:
-            self.sim.step(cmd)
-            rewards, comp, info = self._reward(cmd)
-            truncated = self.sim.done.copy()
-        obs = self._observe(self._rngs)
-        info = dict(info, reward_components=comp)
-        if truncated.any():
-            if mode == AutoresetMode.NEXT_STEP:
-                self._needs_reset |= truncated
+        a = self._action_array(actions, self.num_envs)
+        info = np.empty((_N_INFO_ROWS, self.num_envs))
+        n_truncated = self._step(a, info)
+        sim, flags, rngs = self.sim, self._flags, self._rngs
+        if self._restarting:
+            # Next-step autoreset: the cars whose episode ended last step were not stepped
+            # (their action is ignored); they start the new episode now, with reward 0.
+            restart = np.flatnonzero(~flags[0])
+            sim.reset_cars(restart, [rngs[i] for i in restart])
+            self._observe_cars(restart, info)
+            info[_ROW_COMPONENTS:, restart] = 0.0  # reward components and reward
+            flags[0] = True
+            self._restarting = False
+        truncated = flags[1].copy()
+        self._add_noise(rngs, self._all)
+        info_dict = _info_dict(tuple(info))
+        if n_truncated:
+            if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
+                flags[0] = ~truncated
+                self._restarting = True
             else:
                 ended = np.flatnonzero(truncated)
-                info["final_obs"] = obs.copy()
-                info["_final_obs"] = truncated.copy()
-                self.sim.reset_cars(ended, [self._rngs[i] for i in ended])
-                obs[ended] = self._observe(self._rngs, ended)
+                info_dict["final_obs"] = self._obs.copy()
+                info_dict["_final_obs"] = truncated.copy()
+                sim.reset_cars(ended, [rngs[i] for i in ended])
+                self._observe_cars(ended)
+                self._add_noise(rngs, ended)
         terminated = np.zeros(self.num_envs, dtype=bool)
-        self._last_obs, self._last_cmd = obs, cmd
-        return obs.copy(), rewards, terminated, truncated, info
+        return self._obs.copy(), info[_ROW_REWARD], terminated, truncated, info_dict
+
+    def _episode_over(self):
+        self.sim.raise_for(model.EPISODE_OVER)

@@ -1,0 +1,455 @@
+"""Speed of ``MRQuarterCar-v0`` next to CartPole's, and the accuracy of its physics substep.
+
+Run ``python -m benchmarks.env_speed`` (``make bench``); ``--quick`` for a short run. Everything
+is measured in one process, in one run, alternating our env and the reference repetition by
+repetition so both see the same machine load; the table reports medians over repetitions.
+
+1. Scalar env: steps/s of ``gym.make("MRQuarterCar-v0")`` and ``gym.make("CartPole-v1")``, a
+   user loop with pre-sampled actions (``action_space.sample()``) that resets when an episode
+   ends.
+2. Vector env: steps/s (num_envs x vector steps) of ``gym.make_vec("MRQuarterCar-v0", N)`` and
+   CartPole's ``vector_entry_point`` env, N = 1, 64, 1024, 4096. Each repetition spans whole
+   episodes of our env (2 000 control periods each), so every car's autoreset is included
+   once per 2 000 steps, as in training.
+3. Accuracy of the default physics substep (1 ms) against a 10x finer one (0.1 ms) on the same
+   road path (generated at 0.1 ms, every 10th sample for the coarse run), for passive,
+   sky-hook and random commands: relative RMS error of body acceleration, dynamic tire load
+   and suspension deflection, both of the RMS values and of the signals themselves.
+4. PPO training throughput (SB3 PPO, MlpPolicy, ``torch.set_num_threads(1)``) on
+   ``agents.sb3.make_sb3_vec_env(16, seed=0)``, and the share of its wall time spent in the env.
+
+Writes ``results/bench/env_speed.md`` and ``env_speed.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import mr_suspension_env  # noqa: F401  (registers MRQuarterCar-v0)
+from mr_suspension_env import QuarterCarParams, RoadParams, model, road
+from mr_suspension_env.simulator import EpisodeConfig
+
+OUT_DIR = Path("results/bench")
+CARTPOLE = "CartPole-v1"
+VECTOR_SIZES = (1, 64, 1024, 4096)
+
+
+# -- machine ----------------------------------------------------------------------------------
+def machine() -> dict:
+    cpu = "unknown"
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    import numba
+    import scipy
+
+    info = {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "numba": numba.__version__,
+        "gymnasium": gym.__version__,
+        "load_average_at_start": [round(x, 2) for x in os.getloadavg()],
+    }
+    try:
+        import stable_baselines3
+        import torch
+
+        info["torch"], info["stable_baselines3"] = torch.__version__, stable_baselines3.__version__
+    except ImportError:  # pragma: no cover - the training extras are optional here
+        pass
+    return info
+
+
+# -- timing helpers ---------------------------------------------------------------------------
+def _alternate(runs: dict, reps: int) -> dict[str, list[float]]:
+    """Call each ``runs[name]()`` (returning steps/s) ``reps`` times, alternating names."""
+    out: dict[str, list[float]] = {name: [] for name in runs}
+    for _ in range(reps):
+        for name, run in runs.items():
+            out[name].append(run())
+    return out
+
+
+def _summary(samples: dict[str, list[float]], ours: str, ref: str) -> dict:
+    med = {name: statistics.median(v) for name, v in samples.items()}
+    return {
+        "ours_steps_per_s": med[ours],
+        "ref_steps_per_s": med[ref],
+        "ratio": med[ours] / med[ref],
+        "ours_us_per_call": 1e6 / med[ours],
+        "ref_us_per_call": 1e6 / med[ref],
+        "samples": samples,
+    }
+
+
+# -- 1. scalar env ----------------------------------------------------------------------------
+def _scalar_run(env_id: str, n_steps: int, seed: int):
+    env = gym.make(env_id)
+    env.action_space.seed(seed)
+    actions = [env.action_space.sample() for _ in range(n_steps)]
+    env.reset(seed=seed)
+    for a in actions[:100]:  # warm-up: compiled code, the env checker's first-step checks
+        _, _, terminated, truncated, _ = env.step(a)
+        if terminated or truncated:
+            env.reset()
+
+    def run() -> float:
+        env.reset()
+        step, reset = env.step, env.reset
+        t = time.perf_counter()
+        for a in actions:
+            _, _, terminated, truncated, _ = step(a)
+            if terminated or truncated:
+                reset()
+        return n_steps / (time.perf_counter() - t)
+
+    return run
+
+
+def bench_scalar(n_steps: int, reps: int) -> dict:
+    runs = {
+        "MRQuarterCar-v0": _scalar_run("MRQuarterCar-v0", n_steps, 0),
+        CARTPOLE: _scalar_run(CARTPOLE, n_steps, 0),
+    }
+    res = _summary(_alternate(runs, reps), "MRQuarterCar-v0", CARTPOLE)
+    res["steps_per_rep"] = n_steps
+    return res
+
+
+# -- 2. vector env ----------------------------------------------------------------------------
+def _vector_run(env_id: str, n: int, n_steps: int, seed: int, **kwargs):
+    env = gym.make_vec(env_id, num_envs=n, **kwargs)
+    env.action_space.seed(seed)
+    # a pool of pre-sampled actions, cycled (all n_steps of them would be GBs at N = 4096)
+    pool = [env.action_space.sample() for _ in range(64)]
+    env.reset(seed=seed)
+    for a in pool:  # warm-up
+        env.step(a)
+
+    def run() -> float:
+        env.reset(seed=seed)
+        step = env.step
+        t = time.perf_counter()
+        for k in range(n_steps):
+            step(pool[k % 64])
+        return n * n_steps / (time.perf_counter() - t)
+
+    return run
+
+
+def bench_vector(reps: int, sizes=VECTOR_SIZES) -> list[dict]:
+    episode = EpisodeConfig().n_steps
+    rows = []
+    for n in sizes:
+        # whole episodes (+1: the step on which next-step autoreset restarts the cars), and
+        # enough of them that one repetition lasts long enough to time
+        n_episodes = max(1, 10 // n)
+        n_steps = n_episodes * episode + 1
+        runs = {
+            "MRQuarterCar-v0": _vector_run("MRQuarterCar-v0", n, n_steps, 0),
+            CARTPOLE: _vector_run(CARTPOLE, n, n_steps, 0, vectorization_mode="vector_entry_point"),
+        }
+        res = _summary(_alternate(runs, reps), "MRQuarterCar-v0", CARTPOLE)
+        res.update(num_envs=n, vector_steps_per_rep=n_steps)
+        res["ours_us_per_call"] *= n  # per vector step
+        res["ref_us_per_call"] *= n
+        rows.append(res)
+        del runs
+    return rows
+
+
+# -- 3. accuracy of the physics substep -------------------------------------------------------
+def _skyhook(state: np.ndarray, fy_max: float, c_sky: float = 2000.0) -> np.ndarray:
+    """Seed eqs. 16-17: Fy = min(C_sky |x2'|, Fy_max) where x2' (x2' - x1') >= 0, else 0."""
+    v2, vrel = state[:, 1], state[:, 1] - state[:, 0]
+    return np.where(v2 * vrel >= 0, np.minimum(c_sky * np.abs(v2), fy_max), 0.0)
+
+
+def _simulate(physics_dt, fine_road, fine_dt, x0, law, commands, control_dt=0.005):
+    """Outputs at every control instant, shape (steps, cars, N_OUT), of model.advance at
+    ``physics_dt`` on every ``physics_dt / fine_dt``-th sample of the fine road."""
+    p = QuarterCarParams()
+    n_sub = round(control_dt / physics_dt)
+    stride = round(physics_dt / fine_dt)
+    y = np.ascontiguousarray(fine_road[:, ::stride])
+    disc = model.discretize(p, physics_dt)
+    n_cars, steps = x0.shape[0], commands.shape[0]
+    state, ys = x0.copy(), np.zeros(n_cars)
+    start = np.zeros(n_cars, dtype=np.int64)
+    outs = np.empty((steps, n_cars, model.N_OUT))
+    for k in range(steps):
+        if law == "passive":
+            cmd = np.zeros(n_cars)
+        elif law == "sky-hook":
+            cmd = _skyhook(state, p.max_yield_force)
+        else:
+            cmd = commands[k]
+        outs[k] = model.advance(disc, state, ys, cmd, y, start + k * n_sub, n_sub)
+    return outs
+
+
+def bench_accuracy(n_cars: int, seconds: float) -> list[dict]:
+    p, rp = QuarterCarParams(), RoadParams()
+    control_dt, fine_dt = 0.005, 1e-4
+    steps = round(seconds / control_dt)
+    rngs = [np.random.default_rng(1000 + i) for i in range(n_cars)]
+    per_period = round(control_dt / fine_dt)
+    fine = np.stack([road.iso8608_road(rp, fine_dt, steps * per_period + 1, g) for g in rngs])
+    normals = np.stack([g.standard_normal(6) for g in rngs])
+    x0 = model.settled_states(p, rp.decay_rate, rp.diffusion, fine[:, 0], normals)
+    cmd_rng = np.random.default_rng(7)
+    policies = {
+        "passive": None,
+        "sky-hook (C_sky 2000 N s/m)": None,
+        "random, uniform 0-Fy_max": cmd_rng.uniform(0, p.max_yield_force, (steps, n_cars)),
+        "random, uniform 0-1500 N": cmd_rng.uniform(0, 1500.0, (steps, n_cars)),
+    }
+    signals = {
+        "body_acc": lambda o: o[..., model.OUT_BODY_ACC],
+        "tire_load": lambda o: p.k1 * o[..., model.OUT_TIRE_DEFL],
+        "susp_defl": lambda o: o[..., model.OUT_SUSP_DEFL],
+    }
+    rows = []
+    for name, commands in policies.items():
+        law = "passive" if name == "passive" else "sky-hook" if name.startswith("sky") else "cmd"
+        cmds = commands if commands is not None else np.zeros((steps, n_cars))
+        ref = _simulate(fine_dt, fine, fine_dt, x0, law, cmds)
+        for physics_dt in (0.005, 0.001, 0.0005):
+            got = _simulate(physics_dt, fine, fine_dt, x0, law, cmds)
+            row = {"policy": name, "physics_dt": physics_dt}
+            for sig, f in signals.items():
+                a, b = f(got), f(ref)
+                rms_ref = np.sqrt(np.mean(b**2))
+                row[f"{sig}_rms_error"] = abs(np.sqrt(np.mean(a**2)) / rms_ref - 1.0)
+                row[f"{sig}_signal_error"] = np.sqrt(np.mean((a - b) ** 2)) / rms_ref
+            rows.append(row)
+    return rows
+
+
+# -- 4. PPO ---------------------------------------------------------------------------------
+class _Timer:
+    """Wraps a bound method; accumulates its wall time."""
+
+    def __init__(self, fn):
+        self.fn, self.seconds, self.calls = fn, 0.0, 0
+
+    def __call__(self, *args, **kwargs):
+        t = time.perf_counter()
+        try:
+            return self.fn(*args, **kwargs)
+        finally:
+            self.seconds += time.perf_counter() - t
+            self.calls += 1
+
+
+def bench_ppo(timesteps: int, n_steps: int) -> dict:
+    import torch
+    from stable_baselines3 import PPO
+
+    from agents.sb3 import make_sb3_vec_env
+
+    torch.set_num_threads(1)
+    # compile (or load from numba's cache) the env's kernels for SB3's action types first, on
+    # a separate instance, so that neither the timings nor VecNormalize's statistics see it
+    warm = make_sb3_vec_env(16, seed=1)
+    warm.reset()
+    for _ in range(3):
+        warm.step(np.zeros((16, 1), dtype=np.float32))
+    warm.close()
+    venv = make_sb3_vec_env(16, seed=0)
+    adapter = venv.unwrapped  # agents.sb3.MRQuarterCarSB3VecEnv
+    timers = {"env stack": _Timer(venv.step_wait), "SB3 adapter": _Timer(adapter.step_wait)}
+    venv.step_wait, adapter.step_wait = timers["env stack"], timers["SB3 adapter"]
+    native = []
+    for group in adapter.groups:  # the native vector env(s) behind the adapter
+        native.append(_Timer(group.step))
+        group.step = native[-1]
+    agent = PPO("MlpPolicy", venv, n_steps=n_steps, seed=0, device="cpu", verbose=0)
+    t = time.perf_counter()
+    agent.learn(total_timesteps=timesteps)
+    wall = time.perf_counter() - t
+    done = agent.num_timesteps
+    env_native = sum(n.seconds for n in native)
+    return {
+        "timesteps": done,
+        "n_envs": 16,
+        "n_steps": n_steps,
+        "wall_s": wall,
+        "steps_per_s": done / wall,
+        "share_native_env": env_native / wall,
+        "share_sb3_adapter": timers["SB3 adapter"].seconds / wall,
+        "share_env_stack": timers["env stack"].seconds / wall,
+        "us_per_vector_step_native_env": 1e6 * env_native / max(1, native[0].calls),
+    }
+
+
+# -- report ---------------------------------------------------------------------------------
+def _fmt(x: float) -> str:
+    return f"{x:,.0f}" if x >= 100 else f"{x:.3g}"
+
+
+def to_markdown(res: dict) -> str:
+    m = res["machine"]
+    lines = [
+        "# Environment speed and substep accuracy",
+        "",
+        f"Machine: {m['cpu']}, {m['cores']} cores; Python {m['python']}, numpy {m['numpy']}, "
+        f"numba {m['numba']}, gymnasium {m['gymnasium']}"
+        + (f", torch {m['torch']}, SB3 {m['stable_baselines3']}" if "torch" in m else "")
+        + f". Load average at start: {m['load_average_at_start']} (other jobs may share the "
+        "machine: both envs are timed alternately, medians over "
+        f"{res['reps']} repetitions).",
+        "",
+        "## Steps per second, side by side in one process",
+        "",
+        "| benchmark | MRQuarterCar-v0 steps/s | CartPole-v1 steps/s | ratio | "
+        "MRQuarterCar µs/call | CartPole µs/call |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    s = res["scalar"]
+    lines.append(
+        f"| `gym.make`, scalar ({s['steps_per_rep']} steps/rep) | {_fmt(s['ours_steps_per_s'])}"
+        f" | {_fmt(s['ref_steps_per_s'])} | **{s['ratio']:.2f}x** | "
+        f"{s['ours_us_per_call']:.2f} | {s['ref_us_per_call']:.2f} |"
+    )
+    for v in res["vector"]:
+        lines.append(
+            f"| `gym.make_vec`, N = {v['num_envs']} ({v['vector_steps_per_rep']} vector "
+            f"steps/rep) | {_fmt(v['ours_steps_per_s'])} | {_fmt(v['ref_steps_per_s'])} | "
+            f"**{v['ratio']:.2f}x** | {v['ours_us_per_call']:.1f} | {v['ref_us_per_call']:.1f} |"
+        )
+    lines += [
+        "",
+        "Scalar: one `env.step` per call, `reset()` when an episode ends. Vector: steps/s = "
+        "N x vector steps/s, µs per vector step; CartPole's vector env is "
+        '`vectorization_mode="vector_entry_point"`. Our episodes are 2 000 control periods '
+        "long; every repetition covers whole episodes, so each car's autoreset (a new "
+        "10 001-sample random road and settled start) is included. Actions are sampled from "
+        "the action space (uniform 0 to Fy_max: mostly a locked damper).",
+        "",
+        "## Accuracy of the physics substep (vs 0.1 ms, same road path)",
+        "",
+        f"{res['accuracy_cars']} cars x {res['accuracy_seconds']} s, class C at 20 m/s, "
+        "control period 5 ms. *RMS error*: |RMS / RMS_ref - 1|; *signal error*: "
+        "RMS(x - x_ref) / RMS(x_ref), at the control instants.",
+        "",
+        "| policy | physics_dt | body acc RMS err | tire load RMS err | susp defl RMS err | "
+        "body acc signal err | tire load signal err | susp defl signal err |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in res["accuracy"]:
+        default = " (default)" if r["physics_dt"] == 0.001 else ""
+        lines.append(
+            f"| {r['policy']} | {r['physics_dt'] * 1e3:g} ms{default} | "
+            + " | ".join(
+                f"{100 * r[f'{s}_{kind}_error']:.3f} %"
+                for kind in ("rms", "signal")
+                for s in ("body_acc", "tire_load", "susp_defl")
+            )
+            + " |"
+        )
+    ppo = res.get("ppo")
+    lines += ["", "## PPO training throughput", ""]
+    if isinstance(ppo, dict) and "steps_per_s" in ppo:
+        lines += [
+            "SB3 PPO (MlpPolicy, defaults but `n_steps`), `torch.set_num_threads(1)`, "
+            "`agents.sb3.make_sb3_vec_env(16, seed=0)`.",
+            "",
+            "| timesteps | wall s | steps/s | native vector env | + SB3 adapter | "
+            "whole env stack (+ VecMonitor, VecNormalize) | native env µs/vector step |",
+            "|---:|---:|---:|---:|---:|---:|---:|",
+            f"| {ppo['timesteps']} | {ppo['wall_s']:.1f} | {ppo['steps_per_s']:,.0f} | "
+            f"{100 * ppo['share_native_env']:.2f} % | {100 * ppo['share_sb3_adapter']:.2f} % | "
+            f"{100 * ppo['share_env_stack']:.2f} % | "
+            f"{ppo['us_per_vector_step_native_env']:.1f} |",
+        ]
+    else:
+        lines.append(f"Not run: {ppo}")
+    lines += ["", "## Targets (issue 6)", "", "| target | measured | met |", "|---|---|---|"]
+    for name, value, ok in targets(res):
+        lines.append(f"| {name} | {value} | {'yes' if ok else '**no**'} |")
+    return "\n".join(lines) + "\n"
+
+
+def targets(res: dict) -> list[tuple[str, str, bool]]:
+    """(target, measured, met) for each of the issue's targets."""
+    scalar = res["scalar"]["ratio"]
+    vec = next(v["ratio"] for v in res["vector"] if v["num_envs"] == 1024)
+    worst = max(
+        r[f"{s}_rms_error"]
+        for r in res["accuracy"]
+        if r["physics_dt"] == 0.001
+        for s in ("body_acc", "tire_load", "susp_defl")
+    )
+    out = [
+        ("scalar env >= 1.0x CartPole-v1", f"{scalar:.2f}x", scalar >= 1.0),
+        ("vector env, N = 1024, >= 1.0x CartPole's vector env", f"{vec:.2f}x", vec >= 1.0),
+        (
+            "default substep (1 ms): RMS error < 1 % (worst case)",
+            f"{100 * worst:.2f} %",
+            worst < 0.01,
+        ),
+    ]
+    ppo = res.get("ppo")
+    if isinstance(ppo, dict) and "share_env_stack" in ppo:
+        share = ppo["share_env_stack"]
+        out.append(
+            ("env <= 10 % of PPO wall time (whole env stack)", f"{100 * share:.1f} %", share <= 0.1)
+        )
+    return out
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="a short run (fewer, shorter reps)")
+    ap.add_argument("--out", type=Path, default=OUT_DIR, help="output folder")
+    ap.add_argument("--no-ppo", action="store_true", help="skip the PPO benchmark")
+    args = ap.parse_args(argv)
+    quick = args.quick
+    reps = 3 if quick else 7
+    res: dict = {"machine": machine(), "quick": quick, "reps": reps}
+    print(f"machine: {res['machine']}", flush=True)
+    res["scalar"] = bench_scalar(5_000 if quick else 20_000, reps)
+    print(f"scalar: {res['scalar']['ratio']:.2f}x CartPole", flush=True)
+    res["vector"] = []
+    for n in VECTOR_SIZES:
+        res["vector"] += bench_vector(reps, (n,))
+        print(f"vector N={n}: {res['vector'][-1]['ratio']:.2f}x CartPole", flush=True)
+    res["accuracy_cars"], res["accuracy_seconds"] = (2, 5.0) if quick else (8, 20.0)
+    res["accuracy"] = bench_accuracy(res["accuracy_cars"], res["accuracy_seconds"])
+    print("accuracy: done", flush=True)
+    if args.no_ppo:
+        res["ppo"] = "skipped (--no-ppo)"
+    else:
+        try:
+            res["ppo"] = bench_ppo(8_192 if quick else 49_152, 256 if quick else 1024)
+        except ImportError as e:  # pragma: no cover - the training extras are optional here
+            res["ppo"] = f"skipped ({e})"
+    md = to_markdown(res)
+    print(md)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "env_speed.md").write_text(md)
+    (args.out / "env_speed.json").write_text(json.dumps(res, indent=2, default=float) + "\n")
+    return res
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
