@@ -134,3 +134,17 @@ def test_tune_runs_a_trial_into_sqlite_storage(tmp_path, monkeypatch):
     assert len(study.trials) == 1 and np.isfinite(study.best_value)
     again = tuning.tune(1, storage, "t", trial_timesteps=512, n_roads=1)  # joins the study
     assert len(again.trials) == 2
+
+
+def test_sac_checkpoints_keep_the_replay_buffer_and_resume_continues(tmp_path):
+    over = {"n_envs": 2, "learning_starts": 100, "buffer_size": 2000, "batch_size": 32,
+            "checkpoint_freq": 200}  # fmt: skip
+    cfg = resolve_config("sac", seed=3, timesteps=400, env_kwargs=SHORT, overrides=over)
+    train(cfg, tmp_path, progress_bar=False, tensorboard=False)
+    assert sorted((tmp_path / "checkpoints").glob("model_replay_buffer_*_steps.pkl"))
+    cfg2 = resolve_config("sac", seed=3, timesteps=600, env_kwargs=SHORT, overrides=over)
+    train(cfg2, tmp_path, resume=True, progress_bar=False, tensorboard=False)
+    from stable_baselines3 import SAC
+
+    model = SAC.load(tmp_path / "model.zip", device="cpu")
+    assert 600 <= model.num_timesteps < 600 + 2 * 2
