@@ -113,6 +113,7 @@ def _benchmark(
     extra: dict[str, Any] | None = None,
 ) -> list[dict]:
     from .evaluate import (
+        BUMP_METRICS,
         all_baselines,
         bump_table,
         compare,
@@ -135,7 +136,7 @@ def _benchmark(
     bumps = bump_table(policies)
     save_results(bumps, out_dir, "bump")
     print("\n## Bump (5 cm x 0.5 m, 1-cos)\n")
-    print(format_table(bumps, _bump_columns()))
+    print(format_table(bumps, BUMP_METRICS))
     if robustness:
         chosen = {k: policies[k] for k in ("passive", "skyhook", name)}
         rob = robustness_table(chosen, n_roads=n_roads)
@@ -145,12 +146,6 @@ def _benchmark(
             print(f"\n### {metric}\n")
             print(format_pivot(rob, metric))
     return rows
-
-
-def _bump_columns():
-    from .evaluate import BUMP_METRICS
-
-    return BUMP_METRICS
 
 
 def _verdict(rows: list[dict], name: str) -> str:

@@ -10,7 +10,7 @@ while every car is still stepped in one batched call.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -297,6 +297,3 @@ class LearnedPolicy:
         action, _ = self.model.predict(self.normalize(raw), deterministic=deterministic)
         force = self.force_map.to_force(action, raw).astype(np.float32)[:, None]
         return (force[0] if single else force), state
-
-    def force_map_dict(self) -> dict[str, float]:
-        return asdict(self.force_map)

@@ -4,7 +4,6 @@ saving and loading runs. ``train.py`` is the thin command line over this module.
 from __future__ import annotations
 
 import copy
-import json
 import time
 from pathlib import Path
 from typing import Any
@@ -220,19 +219,21 @@ def behaviour_clone(
     frozen, so the first policy updates see a sensible advantage. Returns the final BC loss.
     """
     import torch as th
+    from stable_baselines3.common.vec_env import VecNormalize
 
     teacher_policy = _teacher(teacher, dict(teacher_kwargs or {}))
-    venv.reset()
+    normalized = isinstance(venv, VecNormalize)
+    obs = venv.reset()
     raw_obs, targets = [], []
     for _ in range(max(1, samples // venv.num_envs)):
-        raw = venv.get_original_obs() if hasattr(venv, "get_original_obs") else venv._obs
+        raw = venv.get_original_obs() if normalized else obs  # the teacher needs raw obs
         force, _ = teacher_policy.predict(raw)
         action = force_map.to_action(np.asarray(force).reshape(-1), raw)
         raw_obs.append(raw.copy())
         targets.append(action)
-        venv.step(action[:, None].astype(np.float32))
+        obs = venv.step(action[:, None].astype(np.float32))[0]
     raw_obs = np.concatenate(raw_obs)
-    x = np.asarray(venv.normalize_obs(raw_obs) if hasattr(venv, "normalize_obs") else raw_obs)
+    x = np.asarray(venv.normalize_obs(raw_obs) if normalized else raw_obs)
     X = th.as_tensor(x, dtype=th.float32)
     Y = th.as_tensor(np.concatenate(targets), dtype=th.float32)[:, None]
     pol = model.policy
@@ -280,11 +281,10 @@ def load_policy(run_dir: str | Path) -> LearnedPolicy:
     force_map = YieldForceMap(**config["force_map"])
     stats = run_dir / "vecnormalize.pkl"
     if not stats.exists():
-        return LearnedPolicy(model, None, None, force_map)
+        return LearnedPolicy.from_vec_normalize(model, None, force_map)
     # VecNormalize.load needs a live env; the statistics are all the policy needs.
     with open(stats, "rb") as f:
-        vn = pickle.load(f)
-    return LearnedPolicy(model, vn.obs_rms.mean, vn.obs_rms.var, force_map, vn.clip_obs, vn.epsilon)
+        return LearnedPolicy.from_vec_normalize(model, pickle.load(f), force_map)
 
 
 def load_pretrained() -> LearnedPolicy:
@@ -295,15 +295,3 @@ def load_pretrained() -> LearnedPolicy:
             "copy its run directory there (see README)"
         )
     return load_policy(PRETRAINED_DIR)
-
-
-def save_json(obj: Any, path: str | Path) -> None:
-    def default(o):
-        if isinstance(o, np.generic):
-            return o.item()
-        if isinstance(o, np.ndarray):
-            return o.tolist()
-        raise TypeError(type(o))
-
-    with open(path, "w") as f:
-        json.dump(obj, f, indent=2, default=default)
