@@ -54,6 +54,7 @@ __all__ = [
     "all_baselines",
     "bump_table",
     "bump_test",
+    "bump_trace",
     "compare",
     "evaluate",
     "format_pivot",
@@ -264,6 +265,35 @@ def compare(
     )
 
 
+def bump_trace(
+    policy: Policy,
+    height: float = 0.05,
+    length: float = 0.5,
+    speed: float = 10.0,
+    shape: str = "cosine",
+    start_time: float = 0.5,
+    episode_seconds: float = 4.0,
+    **env_kwargs,
+) -> dict[str, np.ndarray]:
+    """The :func:`run_episode` trace (one car) of the bump scenario of :func:`bump_test`."""
+    spacing = 0.01  # m between profile samples; the tire moves 0.01-0.03 m per physics step
+    distance = speed * episode_seconds + 1.0
+    n_points = math.ceil(distance / spacing) + 1
+    # road.bump samples in time; with dt = spacing and unit speed its samples are metres.
+    profile = road.bump(
+        spacing, n_points, 1.0, height=height, length=length, start=speed * start_time, shape=shape
+    )
+    return run_episode(
+        policy,
+        1,
+        seed=None,
+        options={"road_profile": profile, "road_spacing": spacing, "speed": speed},
+        episode_seconds=episode_seconds,
+        speed=speed,
+        **env_kwargs,
+    )
+
+
 def bump_test(
     policy: Policy,
     height: float = 0.05,
@@ -292,22 +322,7 @@ def bump_test(
         ISO 2631-1 Annex C) for the rest of the record (``inf`` if it never does). A threshold
         relative to the peak would not do: the peak is a jolt during the bump, tens of m/s^2.
     """
-    spacing = 0.01  # m between profile samples; the tire moves 0.01-0.03 m per physics step
-    distance = speed * episode_seconds + 1.0
-    n_points = math.ceil(distance / spacing) + 1
-    # road.bump samples in time; with dt = spacing and unit speed its samples are metres.
-    profile = road.bump(
-        spacing, n_points, 1.0, height=height, length=length, start=speed * start_time, shape=shape
-    )
-    tr = run_episode(
-        policy,
-        1,
-        seed=None,
-        options={"road_profile": profile, "road_spacing": spacing, "speed": speed},
-        episode_seconds=episode_seconds,
-        speed=speed,
-        **env_kwargs,
-    )
+    tr = bump_trace(policy, height, length, speed, shape, start_time, episode_seconds, **env_kwargs)
     acc = np.abs(tr["body_acc"][0])
     t = tr["control_dt"] * np.arange(1, acc.size + 1)
     peak = float(acc.max())

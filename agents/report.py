@@ -48,6 +48,7 @@ from .evaluate import (
     EVAL_SEED,
     all_baselines,
     bump_table,
+    bump_trace,
     compare,
     format_table,
     run_episode,
@@ -598,31 +599,13 @@ def _place_labels(ax, labels, marker_px: float = 7.0) -> None:
         taken.append(box)
 
 
-class _Recorder:
-    """Passes ``predict`` through and keeps every observation it sees, so that one
-    :func:`~agents.evaluate.bump_test` run gives both the table's numbers and the curves."""
-
-    def __init__(self, policy) -> None:
-        self.policy = policy
-        self.observations: list[np.ndarray] = []
-
-    def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        self.observations.append(np.array(observation, dtype=np.float64))
-        return self.policy.predict(observation, state, episode_start, deterministic)
-
-
 def _fig_bump(out: Path, trio: Mapping[str, Any], policy_name: str, policy):
     """Bump response of the three cars; the table covers every baseline and the policy."""
     import matplotlib.pyplot as plt
 
-    from mr_suspension_env.env import OBSERVATION_NAMES
-
-    recorders = {name: _Recorder(p) for name, p in trio.items()}
-    policies = {**all_baselines(), policy_name: policy}
-    policies.update(recorders)
-    rows = bump_table(policies, **BUMP)
-    dt = EpisodeConfig().control_dt  # bump_test runs the env at its default control period
-    i_acc, i_defl = OBSERVATION_NAMES.index("body_acc"), OBSERVATION_NAMES.index("susp_defl")
+    rows = bump_table({**all_baselines(), policy_name: policy}, **BUMP)
+    scenario = {k: v for k, v in BUMP.items() if k != "settle_threshold"}
+    traces = {name: bump_trace(p, **scenario) for name, p in trio.items()}
 
     by = {r["policy"]: r for r in rows}
     t_on = BUMP["start_time"]
@@ -635,11 +618,11 @@ def _fig_bump(out: Path, trio: Mapping[str, Any], policy_name: str, policy):
     fig, axes = plt.subplots(
         3, 1, figsize=(9, 8.5), sharex=True, gridspec_kw={"height_ratios": (1.2, 1, 1)}
     )
-    for (name, rec), colour, ls in zip(recorders.items(), _COLOURS, _STYLES, strict=True):
-        # predict sees the observation at t = k dt, k = 0 (reset) ... n - 1
-        obs = np.concatenate(rec.observations)
-        t = dt * np.arange(obs.shape[0])
-        for ax, y in zip(axes, (obs[:, i_acc], obs[:, i_acc], 1e3 * obs[:, i_defl]), strict=True):
+    for (name, tr), colour, ls in zip(traces.items(), _COLOURS, _STYLES, strict=True):
+        # the trace holds each control period's end, t = k dt for k = 1 ... n
+        acc, defl = tr["body_acc"][0], 1e3 * tr["susp_defl"][0]
+        t = tr["control_dt"] * np.arange(1, acc.size + 1)
+        for ax, y in zip(axes, (acc, acc, defl), strict=True):
             ax.plot(t, y, color=colour, ls=ls, lw=1.1, label=name)
         if math.isfinite(by[name]["settling_time"]):
             axes[1].axvline(t_off + by[name]["settling_time"], color=colour, ls=":", lw=1.2)
