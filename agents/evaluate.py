@@ -129,7 +129,7 @@ def run_episode(
             "wheel_acc",
             "susp_defl",
             "tire_load",
-            "yield_force",
+            "commanded_yield_force",
             "mr_force",
             "road",
         )
@@ -202,7 +202,7 @@ def evaluate(
         "peak_susp_defl": metrics.peak(tr["susp_defl"]),
         "rms_wheel_acc": metrics.rms(tr["wheel_acc"]),
         "mean_return": tr["reward"].sum(axis=1),
-        "mean_yield_force": tr["yield_force"].mean(axis=1),
+        "mean_yield_force": tr["commanded_yield_force"].mean(axis=1),
     }
     pooled = {
         "rms_body_acc": _pooled_rms(tr["body_acc"]),
@@ -213,7 +213,7 @@ def evaluate(
         "peak_susp_defl": float(np.mean(per_road["peak_susp_defl"])),
         "rms_wheel_acc": _pooled_rms(tr["wheel_acc"]),
         "mean_return": float(np.mean(per_road["mean_return"])),
-        "mean_yield_force": float(np.mean(tr["yield_force"])),
+        "mean_yield_force": float(np.mean(tr["commanded_yield_force"])),
     }
     result: dict[str, float] = {}
     for k, v in pooled.items():

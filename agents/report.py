@@ -40,7 +40,7 @@ import mr_suspension_env
 from mr_suspension_env import metrics
 from mr_suspension_env.analysis import frequency_response
 from mr_suspension_env.params import QuarterCarParams
-from mr_suspension_env.simulator import EpisodeConfig
+from mr_suspension_env.simulator import EnvConfig
 
 from .baselines import Passive, Skyhook
 from .evaluate import (
@@ -109,7 +109,7 @@ def _budget(n_roads: int, seconds: float | None, fast: bool) -> _Budget:
         )
     return _Budget(
         n_roads=int(n_roads),
-        seconds=EpisodeConfig().episode_seconds if seconds is None else float(seconds),
+        seconds=EnvConfig().episode_seconds if seconds is None else float(seconds),
         window=3.0,
         n_freqs=600,
         sweep=C_SKY_SWEEP,
@@ -781,10 +781,10 @@ def _markdown(
     seconds: float,
 ) -> str:
     n, s = budget.n_roads, budget.seconds
-    standard = n == _STANDARD_ROADS and s == EpisodeConfig().episode_seconds and not fast
+    standard = n == _STANDARD_ROADS and s == EnvConfig().episode_seconds and not fast
     scenario = (
         f"ISO 8608 class C at 20 m/s, {n} road(s) × {s:g} s (seeds {EVAL_SEED}–"
-        f"{EVAL_SEED + n - 1}), control period {1e3 * EpisodeConfig().control_dt:g} ms"
+        f"{EVAL_SEED + n - 1}), control period {1e3 * EnvConfig().control_dt:g} ms"
         + (" — the standard benchmark." if standard else " — **not** the standard benchmark.")
     )
     stamp = datetime.datetime.now().isoformat(timespec="seconds")

@@ -157,7 +157,7 @@ class MRQuarterCarSB3VecEnv(VecEnv):
         params, options = self.randomize.sample(self._domain_rng)
         old = self.groups[k]
         new = self._make_group(old.num_envs, params)
-        new._rngs = old._rngs
+        new.sim.take_streams(old.sim)
         self.groups[k] = new
         return new.reset(options=options)[0]
 

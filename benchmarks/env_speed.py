@@ -194,7 +194,7 @@ def _simulate(physics_dt, fine_road, fine_dt, x0, law, commands, control_dt=0.00
     n_cars, steps = x0.shape[0], commands.shape[0]
     state, ys = x0.copy(), np.zeros(n_cars)
     start = np.zeros(n_cars, dtype=np.int64)
-    outs = np.empty((steps, n_cars, model.N_OUT))
+    outs = np.empty((steps, n_cars, model.OUTPUT.size))
     for k in range(steps):
         if law == "passive":
             cmd = np.zeros(n_cars)
@@ -223,9 +223,9 @@ def bench_accuracy(n_cars: int, seconds: float) -> list[dict]:
         "random, uniform 0-1500 N": cmd_rng.uniform(0, 1500.0, (steps, n_cars)),
     }
     signals = {
-        "body_acc": lambda o: o[..., model.OUT_BODY_ACC],
-        "tire_load": lambda o: p.k1 * o[..., model.OUT_TIRE_DEFL],
-        "susp_defl": lambda o: o[..., model.OUT_SUSP_DEFL],
+        "body_acc": lambda o: o[..., model.OUTPUT.body_acc],
+        "tire_load": lambda o: p.k1 * o[..., model.OUTPUT.tire_defl],
+        "susp_defl": lambda o: o[..., model.OUTPUT.susp_defl],
     }
     rows = []
     for name, commands in policies.items():

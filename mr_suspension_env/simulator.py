@@ -1,266 +1,331 @@
-"""Episodes of N cars: roads, settled starts and control-period stepping over the physics core.
+"""Episodes of N cars over the compiled core: the one way in for both envs.
 
-Knows nothing of Gymnasium: :mod:`mr_suspension_env.env` builds both the scalar env (N = 1)
-and the vector env on this one class, so they cannot diverge.
+:class:`EnvConfig` is the validated configuration (car, road, timing, reward, noise);
+:class:`Simulator` holds a batch of cars, their random streams and their road rings, and
+steps them with one compiled call (:func:`mr_suspension_env._core.step`). It knows nothing of
+Gymnasium's spaces or wrappers: :mod:`mr_suspension_env.env` builds both the scalar env
+(N = 1) and the vector env on it, so they cannot diverge.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import numbers
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
 
-import numba
 import numpy as np
+from gymnasium.error import ResetNeeded
 
-from . import model, road
+from . import _core, model, road
+from ._core import CAR, COMPONENTS, ENVK, INFO, OBS, RESET, STREAM
 from .params import QuarterCarParams, RoadParams
 
-__all__ = ["EpisodeConfig", "ResetNeeded", "Simulator"]
+__all__ = ["DEFAULT_REWARD_WEIGHTS", "EnvConfig", "Simulator", "fastest_mode_period"]
+
+DEFAULT_REWARD_WEIGHTS = {"comfort": 1.0, "road_holding": 1.0, "travel": 1.0}
+MAX_SUBSTEPS = 10_000  # per control period: the packed period map grows with it
+MAX_WEIGHT = 1e12  # reward weights beyond this overflow the reward of a rough road
+MAX_NOISE = 1e6  # observation noise in units of the passive RMS
 
 
-class ResetNeeded(RuntimeError):
-    """Stepping a car whose episode has ended (its road is used up)."""
+def _real(name: str, value, low: float, high: float = math.inf, *, low_open: bool = True):
+    """``value`` as a float in (low, high] (or [low, high]); numpy scalars of any width pass."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise TypeError(f"{name} must be a real number, got {type(value).__name__} {value!r}")
+    v = float(value)
+    ok = math.isfinite(v) and (v > low if low_open else v >= low) and v <= high
+    if not ok:
+        bracket = "(" if low_open else "["
+        raise ValueError(f"{name} must be a finite number in {bracket}{low}, {high}], got {v!r}")
+    return v
+
+
+def fastest_mode_period(params: QuarterCarParams) -> float:
+    """Period of the car's fastest mode, slipping or stuck, s: ``2 pi / max |eigenvalue|``.
+
+    The core locates stick/slip events by their sign change over a substep, which assumes a
+    substep well inside this period.
+    """
+    a_stick = model.stick_system(params)[2]
+    rates = [np.abs(np.linalg.eigvals(a)).max() for a in (model.state_space(params)[0], a_stick)]
+    return 2 * math.pi / max(rates)
 
 
 @dataclass(frozen=True)
-class EpisodeConfig:
-    """Timing of an episode.
+class EnvConfig:
+    """Everything that defines ``MRQuarterCar-v0`` but the seed: validated once, here.
 
     Parameters
     ----------
+    params : QuarterCarParams
+        The car and its MR damper. Default: the paper's values.
+    road_class : str
+        ISO 8608 class ``"A"`` ... ``"H"`` of the random road. Default ``"C"``.
+    speed : float
+        Vehicle speed, m/s, in (0, 1000]. Default 20.
     control_dt : float
-        Control period: the action is held this long, s. Default 5 ms.
+        Control period: each action is held this long, s. Default 5 ms.
     physics_dt : float
-        Physics substep, s; must divide ``control_dt``. Default 1 ms: RMS error < 0.2 % for
-        passive and sky-hook, < 0.8 % under random commands, against a 10x finer step
-        (``make bench``).
+        Physics substep, s; must divide ``control_dt`` into at most ``MAX_SUBSTEPS`` substeps
+        and resolve the car's fastest mode (at most 1/8 of its period). Default 1 ms: every
+        sample matches a 10 us solution within 0.3 % (``python -m benchmarks.core_accuracy``).
     episode_seconds : float
-        Episode length, s. Default 10.
+        Episode length, s; a whole number of control periods. Default 10.
+    reward_weights : mapping, optional
+        Weights of the reward components ``comfort``, ``road_holding``, ``travel``, each in
+        [0, 1e12]; missing keys keep their default 1.
+    observation_noise : float
+        Standard deviation of the Gaussian noise on observation entries 0-7, in units of the
+        passive car's stationary RMS of each entry on the standard road, in [0, 1e6].
+        Default 0.
     """
 
+    params: QuarterCarParams = field(default_factory=QuarterCarParams)
+    road_class: str = "C"
+    speed: float = 20.0
     control_dt: float = 0.005
     physics_dt: float = 0.001
     episode_seconds: float = 10.0
+    reward_weights: Mapping[str, float] | None = None
+    observation_noise: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("control_dt", "physics_dt", "episode_seconds"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be a finite number > 0 s, got {v!r}")
+        if not isinstance(self.params, QuarterCarParams):
+            raise TypeError(f"params must be a QuarterCarParams, got {type(self.params).__name__}")
+        set_ = object.__setattr__
+        set_(self, "speed", RoadParams(road_class=self.road_class, speed=self.speed).speed)
+        for name in ("control_dt", "physics_dt"):
+            set_(self, name, _real(name, getattr(self, name), 0.0, 1.0))
+        set_(self, "episode_seconds", _real("episode_seconds", self.episode_seconds, 0.0, 1e9))
         ratio = self.control_dt / self.physics_dt
-        if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
+        if abs(ratio - round(ratio)) > 1e-9 * ratio or not 1 <= round(ratio) <= MAX_SUBSTEPS:
             raise ValueError(
                 f"physics_dt ({self.physics_dt} s) must divide control_dt ({self.control_dt} s) "
-                "into a whole number >= 1 of substeps"
+                f"into a whole number of substeps, 1 to {MAX_SUBSTEPS}"
             )
         steps = self.episode_seconds / self.control_dt
         if round(steps) < 1 or abs(steps - round(steps)) > 1e-9 * steps:
             raise ValueError(
-                f"episode_seconds ({self.episode_seconds} s) must be a whole number of "
+                f"episode_seconds ({self.episode_seconds} s) must be a whole number >= 1 of "
                 f"control periods ({self.control_dt} s)"
             )
+        fastest = fastest_mode_period(self.params)
+        if self.physics_dt > fastest / 8:
+            raise ValueError(
+                f"physics_dt ({self.physics_dt} s) is too coarse for this car: its fastest mode "
+                f"has a period of {fastest:.3g} s; use physics_dt <= {fastest / 8:.3g} s"
+            )
+        weights = dict(DEFAULT_REWARD_WEIGHTS)
+        given = {} if self.reward_weights is None else self.reward_weights
+        if not isinstance(given, Mapping):
+            raise TypeError(
+                f"reward_weights must be a mapping of {sorted(weights)} to numbers, "
+                f"got {type(given).__name__}"
+            )
+        for key, w in given.items():
+            if key not in weights:
+                raise ValueError(
+                    f"reward_weights keys must be among {sorted(weights)}, got {key!r}"
+                )
+            weights[key] = _real(f"reward_weights[{key!r}]", w, 0.0, MAX_WEIGHT, low_open=False)
+        set_(self, "reward_weights", weights)
+        set_(
+            self,
+            "observation_noise",
+            _real("observation_noise", self.observation_noise, 0.0, MAX_NOISE, low_open=False),
+        )
+
+    @classmethod
+    def from_kwargs(cls, config: EnvConfig | None, kwargs: dict) -> EnvConfig:
+        """``config`` with ``kwargs`` replacing its fields (the env constructors' keywords)."""
+        names = [f.name for f in fields(cls)]
+        unknown = sorted(set(kwargs) - set(names))
+        if unknown:
+            raise TypeError(f"unknown env argument(s) {unknown}; accepted: {names}")
+        if config is None:
+            return cls(**kwargs)
+        if not isinstance(config, cls):
+            raise TypeError(f"config must be an EnvConfig, got {type(config).__name__}")
+        return cls(**{**{n: getattr(config, n) for n in names}, **kwargs})
+
+    @property
+    def road_params(self) -> RoadParams:
+        return RoadParams(road_class=self.road_class, speed=self.speed)
 
     @property
     def n_sub(self) -> int:
+        """Physics substeps per control period."""
         return round(self.control_dt / self.physics_dt)
 
     @property
     def n_steps(self) -> int:
+        """Control periods per episode."""
         return round(self.episode_seconds / self.control_dt)
-
-    @property
-    def n_road_samples(self) -> int:
-        return self.n_steps * self.n_sub + 1
-
-
-_RESET_GROUP = 8  # cars whose road recursions run side by side (independent chains)
-
-
-@numba.njit(cache=True, nogil=True)
-def _draw_normals(rng, out):  # pragma: no cover - compiled
-    """``out.size`` standard normals from ``rng``, in order.
-
-    The same draws as numpy's ``rng.standard_normal``, bit for bit (tests/test_fast_path.py),
-    about 3x faster; a reset draws 10 007 of them per car.
-    """
-    for k in range(out.size):
-        out[k] = rng.standard_normal()
-
-
-@numba.njit(cache=True, nogil=True)
-def _ou_roads(normals, cars, road, std, rho, innovation_std):  # pragma: no cover - compiled
-    """:func:`mr_suspension_env.road.iso8608_road` (no ``initial``) of each listed car from
-    its column of ``normals``, into its column of ``road`` (samples x cars).
-
-    ``z[0] = std n[0]``, ``z[k] = n[k] innovation_std + rho z[k - 1]``: the arithmetic of the
-    numpy version (``scipy.signal.lfilter`` evaluates ``e[k] + rho z[k - 1]``), so the same
-    numbers bit for bit. The cars' recursions run side by side: each is a chain of dependent
-    multiply-adds, which alone would leave the FPU idle most of the time.
-    """
-    g = cars.size
-    z = np.empty(g)
-    for j in range(g):
-        z[j] = std * normals[0, j]
-        road[0, cars[j]] = z[j]
-    for k in range(1, road.shape[0]):
-        for j in range(g):
-            z[j] = normals[k, j] * innovation_std + rho * z[j]
-            road[k, cars[j]] = z[j]
 
 
 class Simulator:
-    """``n`` independent cars, each with its own road and random stream.
+    """``n`` independent cars, each with its own road and random streams.
 
-    Each car's episode consumes its generator in the same order (road, then settled state),
-    so car ``i`` of a batch matches a batch of one with the same generator exactly.
+    Per-car quantities live in one structure-of-arrays buffer ``buf`` (rows
+    :data:`mr_suspension_env._core.CAR`); ``obs`` (n, 9) and ``info`` (rows
+    :data:`mr_suspension_env._core.INFO`) hold the last observation and info. The road of a
+    random episode is generated as the cars advance, ``ahead`` samples ahead of them, into a
+    ring of ``ahead + behind + n_sub + 1`` samples per car; a replayed profile is stored.
 
-    Per-car quantities live in one structure-of-arrays buffer ``buf`` (rows ``model.ROW_*``);
-    ``state`` (N, 6), ``yield_state``, ``command`` (N,) and ``out`` (N, 7) are views of it.
-    ``road`` (samples, N) holds every car's road, column ``i`` for car ``i``.
+    Car ``i`` consumes only its own streams (``rng[:, i]``), seeded by :meth:`seed` from a
+    numpy Generator: a car's trajectory does not depend on the batch it is in.
     """
 
-    def __init__(
-        self,
-        n: int,
-        params: QuarterCarParams,
-        road_params: RoadParams,
-        config: EpisodeConfig,
-    ) -> None:
-        if not isinstance(params, QuarterCarParams):
-            raise TypeError(f"params must be a QuarterCarParams, got {type(params).__name__}")
+    def __init__(self, n: int, config: EnvConfig, ahead: int = 0, behind: int = 0) -> None:
         self.n = int(n)
-        self.params = params
-        self.road_params = road_params
         self.config = config
-        self.disc = model.discretize(params, config.physics_dt)
+        self.params = config.params
+        self.disc = model.discretize(config.params, config.physics_dt)
         self.coef = self.disc.period(config.n_sub)
-        # the arguments of model.step_batch, looked up once (EpisodeConfig computes them)
-        self.n_sub, self.n_steps = config.n_sub, config.n_steps
-        self.buf = np.zeros((model.N_ROWS, self.n))
-        self._bind_views()
-        # samples x cars: a control period of all cars reads a few contiguous rows
-        self.road = np.zeros((config.n_road_samples, self.n))
-        self.step_index = np.zeros(self.n, dtype=np.int64)
-        self.flags = np.ones((2, self.n), dtype=bool)  # [active, truncated] of step_batch
-        _, _, self._C, self._D = model.state_space(params)
-        self._settled: dict[tuple[float, float], tuple[np.ndarray, np.ndarray]] = {}
-
-    _VIEWS = ("state", "yield_state", "command", "out")
-
-    def _bind_views(self) -> None:
-        """The per-car views of ``buf`` (N, 6), (N,), (N,), (N, 7)."""
-        b = self.buf
-        self.state = b[model.ROW_STATE : model.ROW_STATE + 6].T
-        self.yield_state = b[model.ROW_YIELD]
-        self.command = b[model.ROW_COMMAND]
-        self.out = b[model.ROW_OUT : model.ROW_OUT + model.N_OUT].T
-
-    # Pickling and deepcopy copy arrays, not views: rebind the views to the copy's buffer.
-    def __getstate__(self) -> dict:
-        return {k: v for k, v in self.__dict__.items() if k not in self._VIEWS}
-
-    def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state)
-        self._bind_views()
+        self.n_steps = config.n_steps
+        self.ahead = int(ahead)
+        self.buf = np.zeros((CAR.size, self.n))
+        self.rng = np.zeros((STREAM.size, self.n), dtype=np.uint64)
+        self.ring = np.zeros((self.ahead + int(behind) + config.n_sub + 1, self.n))
+        self.replay = np.zeros((1, self.n))  # grows to hold replayed profiles
+        # no episode yet: stepping raises ResetNeeded until a reset
+        self.step_index = np.full(self.n, self.n_steps, dtype=np.int64)
+        self.flags = np.ones((2, self.n), dtype=bool)  # [active, truncated] of _core.step
+        self.obs = np.zeros((self.n, OBS.size), dtype=np.float32)
+        self.info = np.zeros((INFO.size, self.n))
+        self.seeded = False
+        # Reward references: the passive car on the standard road (class C, 20 m/s), so
+        # rewards stay comparable across roads and speeds.
+        self.reference_rms = ref = model.passive_stationary_rms(config.params, RoadParams())
+        envk = np.zeros(ENVK.size)
+        envk[ENVK.tire_stiffness] = config.params.k1
+        envk[ENVK.scale : ENVK.scale + 3] = [
+            1 / ref["body_acc"] ** 2,
+            1 / ref["tire_load"] ** 2,
+            1 / ref["susp_defl"] ** 2,
+        ]
+        envk[ENVK.weight : ENVK.weight + 3] = [config.reward_weights[c] for c in COMPONENTS]
+        for name in OBS._fields[: OBS.mr_force]:  # no noise on the damper's own force
+            envk[ENVK.noise + getattr(OBS, name)] = config.observation_noise * ref[name]
+        self.envk = envk
+        self._reset_constants: dict[tuple[float, float], np.ndarray] = {}
 
     # -- episodes -------------------------------------------------------------------------
-    def reset_cars(
+    def seed(self, cars, generators) -> None:
+        """Seed the streams of ``cars`` from numpy Generators (one per car)."""
+        for car, gen in zip(cars, generators, strict=True):
+            self.rng[:, car] = gen.integers(0, 2**64, size=STREAM.size, dtype=np.uint64)
+        self.seeded = True
+
+    def take_streams(self, other: Simulator) -> None:
+        """Continue ``other``'s random streams (same number of cars), e.g. when a batch is
+        rebuilt with new car parameters between episodes."""
+        if other.n != self.n:
+            raise ValueError(f"take_streams needs {self.n} cars, got {other.n}")
+        self.rng[:] = other.rng
+        self.seeded = other.seeded
+
+    def reset(
         self,
         cars: np.ndarray,
-        rngs: list[np.random.Generator],
         road_params: RoadParams | None = None,
         profile: np.ndarray | None = None,
         spacing: float | None = None,
     ) -> None:
-        """Start new episodes for the listed cars.
+        """Start new episodes for ``cars``, continuing their random streams.
 
-        A random road (default) starts settled: road and car drawn from their joint stationary
-        distribution (exact for the passive car). A replayed ``profile`` (elevations ``spacing``
-        m apart) starts at rest in static equilibrium on its first sample.
+        A random road (default ``config.road_params``) starts settled: road and car drawn
+        from their joint stationary distribution (exact for the passive car). A replayed
+        ``profile`` (elevations ``spacing`` m apart) starts at rest on its first sample.
         """
-        rp = road_params or self.road_params
+        cars = np.asarray(cars, dtype=np.int64)
+        rp = self.config.road_params if road_params is None else road_params
         cfg = self.config
         if (profile is None) != (spacing is None):
             raise ValueError("road_profile and road_spacing must be given together")
-        if len(cars) != len(rngs):
-            raise ValueError(f"one generator per car: {len(cars)} cars, {len(rngs)} generators")
         if profile is None:
-            gain, chol = self._settled_distribution(rp)
-            var = rp.stationary_variance
-            rho = math.exp(-rp.decay_rate * cfg.physics_dt)
-            std, innovation_std = math.sqrt(var), math.sqrt(var * (1.0 - rho * rho))
-            m = cfg.n_road_samples
-            # column j: car j's draws, the road's normals then the settled state's six
-            normals = np.empty((m + 6, _RESET_GROUP))
-            cars = np.asarray(cars, dtype=np.int64)
-            for g0 in range(0, len(cars), _RESET_GROUP):
-                group = cars[g0 : g0 + _RESET_GROUP]
-                for j in range(len(group)):
-                    _draw_normals(rngs[g0 + j], normals[:, j])
-                _ou_roads(normals, group, self.road, std, rho, innovation_std)
-                settle_normals = np.ascontiguousarray(normals[m:].T)  # (car, 6)
-                for j, car in enumerate(group):
-                    y0 = self.road[0, car : car + 1]
-                    n = settle_normals[j : j + 1]
-                    self.state[car] = model.settle(gain, chol, y0, n)[0]
+            self.buf[CAR.replay, cars] = 0.0
         elif len(cars):
-            y = road.replay(profile, spacing, rp.speed, cfg.physics_dt, cfg.n_road_samples)
-            self.road[:, cars] = y[:, None]
-            self.state[cars] = [0.0, 0.0, 0.0, y[0], y[0], y[0]]
-        self.yield_state[cars] = 0.0
-        self.command[cars] = 0.0
-        self.step_index[cars] = 0
-        # outputs at the start instant, with no MR force yet
-        C, D = self._C, self._D
-        x = self.state[cars]
-        y0 = self.road[0, cars]
-        # Row-wise products (not one matrix product) so each car's numbers do not depend on
-        # how many cars are reset together: bit-identical to the batch of one.
-        self.out[cars, :4] = (x[:, None, :] * C).sum(axis=-1) + y0[:, None] * D[:, 1]
-        self.out[cars, model.OUT_MR_FORCE] = 0.0
-        self.out[cars, model.OUT_YIELD] = 0.0
-        self.out[cars, model.OUT_ROAD] = y0
+            samples = self.n_steps * cfg.n_sub + 1
+            y = road.replay(profile, spacing, rp.speed, cfg.physics_dt, samples)
+            if self.replay.shape[0] < samples:
+                self.replay = np.zeros((samples, self.n))
+            self.replay[:samples, cars] = y[:, None]
+            self.replay[samples:, cars] = y[-1]
+            self.buf[CAR.replay, cars] = 1.0
+        _core.reset_cars(
+            self.coef,
+            self.ahead,
+            cars,
+            self._reset_constants_for(rp),
+            self.buf,
+            self.step_index,
+            self.rng,
+            self.ring,
+            self.replay,
+        )
+        mask = np.zeros(self.n, dtype=bool)
+        mask[cars] = True
+        _core.observe(self.buf, self.rng, self.envk, mask, self.obs, self.info)
 
-    def _settled_distribution(self, rp: RoadParams) -> tuple[np.ndarray, np.ndarray]:
-        """model.settled_distribution, once per road filter (a Lyapunov solve each)."""
+    def _reset_constants_for(self, rp: RoadParams) -> np.ndarray:
+        """The RESET array of a road filter (a Lyapunov solve each, so cached)."""
         key = (rp.decay_rate, rp.diffusion)
-        if key not in self._settled:
-            self._settled[key] = model.settled_distribution(self.params, *key)
-        return self._settled[key]
+        rk = self._reset_constants.get(key)
+        if rk is None:
+            gain, chol = model.settled_distribution(self.params, *key)
+            rho = math.exp(-rp.decay_rate * self.config.physics_dt)
+            var = rp.stationary_variance
+            rk = np.zeros(RESET.size)
+            rk[RESET.std] = math.sqrt(var)
+            rk[RESET.rho] = rho
+            rk[RESET.innov] = math.sqrt(var * (1.0 - rho * rho))
+            rk[RESET.gain : RESET.gain + 6] = gain
+            rk[RESET.chol : RESET.chol + 36] = chol.ravel()
+            self._reset_constants[key] = rk
+        return rk
 
     # -- stepping -------------------------------------------------------------------------
-    def step(self, command: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
-        """Hold the yield-force ``command`` (N,) for one control period; returns the outputs
-        (see :func:`mr_suspension_env.model.advance`). The commands are clipped to the
-        damper's range ``[0, Fy_max]``; with ``active`` (N,) bool, only those cars move (the
-        others hold still). ``flags[1]`` marks the cars whose episode has just ended."""
-        command = np.ascontiguousarray(command, dtype=np.float64).reshape(self.n)
-        self.flags[0] = True if active is None else active
-        status = model.step_batch(
+    def step(self, command: np.ndarray) -> int:
+        """Hold the yield-force ``command`` (N,) for one control period on the cars marked in
+        ``flags[0]`` (the others hold still); updates ``obs`` and ``info``; returns the number
+        of episodes that just ended (marked in ``flags[1]``). Commands are clipped to the
+        damper's range ``[0, Fy_max]``."""
+        status = _core.step(
             self.coef,
-            self.n_sub,
             self.n_steps,
-            self.params.max_yield_force,
+            self.ahead,
             command,
             self.buf,
             self.step_index,
-            self.road,
+            self.rng,
+            self.ring,
+            self.replay,
             self.flags,
+            self.envk,
+            self.obs,
+            self.info,
         )
-        self.raise_for(status)
-        return self.out
-
-    @staticmethod
-    def raise_for(status: int) -> None:
-        """The error behind an error status of :func:`model.step_batch`."""
-        if status == model.EPISODE_OVER:
+        if status == _core.NOT_FINITE:
+            raise ValueError(f"action (yield force, N) must be finite, got {command}")
+        if status == _core.EPISODE_OVER:
             raise ResetNeeded(
-                "episode is over (episode_seconds reached): reset before stepping again"
+                "the episode is over (episode_seconds reached) or has not started: "
+                "call reset() before step()"
             )
-        if status == model.NOT_FINITE:
-            raise ValueError("yield-force commands must be finite")
+        return status
 
     @property
-    def done(self) -> np.ndarray:
-        """Cars whose episode has reached ``episode_seconds``."""
-        return self.step_index >= self.config.n_steps
+    def state(self) -> np.ndarray:
+        """Car states (n, 6) ``[x1', x2', x3', x1, x2, x3]`` (a view)."""
+        return self.buf[:6].T
+
+    def road_window(self, car: int) -> tuple[np.ndarray, int]:
+        """The road samples of ``car`` held in its ring, oldest first, and the index of the
+        current instant among them (for rendering)."""
+        r = self.ring.shape[0]
+        now = int(self.step_index[car]) * self.config.n_sub
+        first = max(0, now + self.ahead - r + 1)
+        idx = np.arange(first, now + self.ahead + 1)
+        return self.ring[idx % r, car], now - first

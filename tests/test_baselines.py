@@ -21,7 +21,7 @@ from agents.baselines import (
     lqr_model,
 )
 from agents.evaluate import all_baselines
-from mr_suspension_env import model
+from mr_suspension_env import _core, model
 from mr_suspension_env.env import OBSERVATION_NAMES
 from mr_suspension_env.params import QuarterCarParams, RoadParams
 
@@ -215,7 +215,7 @@ def test_lqr_gain_is_translation_invariant_and_reads_the_right_entries():
     for _ in range(5):
         o, *_ = env.step([100.0])
     sim = env.unwrapped.sim
-    w = np.append(sim.state[0], sim.out[0, model.OUT_ROAD])
+    w = np.append(sim.state[0], sim.buf[_core.CAR.road, 0])
     u_full = -K_full @ w
     assert lqr.desired_force(o[None])[0] == pytest.approx(u_full, rel=1e-4, abs=1e-3)
     v = sim.state[0, 1] - sim.state[0, 0]

@@ -233,13 +233,13 @@ def test_info_every_step_obeys_the_physics():
         assert info["tire_load"] == pytest.approx(p.k1 * info["tire_defl"], rel=1e-12, abs=1e-9)
         # the commanded yield force is the clipped action; no MR lag by default
         cmd = 0.0 if k == 0 else float(np.clip(actions[k - 1, 0], 0.0, p.max_yield_force))
+        assert info["commanded_yield_force"] == pytest.approx(cmd, rel=1e-12, abs=1e-12)
         assert info["yield_force"] == pytest.approx(cmd, rel=1e-12, abs=1e-12)
-        assert info["applied_yield_force"] == pytest.approx(cmd, rel=1e-12, abs=1e-12)
         # the MR element only dissipates, and is bounded by the yield force
         F, v = info["mr_force"], info["susp_vel"]
         assert F * v >= -1e-12 * max(1.0, abs(F)), (k, F, v)
-        assert abs(F) <= info["yield_force"] * (1 + 1e-12) + 1e-12
-        n_sticking += abs(F) < info["yield_force"] * (1 - 1e-9)
+        assert abs(F) <= info["commanded_yield_force"] * (1 + 1e-12) + 1e-12
+        n_sticking += abs(F) < info["commanded_yield_force"] * (1 - 1e-9)
         # Newton on the body (seed eq. 4): m2 x2'' = -c2 (x2'-x1') - k2 (x2-x1) - F
         terms = [-p.c2 * v, -p.k2 * info["susp_defl"], -F]
         assert p.m2 * info["body_acc"] == pytest.approx(
@@ -259,7 +259,7 @@ def test_info_every_step_obeys_the_physics():
         assert p.m1 * info["wheel_acc"] == pytest.approx(
             sum(terms), abs=1e-5 * (1 + sum(map(abs, terms)))
         )
-    assert infos[0]["mr_force"] == 0.0 and infos[0]["yield_force"] == 0.0
+    assert infos[0]["mr_force"] == 0.0 and infos[0]["commanded_yield_force"] == 0.0
     assert n_sticking > 0  # the test saw the set-valued (sticking / below-yield) regime too
 
 
@@ -271,8 +271,8 @@ def test_yield_force_is_the_clipped_command(action, expected):
     env = MRQuarterCarEnv(**SHORT)
     env.reset(seed=0)
     *_, info = env.step(np.array(action))
-    assert info["yield_force"] == pytest.approx(expected, rel=1e-6)
-    assert abs(info["mr_force"]) <= info["yield_force"] * (1 + 1e-12) + 1e-12
+    assert info["commanded_yield_force"] == pytest.approx(expected, rel=1e-6)
+    assert abs(info["mr_force"]) <= info["commanded_yield_force"] * (1 + 1e-12) + 1e-12
 
 
 def test_mr_lag_is_first_order_in_the_command():
@@ -282,9 +282,9 @@ def test_mr_lag_is_first_order_in_the_command():
     env.reset(seed=0)
     for k in range(1, 11):
         *_, info = env.step([c])
-        assert info["yield_force"] == c
-        assert info["applied_yield_force"] == pytest.approx(c * (1 - math.exp(-k * 0.005 / tau)))
-        assert abs(info["mr_force"]) <= info["applied_yield_force"] * (1 + 1e-12) + 1e-12
+        assert info["commanded_yield_force"] == c
+        assert info["yield_force"] == pytest.approx(c * (1 - math.exp(-k * 0.005 / tau)))
+        assert abs(info["mr_force"]) <= info["yield_force"] * (1 + 1e-12) + 1e-12
 
 
 def test_reward_is_minus_the_weighted_normalised_components():
@@ -415,7 +415,7 @@ def test_flat_road_keeps_the_car_at_rest_forever(command):
     assert np.all(obs == 0.0)
     assert np.all(rewards == 0.0)
     m = _info_matrix(infos)
-    yield_col = INFO_KEYS.index("yield_force"), INFO_KEYS.index("applied_yield_force")
+    yield_col = INFO_KEYS.index("commanded_yield_force"), INFO_KEYS.index("yield_force")
     others = [j for j in range(m.shape[1]) if j not in yield_col]
     assert np.all(m[:, others] == 0.0)
 

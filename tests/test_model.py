@@ -104,10 +104,10 @@ def test_output_columns(seed_values):
     out = model.advance(disc, state, np.zeros(3), cmd, road)
     A, B, C, D = model.state_space(p)
     for i in range(3):
-        u = np.array([out[i, model.OUT_MR_FORCE], road[i, -1]])
+        u = np.array([out[i, model.OUTPUT.mr_force], road[i, -1]])
         np.testing.assert_allclose(out[i, :4], C @ state[i] + D @ u, rtol=1e-12, atol=1e-12)
-    assert out[0, model.OUT_MR_FORCE] == 0.0
-    np.testing.assert_allclose(out[:, model.OUT_ROAD], road[:, -1])
+    assert out[0, model.OUTPUT.mr_force] == 0.0
+    np.testing.assert_allclose(out[:, model.OUTPUT.road], road[:, -1])
 
 
 def test_discretize_rejects_bad_step():

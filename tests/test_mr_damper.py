@@ -27,7 +27,7 @@ def test_force_bound_dissipation_and_energy_under_random_commands(dt):
         cmd = rng.uniform(0.0, 3000.0, n) * (rng.random(n) < 0.8)
         e0 = model.energy(p, state)
         out = model.advance(disc, state, yield_state, cmd, flat)
-        force = out[:, model.OUT_MR_FORCE]
+        force = out[:, model.OUTPUT.mr_force]
         rel_vel = state[:, 1] - state[:, 0]
         assert np.all(np.abs(force) <= cmd + 1e-9)
         assert np.all(force * rel_vel >= -1e-12)
@@ -53,7 +53,7 @@ def test_coulomb_oscillator_loses_4fy_over_k_per_cycle():
         out = model.advance(disc, state, ys, cmd, flat)
         xs.append(state[0, 4])
         vs.append(state[0, 1])
-        defl.append(out[0, model.OUT_SUSP_DEFL])
+        defl.append(out[0, model.OUTPUT.susp_defl])
     xs, vs, defl = np.array(xs), np.array(vs), np.array(defl)
     turning = np.flatnonzero((vs[:-1] * vs[1:] < 0) | ((vs[1:] == 0) & (vs[:-1] != 0)))
     extremes = np.abs(xs[turning + 1])
@@ -81,18 +81,17 @@ def _locked_deflection(dt):
     defl = []
     for k in range(n):
         out = model.advance(disc, state, ys, cmd, y, start + k, 1)
-        defl.append(out[0, model.OUT_SUSP_DEFL])
-        assert abs(out[0, model.OUT_MR_FORCE]) < p.max_yield_force
+        defl.append(out[0, model.OUTPUT.susp_defl])
+        assert abs(out[0, model.OUTPUT.mr_force]) < p.max_yield_force
     return np.max(np.abs(defl))
 
 
 def test_full_yield_force_locks_the_suspension():
     """With Fy far above any force the car can develop on a 1 cm, 2 Hz road, x2 - x1 stays
-    frozen: the only motion is the O(dt^2) creep of a held force that must satisfy both the
-    velocity and the (energy) displacement condition, which vanishes as the substep shrinks."""
-    creep_1ms, creep_half = _locked_deflection(1e-3), _locked_deflection(5e-4)
-    assert creep_1ms < 1e-5  # < 0.1 % of the road amplitude
-    assert creep_half < creep_1ms / 3.5  # second order
+    frozen: stuck, body and wheel move as one (the stick mode's exact propagator), so the
+    deflection does not creep at all, at any substep."""
+    for dt in (5e-3, 1e-3):
+        assert _locked_deflection(dt) < 1e-12
 
 
 def test_zero_yield_force_is_the_passive_car():
@@ -107,7 +106,7 @@ def test_zero_yield_force_is_the_passive_car():
     for s in range(5):
         b = b @ disc.Phi.T + np.outer(r[:, s], disc.g_road0) + np.outer(r[:, s + 1], disc.g_road1)
     np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15)
-    assert np.all(out[:, model.OUT_MR_FORCE] == 0)
+    assert np.all(out[:, model.OUTPUT.mr_force] == 0)
 
 
 def test_mr_lag_is_first_order():
@@ -120,7 +119,7 @@ def test_mr_lag_is_first_order():
     applied = []
     for _ in range(50):
         out = model.advance(disc, state, ys, cmd, flat)
-        applied.append(out[0, model.OUT_YIELD])
+        applied.append(out[0, model.OUTPUT.yield_force])
     t = dt * np.arange(1, 51)
     np.testing.assert_allclose(applied, 1000.0 * (1 - np.exp(-t / tau)), rtol=1e-12)
 
@@ -153,12 +152,12 @@ def test_substep_convergence(law):
         disc = model.discretize(p, physics_dt)
         state, ys = x0.copy(), np.zeros(n)
         start = np.zeros(n, dtype=np.int64)
-        outs = np.empty((steps, n, model.N_OUT))
+        outs = np.empty((steps, n, model.OUTPUT.size))
         for k in range(steps):
             cmd = _skyhook(state, p.max_yield_force) if law == "skyhook" else commands[k]
             outs[k] = model.advance(disc, state, ys, cmd, y, start + k * n_sub, n_sub)
-        o = outs.reshape(-1, model.N_OUT)
-        cols = [model.OUT_BODY_ACC, model.OUT_TIRE_DEFL, model.OUT_SUSP_DEFL]
+        o = outs.reshape(-1, model.OUTPUT.size)
+        cols = [model.OUTPUT.body_acc, model.OUTPUT.tire_defl, model.OUTPUT.susp_defl]
         return np.sqrt(np.mean(o[:, cols] ** 2, axis=0))
 
     coarse, finer = rms(1e-3), rms(5e-4)

@@ -46,14 +46,14 @@ def test_passive_stationary_rms_matches_lyapunov():
     disc = model.discretize(p, physics_dt)
     ys, cmd = np.zeros(n_cars), np.zeros(n_cars)
     start = np.zeros(n_cars, dtype=np.int64)
-    outs = np.empty((steps, n_cars, model.N_OUT))
+    outs = np.empty((steps, n_cars, model.OUTPUT.size))
     for k in range(steps):
         outs[k] = model.advance(disc, state, ys, cmd, y, start + k * n_sub, n_sub)
-    o = outs.reshape(-1, model.N_OUT)
+    o = outs.reshape(-1, model.OUTPUT.size)
     sim = dict(
-        body_acc=np.sqrt(np.mean(o[:, model.OUT_BODY_ACC] ** 2)),
-        tire_load=p.k1 * np.sqrt(np.mean(o[:, model.OUT_TIRE_DEFL] ** 2)),
-        susp=np.sqrt(np.mean(o[:, model.OUT_SUSP_DEFL] ** 2)),
+        body_acc=np.sqrt(np.mean(o[:, model.OUTPUT.body_acc] ** 2)),
+        tire_load=p.k1 * np.sqrt(np.mean(o[:, model.OUTPUT.tire_defl] ** 2)),
+        susp=np.sqrt(np.mean(o[:, model.OUTPUT.susp_defl] ** 2)),
     )
     # 9600 car-seconds: sampling error of each RMS ~1 %; 3 % is 3 sigma.
     for key in exact:

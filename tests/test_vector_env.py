@@ -172,7 +172,7 @@ def test_make_vec_autoreset_mode(mode, expected):
     ],
 )
 def test_bad_construction_is_rejected_by_name(kwargs, name):
-    with pytest.raises(ValueError, match=name):
+    with pytest.raises((ValueError, TypeError), match=name):
         MRQuarterCarVectorEnv(**kwargs)
 
 
@@ -244,7 +244,7 @@ def test_next_step_end_then_reset_step_with_reward_zero():
         first, sinfo = env.reset()
         assert np.array_equal(obs[i], first)
         assert info["body_acc"][i] == pytest.approx(sinfo["body_acc"], rel=RESET_RTOL)
-        assert info["yield_force"][i] == 0.0
+        assert info["commanded_yield_force"][i] == 0.0
 
 
 def test_seed_list_seeds_each_car():
@@ -399,5 +399,5 @@ def test_clipping_matches_the_action_space():
     venv = MRQuarterCarVectorEnv(num_envs=3, **SHORT)
     venv.reset(seed=0)
     *_, info = venv.step(np.array([[-5.0], [1e6], [4000.0]]))
-    np.testing.assert_allclose(info["yield_force"], [0.0, FY_MAX, 4000.0])
-    assert np.all(np.abs(info["mr_force"]) <= info["yield_force"] * (1 + 1e-12) + 1e-12)
+    np.testing.assert_allclose(info["commanded_yield_force"], [0.0, FY_MAX, 4000.0])
+    assert np.all(np.abs(info["mr_force"]) <= info["commanded_yield_force"] * (1 + 1e-12) + 1e-12)

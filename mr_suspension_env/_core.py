@@ -1,0 +1,764 @@
+"""The compiled core: every numba function of the package and every array layout it reads.
+
+Everything outside this module is plain Python/numpy. The layouts are declared once, by name
+(:func:`layout`); indices come from the names, so there is nothing to keep in step by hand.
+
+Physics (the paper "Simulation of magneto-rheological semi-active suspension system of EV
+driven by in-wheel motor", eqs. 2-6). Between damper events the car is linear in one of two
+modes, each discretised exactly (zero-order hold on the MR force, first-order hold on the road,
+see :mod:`mr_suspension_env.model`):
+
+* **slip**: ``F = sigma Fy`` with ``sigma = sgn(x2' - x1')`` constant;
+* **stick**: ``x2' = x1'``; the body and wheel move together and the force holding them
+  together is ``F_c = K_x x + K_y y`` (from the reduced dynamics); stick lasts while
+  ``|F_c| <= Fy``.
+
+A substep is first taken in the mode its start state is in (all cars of a block at once, on
+SIMD lanes). If the mode ended inside it (slip: the relative velocity changed sign; stick:
+``|F_c|`` passed ``Fy``) the substep is redone for that car alone (:func:`_event_substep`):
+the event is located by bisection on the precomputed propagators of ``h/2, h/4, ...,
+h/2^LEVELS``, the new mode is chosen by the set-valued Bingham law at the event, and the rest
+of the substep is integrated exactly in it. So stick/slip transitions are placed within
+``h / 2^LEVELS`` (about 1 us at the default 1 ms substep), not at substep boundaries.
+
+The mode is a function of the state, not stored: a stuck car has ``x2' == x1'`` exactly (the
+stick propagator keeps the relative velocity at zero and the velocities are equalised after
+each stuck substep), and at zero relative velocity the Bingham law itself decides
+(:func:`_mode_at`). So the core keeps no hidden state beyond the car's physical state.
+
+Road: the ISO 8608 road of seed eq. 1 is an Ornstein-Uhlenbeck process, sampled exactly one
+physics step at a time as the car advances (``z+ = rho z + s xi``), from a per-car random
+stream (:func:`_normal`), into a per-car ring of ``ROAD_RING`` rows: memory per car does not
+grow with the episode. Replayed profiles are copied from the stored profile into the same ring.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+
+import numba
+import numpy as np
+
+__all__ = [
+    "CAR",
+    "COEF",
+    "ENVK",
+    "INFO",
+    "LEVELS",
+    "OBS",
+    "OUT",
+    "RESET",
+    "STREAM",
+    "advance_given_road",
+    "normals",
+    "observe",
+    "reset_cars",
+    "step",
+]
+
+
+def layout(*fields):
+    """Offsets of named fields laid out one after another.
+
+    ``fields`` are names (size 1) or ``(name, size)`` pairs. Returns a namedtuple of offsets
+    with two extra attributes on its class: ``size`` (the total) and ``sizes``.
+    """
+    names, sizes = [], []
+    for f in fields:
+        name, size = (f, 1) if isinstance(f, str) else f
+        names.append(name)
+        sizes.append(int(size))
+    cls = namedtuple("Layout", names)
+    offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(int).tolist()
+    out = cls(*offsets)
+    cls.size = int(sum(sizes))
+    cls.sizes = dict(zip(names, sizes, strict=True))
+    return out
+
+
+LEVELS = 10  # bisection depth: events located within physics_dt / 2^LEVELS
+_NL = LEVELS + 1  # propagators of h, h/2, ..., h/2^LEVELS
+_FULL = 1 << LEVELS  # a substep in units of the finest level
+
+STATE_NAMES = ("wheel_vel", "body_vel", "motor_vel", "wheel_pos", "body_pos", "motor_pos")
+
+# Rows of a batch of cars (one column per car). The state first, in the state-space order.
+CAR = layout(
+    *STATE_NAMES,
+    "command",  # commanded yield force held over the last period, after clipping, N
+    "yield_force",  # yield force the damper produced at the end of the period (MR lag), N
+    "road_rho",  # OU road: z+ = rho z + innov xi per physics step
+    "road_innov",
+    "replay",  # 1: the road comes from the stored profile, 0: the OU generator
+    # outputs at the end of the period
+    "body_acc",  # m/s^2
+    "wheel_acc",  # m/s^2
+    "susp_defl",  # x2 - x1, m
+    "tire_defl",  # x1 - y, m
+    "mr_force",  # controllable MR force F at that instant, on the wheel (-F on the body), N
+    "road",  # road elevation under the tire, m
+)
+OUT = layout("body_acc", "wheel_acc", "susp_defl", "tire_defl")  # rows of C x + D [F, y]
+
+# Per-car random streams (uint64 states): the road's and the observation noise's.
+STREAM = layout("road", "noise")
+
+# Every coefficient of a discretised car, packed in one float64 array (numba's call overhead
+# grows with the number of arguments). ``*_phi`` etc. hold one block per bisection level.
+COEF = layout(
+    ("slip_phi", 36 * _NL),  # Phi(h / 2^l), row-major
+    ("slip_g0", 6 * _NL),  # FOH road weights of the chunk's first and last sample
+    ("slip_g1", 6 * _NL),
+    ("slip_gf", 6 * _NL),  # ZOH weight of F
+    ("stick_phi", 36 * _NL),
+    ("stick_g0", 6 * _NL),
+    ("stick_g1", 6 * _NL),
+    ("out_c", 24),  # output matrix C (rows OUT), row-major
+    ("out_d", 8),  # feed-through D, columns [F, y]
+    ("stick_kx", 6),  # F_c = K_x x + K_y y
+    "stick_ky",
+    "share_wheel",  # m1 / (m1 + m2): a stuck pair moves with the momentum-weighted velocity
+    "share_body",
+    "rel_gain",  # 1/m1 + 1/m2: relative acceleration (x2'' - x1'') per newton of F_c - F
+    "dt",  # the physics substep h, s
+    "lag",  # exp(-h / tau) of the MR lag (0: ideal damper)
+    "max_yield",  # N
+    ("period_phi", 36),  # Phi(h)^n_sub: a whole control period of the passive car
+    "period_w",  # then (n_sub + 1) x 6 road weights; the array's length sets n_sub
+)
+
+# Constants of a reset: the road's OU coefficients and the settled start distribution.
+RESET = layout("std", "rho", "innov", ("gain", 6), ("chol", 36))
+
+OBS = layout(
+    "body_vel",
+    "wheel_vel",
+    "motor_vel",
+    "susp_defl",
+    "susp_vel",
+    "motor_defl",
+    "tire_defl",
+    "body_acc",
+    "mr_force",
+)
+COMPONENTS = ("comfort", "road_holding", "travel")
+INFO = layout(
+    "body_acc",
+    "wheel_acc",
+    "susp_defl",
+    "susp_vel",
+    "tire_defl",
+    "tire_load",
+    "commanded_yield_force",
+    "yield_force",
+    "mr_force",
+    "road",
+    *COMPONENTS,
+    "reward",
+)
+# The env's constants: reward scales and weights, noise standard deviations (per OBS entry).
+ENVK = layout(
+    "tire_stiffness",
+    ("scale", 3),
+    ("weight", 3),
+    ("noise", OBS.size),
+)
+
+NOT_FINITE, EPISODE_OVER = -1, -2  # error status of step
+_N_OUT, _N_OBS = OUT.size, OBS.size  # (compiled code reads module constants, not class attributes)
+_BLOCK = 128  # cars per block: the workspace stays in L1 between substeps
+_STICK = 0.0
+
+
+# -- random streams ---------------------------------------------------------------------------
+# A per-car stream that compiled code can advance car by car: numpy's Generators cannot be
+# advanced per car inside a compiled batch loop, so the core has its own. splitmix64 (Steele,
+# Lea & Flood 2014; passes BigCrush) for the bits, and the 256-layer ziggurat of Marsaglia &
+# Tsang (2000) for the normals, with numpy's tables and tail treatment.
+def _ziggurat_tables():
+    r, v, m = 3.6541528853610088, 0.00492867323399, float(1 << 52)
+    ki, wi, fi = np.zeros(256, np.uint64), np.zeros(256), np.zeros(256)
+    dn = tn = r
+    q = v / math.exp(-0.5 * dn * dn)
+    ki[0], ki[1] = np.uint64(dn / q * m), 0
+    wi[0], wi[255] = q / m, dn / m
+    fi[0], fi[255] = 1.0, math.exp(-0.5 * dn * dn)
+    for i in range(254, 0, -1):
+        dn = math.sqrt(-2.0 * math.log(v / dn + math.exp(-0.5 * dn * dn)))
+        ki[i + 1] = np.uint64(dn / tn * m)
+        tn = dn
+        fi[i] = math.exp(-0.5 * dn * dn)
+        wi[i] = dn / m
+    return r, ki, wi, fi
+
+
+_ZIG_R, _ZIG_K, _ZIG_W, _ZIG_F = _ziggurat_tables()
+_ZIG_INV_R = 1.0 / _ZIG_R
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _bits(rng, row, i):  # pragma: no cover - compiled
+    """The next 64 random bits of stream ``rng[row, i]`` (splitmix64)."""
+    z = rng[row, i] + np.uint64(0x9E3779B97F4A7C15)
+    rng[row, i] = z
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _uniform(rng, row, i):  # pragma: no cover - compiled
+    """Uniform on [0, 1) with 53 random bits."""
+    return float(_bits(rng, row, i) >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+
+
+@numba.njit(cache=True, nogil=True)
+def _normal(rng, row, i):  # pragma: no cover - compiled
+    """A standard normal from stream ``rng[row, i]`` (ziggurat)."""
+    while True:
+        r = _bits(rng, row, i)
+        idx = r & np.uint64(0xFF)
+        r = r >> np.uint64(8)
+        negative = (r & np.uint64(1)) != 0
+        rabs = (r >> np.uint64(1)) & np.uint64(0x000FFFFFFFFFFFFF)
+        x = float(rabs) * _ZIG_W[idx]
+        if negative:
+            x = -x
+        if rabs < _ZIG_K[idx]:
+            return x
+        if idx == 0:  # the tail beyond r (Marsaglia's method)
+            while True:
+                xx = -_ZIG_INV_R * math.log1p(-_uniform(rng, row, i))
+                yy = -math.log1p(-_uniform(rng, row, i))
+                if yy + yy > xx * xx:
+                    return -(_ZIG_R + xx) if negative else _ZIG_R + xx
+        elif (_ZIG_F[idx - 1] - _ZIG_F[idx]) * _uniform(rng, row, i) + _ZIG_F[idx] < math.exp(
+            -0.5 * x * x
+        ):
+            return x
+
+
+@numba.njit(cache=True, nogil=True)
+def normals(rng, row, i, out):  # pragma: no cover - compiled
+    """Fill ``out`` with standard normals of stream ``rng[row, i]`` (for tests)."""
+    for k in range(out.size):
+        out[k] = _normal(rng, row, i)
+
+
+# -- one substep ------------------------------------------------------------------------------
+@numba.njit(cache=True, nogil=True, inline="always")
+def _dot6(c, p, x0, x1, x2, x3, x4, x5):  # pragma: no cover - compiled
+    return c[p] * x0 + c[p + 1] * x1 + c[p + 2] * x2 + c[p + 3] * x3 + c[p + 4] * x4 + c[p + 5] * x5
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _lin6(c, p, q, r, x0, x1, x2, x3, x4, x5, y0, y1):  # pragma: no cover - compiled
+    """``Phi x + g0 y0 + g1 y1`` with ``Phi`` at ``c[p:]``, ``g0`` at ``c[q:]``, ``g1`` at
+    ``c[r:]``: a chunk's state without MR force, as a tuple (stays in registers)."""
+    return (
+        _dot6(c, p, x0, x1, x2, x3, x4, x5) + c[q] * y0 + c[r] * y1,
+        _dot6(c, p + 6, x0, x1, x2, x3, x4, x5) + c[q + 1] * y0 + c[r + 1] * y1,
+        _dot6(c, p + 12, x0, x1, x2, x3, x4, x5) + c[q + 2] * y0 + c[r + 2] * y1,
+        _dot6(c, p + 18, x0, x1, x2, x3, x4, x5) + c[q + 3] * y0 + c[r + 3] * y1,
+        _dot6(c, p + 24, x0, x1, x2, x3, x4, x5) + c[q + 4] * y0 + c[r + 4] * y1,
+        _dot6(c, p + 30, x0, x1, x2, x3, x4, x5) + c[q + 5] * y0 + c[r + 5] * y1,
+    )
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _holding_force(c, x, y):  # pragma: no cover - compiled
+    """``F_c``: the MR force that keeps ``x2' - x1'`` at zero, for state ``x`` (6,) on road
+    ``y``."""
+    return _dot6(c, COEF.stick_kx, x[0], x[1], x[2], x[3], x[4], x[5]) + c[COEF.stick_ky] * y
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _mode_at(c, x, y, fy):  # pragma: no cover - compiled
+    """The Bingham law's mode at state ``x``: ``sgn(x2' - x1')`` while slipping; at zero
+    relative velocity, stick (0) if the holding force is within ``Fy``, else slip towards
+    the holding force's sign. Returns (mode, holding force)."""
+    v = x[1] - x[0]
+    fc = _holding_force(c, x, y)
+    if v > 0.0:
+        return 1.0, fc
+    if v < 0.0:
+        return -1.0, fc
+    if abs(fc) <= fy and fy > 0.0:
+        return _STICK, fc
+    return (1.0 if fc > 0.0 else -1.0), fc
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _mr_force(c, x, y, fy):  # pragma: no cover - compiled
+    """The MR force at state ``x`` on road ``y``: ``F_c`` stuck, ``sgn Fy`` slipping."""
+    mode, fc = _mode_at(c, x, y, fy)
+    return fc if mode == _STICK else mode * fy
+
+
+@numba.njit(cache=True, nogil=True)
+def _chunk(c, level, mode, fy, x, ya, yb, out):  # pragma: no cover - compiled
+    """``out`` = state after a chunk ``h / 2^level`` in ``mode`` from ``x``, the road going
+    linearly from ``ya`` to ``yb``."""
+    if mode == _STICK:
+        phi, g0, g1 = COEF.stick_phi + 36 * level, COEF.stick_g0, COEF.stick_g1
+        f = 0.0
+    else:
+        phi, g0, g1 = COEF.slip_phi + 36 * level, COEF.slip_g0, COEF.slip_g1
+        f = mode * fy
+    g0, g1, gf = g0 + 6 * level, g1 + 6 * level, COEF.slip_gf + 6 * level
+    for j in range(6):
+        out[j] = (
+            _dot6(c, phi + 6 * j, x[0], x[1], x[2], x[3], x[4], x[5])
+            + c[g0 + j] * ya
+            + c[g1 + j] * yb
+            + (c[gf + j] * f if mode != _STICK else 0.0)
+        )
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _equalise(c, x):  # pragma: no cover - compiled
+    """A stuck pair: wheel and body get their momentum-weighted common velocity, exactly equal
+    (an inelastic projection: it never adds energy)."""
+    v = c[COEF.share_wheel] * x[0] + c[COEF.share_body] * x[1]
+    x[0] = v
+    x[1] = v
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _may_dip(v0, v1, d0, d1):  # pragma: no cover - compiled
+    """Whether the cubic Hermite interpolant of a relative velocity (signed to be >= 0 at
+    both ends: ``v0``, ``v1``; end slopes times the chunk length: ``d0``, ``d1``) can reach
+    zero inside the chunk. A cheap bound: the Hermite basis functions of the slopes lie in
+    ``[0, 4/27]`` and ``[-4/27, 0]``."""
+    return min(v0, v1) < (4.0 / 27.0) * (max(0.0, -d0) + max(0.0, d1))
+
+
+@numba.njit(cache=True, nogil=True)
+def _dips(v0, v1, d0, d1):  # pragma: no cover - compiled
+    """Whether the cubic Hermite interpolant of :func:`_may_dip` goes below zero in (0, 1)."""
+    if not _may_dip(v0, v1, d0, d1):
+        return False
+    qa = 6.0 * (v0 - v1) + 3.0 * (d0 + d1)  # p'(s) = qa s^2 + qb s + qc
+    qb = 6.0 * (v1 - v0) - 4.0 * d0 - 2.0 * d1
+    qc = d0
+    roots = np.empty(2)
+    nr = 0
+    if abs(qa) < 1e-300:
+        if qb != 0.0:
+            roots[0] = -qc / qb
+            nr = 1
+    else:
+        disc = qb * qb - 4.0 * qa * qc
+        if disc >= 0.0:
+            sq = math.sqrt(disc)
+            roots[0] = (-qb - sq) / (2.0 * qa)
+            roots[1] = (-qb + sq) / (2.0 * qa)
+            nr = 2
+    for r in range(nr):
+        t = roots[r]
+        if 0.0 < t < 1.0:
+            t2, t3 = t * t, t * t * t
+            p = (
+                (2 * t3 - 3 * t2 + 1) * v0
+                + (t3 - 2 * t2 + t) * d0
+                + (-2 * t3 + 3 * t2) * v1
+                + (t3 - t2) * d1
+            )
+            if p < 0.0:
+                return True
+    return False
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _slip_check(c, mode, fy, xa, ya, xb, yb, tau):  # pragma: no cover - compiled
+    """A slip chunk from ``xa`` to ``xb``: 2 if its relative velocity changed sign (the mode
+    ended), 1 if it may have crossed zero and come back inside (see :func:`_dips`), else 0."""
+    f = mode * fy
+    v0, v1 = mode * (xa[1] - xa[0]), mode * (xb[1] - xb[0])
+    if v1 < 0.0:
+        return 2
+    g = mode * c[COEF.rel_gain] * tau
+    d0 = g * (_holding_force(c, xa, ya) - f)
+    d1 = g * (_holding_force(c, xb, yb) - f)
+    return 1 if _dips(v0, v1, d0, d1) else 0
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _mode_ended(c, mode, fy, xa, ya, xb, yb, tau):  # pragma: no cover - compiled
+    """Whether a chunk from ``xa`` to ``xb`` in ``mode`` left the mode: 2 for certain, 1 if
+    it may have (refine to find out), 0 if not."""
+    if fy <= 0.0:
+        return 0
+    if mode == _STICK:
+        return 2 if abs(_holding_force(c, xb, yb)) > fy else 0
+    return _slip_check(c, mode, fy, xa, ya, xb, yb, tau)
+
+
+@numba.njit(cache=True, nogil=True)
+def _event_substep(c, fy, y0, y1, x, tmp):  # pragma: no cover - compiled
+    """One substep of one car whose mode ends inside it; ``x`` (6,) start state, updated.
+
+    Chunks of ``h / 2^l`` aligned on the dyadic grid: the coarsest that fits is tried first;
+    if the mode ends inside it, the next finer one, down to ``h / 2^LEVELS``. There the
+    Bingham law picks the new mode at the chunk's start (after equalising a relative velocity
+    of at most ``|a_rel| h / 2^LEVELS``), and the chunks continue in it. A mode that the law
+    re-selects although it ended in the finest chunk (a knife edge) is kept for that chunk.
+    """
+    dy = (y1 - y0) / _FULL
+    h = c[COEF.dt]
+    mode, _ = _mode_at(c, x, y0, fy)
+    pos = 0
+    reselected = 0
+    while pos < _FULL:
+        size, level = _FULL, 0
+        while pos % size != 0 or pos + size > _FULL:
+            size >>= 1
+            level += 1
+        ya = y0 + dy * pos
+        while True:
+            yb = y0 + dy * (pos + size)
+            _chunk(c, level, mode, fy, x, ya, yb, tmp)
+            ended = _mode_ended(c, mode, fy, x, ya, tmp, yb, h * size / _FULL)
+            if ended == 0:
+                break
+            if level < LEVELS:
+                size >>= 1
+                level += 1
+                continue
+            if ended == 1:  # the finest chunk: a possible dip is below resolution
+                break
+            if mode != _STICK:
+                _equalise(c, x)
+            new_mode, _ = _mode_at(c, x, ya, fy)
+            if new_mode != mode and reselected < 2:
+                mode = new_mode
+                reselected += 1
+                size = 0  # restart from this position in the new mode
+            else:
+                _chunk(c, level, mode, fy, x, ya, yb, tmp)
+            break
+        if size == 0:
+            continue
+        for j in range(6):
+            x[j] = tmp[j]
+        if mode == _STICK:
+            _equalise(c, x)
+        pos += size
+        reselected = 0
+        mode, _ = _mode_at(c, x, y0 + dy * pos, fy)
+
+
+@numba.njit(cache=True, nogil=True)
+def _period(c, n_sub, m, src, dst, wfy, wcmd, wy, wev, tmp):  # pragma: no cover - compiled
+    """One control period of the ``m`` cars of a workspace: states ``src`` (6, B) (``dst`` is
+    scratch of the same shape), yield forces ``wfy``, commands ``wcmd``, road samples ``wy``
+    (n_sub + 1, B). Returns the array holding the final states (``src`` or ``dst``)."""
+    lag = c[COEF.lag]
+    kx, ky = COEF.stick_kx, c[COEF.stick_ky]
+    sw, sb = c[COEF.share_wheel], c[COEF.share_body]
+    rel_gain = c[COEF.rel_gain] * c[COEF.dt]
+    p0, q0, r0, f0 = COEF.slip_phi, COEF.slip_g0, COEF.slip_g1, COEF.slip_gf
+    p1, q1, r1 = COEF.stick_phi, COEF.stick_g0, COEF.stick_g1
+    for s in range(n_sub):
+        for k in range(m):
+            wfy[k] = lag * wfy[k] + (1.0 - lag) * wcmd[k]
+        any_event = False
+        # Every car in its start mode: both candidates on SIMD lanes, then a select.
+        for k in range(m):
+            x0, x1, x2, x3, x4, x5 = (
+                src[0, k],
+                src[1, k],
+                src[2, k],
+                src[3, k],
+                src[4, k],
+                src[5, k],
+            )
+            y0, y1, fy = wy[s, k], wy[s + 1, k], wfy[k]
+            v = x1 - x0
+            fc = _dot6(c, kx, x0, x1, x2, x3, x4, x5) + ky * y0
+            stick = (v == 0.0) & (abs(fc) <= fy) & (fy > 0.0)
+            sigma = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else (1.0 if fc > 0.0 else -1.0))
+            f = sigma * fy
+            a0, a1, a2, a3, a4, a5 = _lin6(c, p0, q0, r0, x0, x1, x2, x3, x4, x5, y0, y1)
+            b0, b1, b2, b3, b4, b5 = _lin6(c, p1, q1, r1, x0, x1, x2, x3, x4, x5, y0, y1)
+            a0 += c[f0] * f
+            a1 += c[f0 + 1] * f
+            a2 += c[f0 + 2] * f
+            a3 += c[f0 + 3] * f
+            a4 += c[f0 + 4] * f
+            a5 += c[f0 + 5] * f
+            fce = _dot6(c, kx, b0, b1, b2, b3, b4, b5) + ky * y1
+            fca = _dot6(c, kx, a0, a1, a2, a3, a4, a5) + ky * y1
+            # slip: the end sign, and whether the relative velocity may have dipped through
+            # zero and back inside the substep (then the scalar pass looks closer)
+            gs = sigma * rel_gain
+            dip = _may_dip(sigma * v, sigma * (a1 - a0), gs * (fc - f), gs * (fca - f))
+            code = 2 if (abs(fce) > fy if stick else sigma * (a1 - a0) < 0.0) else 0
+            if code == 0 and dip and not stick:
+                code = 1
+            ended = code if fy > 0.0 else 0
+            vp = sw * b0 + sb * b1
+            dst[0, k] = vp if stick else a0
+            dst[1, k] = vp if stick else a1
+            dst[2, k] = b2 if stick else a2
+            dst[3, k] = b3 if stick else a3
+            dst[4, k] = b4 if stick else a4
+            dst[5, k] = b5 if stick else a5
+            wev[k] = ended
+            any_event |= ended != 0
+        if any_event:
+            for k in range(m):
+                if wev[k] == 0:
+                    continue
+                for j in range(6):
+                    tmp[j] = src[j, k]
+                    tmp[6 + j] = dst[j, k]
+                fy, y0, y1 = wfy[k], wy[s, k], wy[s + 1, k]
+                if wev[k] == 1:  # a possible dip: look closer
+                    mode, _ = _mode_at(c, tmp, y0, fy)
+                    if _slip_check(c, mode, fy, tmp, y0, tmp[6:], y1, c[COEF.dt]) == 0:
+                        continue
+                _event_substep(c, fy, y0, y1, tmp, tmp[6:])
+                for j in range(6):
+                    dst[j, k] = tmp[j]
+        src, dst = dst, src
+    return src
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _outputs(c, x, y, f, out, i):  # pragma: no cover - compiled
+    """Rows ``body_acc ... road`` of ``out[:, i]`` for state ``x``, road ``y``, MR force ``f``."""
+    for r in range(_N_OUT):
+        out[CAR.body_acc + r, i] = (
+            _dot6(c, COEF.out_c + 6 * r, x[0], x[1], x[2], x[3], x[4], x[5])
+            + c[COEF.out_d + 2 * r] * f
+            + c[COEF.out_d + 2 * r + 1] * y
+        )
+    out[CAR.mr_force, i] = f
+    out[CAR.road, i] = y
+
+
+@numba.njit(cache=True, nogil=True)
+def _advance(c, n_sub, buf, cars, ncars, wy):  # pragma: no cover - compiled
+    """Advance the listed cars (``cars[:ncars]`` into ``buf``) over one period; their road
+    samples are ``wy[:, k]`` for the k-th listed car (k < _BLOCK). Writes state, yield force
+    and outputs into ``buf``."""
+    m = ncars
+    src, dst = np.empty((6, _BLOCK)), np.empty((6, _BLOCK))
+    w3 = np.empty((2, _BLOCK))
+    wfy, wcmd = w3[0], w3[1]
+    wev = np.empty(_BLOCK, dtype=np.int8)
+    tmp = np.empty(12)
+    i0 = cars[0]
+    run = cars[m - 1] - i0 + 1 == m
+    if run:
+        src[:, :m] = buf[0:6, i0 : i0 + m]
+        wfy[:m] = buf[CAR.yield_force, i0 : i0 + m]
+        wcmd[:m] = buf[CAR.command, i0 : i0 + m]
+    else:
+        for k in range(m):
+            for j in range(6):
+                src[j, k] = buf[j, cars[k]]
+            wfy[k] = buf[CAR.yield_force, cars[k]]
+            wcmd[k] = buf[CAR.command, cars[k]]
+    fin = _period(c, n_sub, m, src, dst, wfy, wcmd, wy, wev, tmp)
+    for k in range(m):
+        i = cars[k]
+        for j in range(6):
+            tmp[j] = fin[j, k]
+            buf[j, i] = tmp[j]
+        y = wy[n_sub, k]
+        buf[CAR.yield_force, i] = wfy[k]
+        _outputs(c, tmp, y, _mr_force(c, tmp, y, wfy[k]), buf, i)
+
+
+# -- the road ---------------------------------------------------------------------------------
+@numba.njit(cache=True, nogil=True, inline="always")
+def _road_next(buf, rng, ring, i, g):  # pragma: no cover - compiled
+    """Generate sample ``g`` of car ``i``'s OU road into its ring from sample ``g - 1``."""
+    r = ring.shape[0]
+    ring[g % r, i] = buf[CAR.road_rho, i] * ring[(g - 1) % r, i] + buf[CAR.road_innov, i] * _normal(
+        rng, STREAM.road, i
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def _fill_ring(buf, rng, ring, replay, i, g0, g1):  # pragma: no cover - compiled
+    """Samples ``g0 .. g1 - 1`` of car ``i``'s road into its ring."""
+    r = ring.shape[0]
+    if buf[CAR.replay, i] != 0.0:
+        last = replay.shape[0] - 1
+        for g in range(g0, g1):
+            ring[g % r, i] = replay[min(g, last), i]
+    else:
+        for g in range(g0, g1):
+            _road_next(buf, rng, ring, i, g)
+
+
+# -- entry points -----------------------------------------------------------------------------
+@numba.njit(cache=True, nogil=True)
+def step(c, n_steps, ahead, actions, buf, step_index, rng, ring, replay, flags, envk, obs, info):
+    """One control period of a batch of cars, with their observations, rewards and info.
+
+    ``c`` coefficients (:data:`COEF`), ``n_steps`` periods per episode, ``ahead`` road
+    samples generated ahead of the car, ``actions`` (N,) commanded yield forces (clipped to
+    ``[0, max_yield]``: the damper's physical range), ``buf`` (CAR.size, N) the cars,
+    ``step_index`` (N,) periods done, ``rng`` (STREAM.size, N) streams, ``ring`` (R, N) road
+    ring, ``replay`` (M, N) stored profiles, ``flags`` (2, N) bool: row 0 the cars to advance
+    (the others hold still), row 1 set where an advanced car's episode just ended; ``envk``
+    (:data:`ENVK`), ``obs`` (N, OBS.size) float32 and ``info`` (INFO.size, N) written.
+
+    Returns the number of episodes that just ended (>= 0), or NOT_FINITE (an action is not
+    finite) / EPISODE_OVER (an active car's episode is over), having changed nothing.
+    """  # pragma: no cover - compiled
+    n = buf.shape[1]
+    n_sub = (c.size - COEF.period_w) // 6 - 1
+    active = flags[0]
+    for i in range(n):
+        if not math.isfinite(actions[i]):
+            return NOT_FINITE
+    for i in range(n):
+        if active[i] and step_index[i] >= n_steps:
+            return EPISODE_OVER
+    max_yield = c[COEF.max_yield]
+    r = ring.shape[0]
+    cars = np.empty(_BLOCK, dtype=np.int64)
+    wy = np.empty((n_sub + 1, _BLOCK))
+    for b0 in range(0, n, _BLOCK):
+        m = 0
+        for i in range(b0, min(b0 + _BLOCK, n)):
+            if active[i]:
+                cars[m] = i
+                m += 1
+        if m == 0:
+            continue
+        for k in range(m):
+            i = cars[k]
+            a = float(actions[i])  # the damper's range, evaluated as np.clip does
+            a = a if a > 0.0 else 0.0
+            buf[CAR.command, i] = a if a < max_yield else max_yield
+            g = step_index[i] * n_sub
+            _fill_ring(buf, rng, ring, replay, i, g + ahead + 1, g + ahead + n_sub + 1)
+        together = cars[m - 1] - cars[0] + 1 == m
+        for k in range(m):
+            together &= step_index[cars[k]] == step_index[cars[0]]
+        for s in range(n_sub + 1):
+            if together:
+                row = (step_index[cars[0]] * n_sub + s) % r
+                wy[s, :m] = ring[row, cars[0] : cars[0] + m]
+            else:
+                for k in range(m):
+                    wy[s, k] = ring[(step_index[cars[k]] * n_sub + s) % r, cars[k]]
+        _advance(c, n_sub, buf, cars, m, wy)
+    n_ended = 0
+    for i in range(n):
+        step_index[i] += active[i]
+        ended = active[i] and step_index[i] >= n_steps
+        flags[1, i] = ended
+        n_ended += ended
+    observe(buf, rng, envk, active, obs, info)
+    return n_ended
+
+
+@numba.njit(cache=True, nogil=True)
+def advance_given_road(c, buf, road, start):  # pragma: no cover - compiled
+    """One control period of every car of ``buf`` on given road samples: ``road`` (M, N)
+    sample-major, car ``i`` reading rows ``start[i] ... start[i] + n_sub``. Commands are
+    ``buf[CAR.command]`` as they are (no clipping)."""
+    n = buf.shape[1]
+    n_sub = (c.size - COEF.period_w) // 6 - 1
+    cars = np.empty(_BLOCK, dtype=np.int64)
+    wy = np.empty((n_sub + 1, _BLOCK))
+    for b0 in range(0, n, _BLOCK):
+        m = min(b0 + _BLOCK, n) - b0
+        for k in range(m):
+            cars[k] = b0 + k
+            for s in range(n_sub + 1):
+                wy[s, k] = road[start[b0 + k] + s, b0 + k]
+        _advance(c, n_sub, buf, cars, m, wy)
+
+
+@numba.njit(cache=True, nogil=True)
+def reset_cars(c, ahead, cars, rk, buf, step_index, rng, ring, replay):  # pragma: no cover
+    """Start new episodes for ``cars``: road constants and settled start from ``rk``
+    (:data:`RESET`), or (where ``buf[CAR.replay]`` is set) at rest on the stored profile.
+
+    A random road starts settled: its elevation from the stationary distribution and the car
+    from the passive car's stationary distribution given it (``x = gain y + L n``), all drawn
+    from the car's road stream; then ``ahead`` samples are generated ahead of the car.
+    """
+    tmp = np.empty(6)
+    for i in cars:
+        step_index[i] = 0
+        buf[CAR.command, i] = 0.0
+        buf[CAR.yield_force, i] = 0.0
+        if buf[CAR.replay, i] != 0.0:
+            y = replay[0, i]
+            for j in range(3):
+                buf[j, i] = 0.0
+                buf[3 + j, i] = y
+        else:
+            buf[CAR.road_rho, i] = rk[RESET.rho]
+            buf[CAR.road_innov, i] = rk[RESET.innov]
+            y = rk[RESET.std] * _normal(rng, STREAM.road, i)
+            for j in range(6):
+                tmp[j] = _normal(rng, STREAM.road, i)
+            for j in range(6):
+                acc = rk[RESET.gain + j] * y
+                for q in range(6):
+                    acc += rk[RESET.chol + 6 * j + q] * tmp[q]
+                buf[j, i] = acc
+        ring[0, i] = y
+        _fill_ring(buf, rng, ring, replay, i, 1, ahead + 1)
+        for j in range(6):
+            tmp[j] = buf[j, i]
+        _outputs(c, tmp, y, 0.0, buf, i)
+
+
+@numba.njit(cache=True, nogil=True)
+def observe(buf, rng, envk, noisy, obs, info):  # pragma: no cover - compiled
+    """Every car's observation (row ``i`` of ``obs``) and info, reward components and reward
+    (column ``i`` of ``info``); observation noise on the cars where ``noisy``."""
+    n = buf.shape[1]
+    k1 = envk[ENVK.tire_stiffness]
+    for i in range(n):
+        v1, v2, v3 = buf[CAR.wheel_vel, i], buf[CAR.body_vel, i], buf[CAR.motor_vel, i]
+        susp, tire, acc = buf[CAR.susp_defl, i], buf[CAR.tire_defl, i], buf[CAR.body_acc, i]
+        obs[i, OBS.body_vel] = v2
+        obs[i, OBS.wheel_vel] = v1
+        obs[i, OBS.motor_vel] = v3
+        obs[i, OBS.susp_defl] = susp
+        obs[i, OBS.susp_vel] = v2 - v1
+        obs[i, OBS.motor_defl] = buf[CAR.motor_pos, i] - buf[CAR.wheel_pos, i]
+        obs[i, OBS.tire_defl] = tire
+        obs[i, OBS.body_acc] = acc
+        obs[i, OBS.mr_force] = buf[CAR.mr_force, i]
+        info[INFO.body_acc, i] = acc
+        info[INFO.wheel_acc, i] = buf[CAR.wheel_acc, i]
+        info[INFO.susp_defl, i] = susp
+        info[INFO.susp_vel, i] = v2 - v1
+        info[INFO.tire_defl, i] = tire
+        info[INFO.tire_load, i] = k1 * tire
+        info[INFO.commanded_yield_force, i] = buf[CAR.command, i]
+        info[INFO.yield_force, i] = buf[CAR.yield_force, i]
+        info[INFO.mr_force, i] = buf[CAR.mr_force, i]
+        info[INFO.road, i] = buf[CAR.road, i]
+        tire_load = k1 * tire
+        comfort = acc * acc * envk[ENVK.scale]
+        holding = tire_load * tire_load * envk[ENVK.scale + 1]
+        travel = susp * susp * envk[ENVK.scale + 2]
+        info[INFO.comfort, i] = comfort
+        info[INFO.road_holding, i] = holding
+        info[INFO.travel, i] = travel
+        info[INFO.reward, i] = -(
+            envk[ENVK.weight] * comfort
+            + envk[ENVK.weight + 1] * holding
+            + envk[ENVK.weight + 2] * travel
+        )
+    if envk[ENVK.noise] > 0.0 or envk[ENVK.noise + 1] > 0.0:
+        for i in range(n):
+            if noisy[i]:
+                for j in range(_N_OBS):
+                    if envk[ENVK.noise + j] > 0.0:
+                        obs[i, j] += envk[ENVK.noise + j] * _normal(rng, STREAM.noise, i)
