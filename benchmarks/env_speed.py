@@ -37,7 +37,7 @@ import numpy as np
 
 import mr_suspension_env  # noqa: F401  (registers MRQuarterCar-v0)
 from mr_suspension_env import QuarterCarParams, RoadParams, model, road
-from mr_suspension_env.simulator import EpisodeConfig
+from mr_suspension_env.simulator import EnvConfig
 
 OUT_DIR = Path("results/bench")
 CARTPOLE = "CartPole-v1"
@@ -156,7 +156,7 @@ def _vector_run(env_id: str, n: int, n_steps: int, seed: int, **kwargs):
 
 
 def bench_vector(reps: int, sizes=VECTOR_SIZES) -> list[dict]:
-    episode = EpisodeConfig().n_steps
+    episode = EnvConfig().n_steps
     rows = []
     for n in sizes:
         # whole episodes (+1: the step on which next-step autoreset restarts the cars), and

@@ -37,8 +37,15 @@ from __future__ import annotations
 import math
 from collections import namedtuple
 
+import llvmlite.binding
 import numba
 import numpy as np
+
+# The first pass of a substep (see _period) reads a dozen rows of workspace arrays that LLVM
+# cannot tell apart, so vectorising it needs more runtime alias checks than LLVM's default
+# budget (128): raise the budget (a process-wide LLVM option; it only lets LLVM version more
+# loops). Set before anything is compiled; numba's on-disk cache keeps the result.
+llvmlite.binding.set_option("mr_suspension_env", "-vectorize-memory-check-threshold=1024")
 
 __all__ = [
     "CAR",
@@ -77,7 +84,7 @@ def layout(*fields):
     return out
 
 
-LEVELS = 10  # bisection depth: events located within physics_dt / 2^LEVELS
+LEVELS = 7  # bisection depth: events located within physics_dt / 2^LEVELS
 _NL = LEVELS + 1  # propagators of h, h/2, ..., h/2^LEVELS
 _FULL = 1 << LEVELS  # a substep in units of the finest level
 
@@ -289,13 +296,6 @@ def _mode_at(c, x, y, fy):  # pragma: no cover - compiled
     return (1.0 if fc > 0.0 else -1.0), fc
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
-def _mr_force(c, x, y, fy):  # pragma: no cover - compiled
-    """The MR force at state ``x`` on road ``y``: ``F_c`` stuck, ``sgn Fy`` slipping."""
-    mode, fc = _mode_at(c, x, y, fy)
-    return fc if mode == _STICK else mode * fy
-
-
 @numba.njit(cache=True, nogil=True)
 def _chunk(c, level, mode, fy, x, ya, yb, out):  # pragma: no cover - compiled
     """``out`` = state after a chunk ``h / 2^level`` in ``mode`` from ``x``, the road going
@@ -449,11 +449,15 @@ def _event_substep(c, fy, y0, y1, x, tmp):  # pragma: no cover - compiled
         mode, _ = _mode_at(c, x, y0 + dy * pos, fy)
 
 
-@numba.njit(cache=True, nogil=True)
-def _period(c, n_sub, m, src, dst, wfy, wcmd, wy, wev, tmp):  # pragma: no cover - compiled
-    """One control period of the ``m`` cars of a workspace: states ``src`` (6, B) (``dst`` is
-    scratch of the same shape), yield forces ``wfy``, commands ``wcmd``, road samples ``wy``
-    (n_sub + 1, B). Returns the array holding the final states (``src`` or ``dst``)."""
+@numba.njit(cache=True, nogil=True, inline="always")
+def _period(c, n_sub, m, src, dst, wfy, wcmd, wev, wy, tmp):  # pragma: no cover - compiled
+    """One control period of the ``m`` cars of a workspace: states ``src`` (6, B) (``dst``
+    scratch of the same shape), yield forces ``wfy``, commands ``wcmd``, event codes ``wev``
+    (B,), road samples ``wy`` (n_sub + 1, B).
+
+    Inlined into the caller that allocates the workspace: LLVM then knows that the arrays
+    are distinct, and runs the first pass of every substep on SIMD lanes (for arrays it
+    cannot tell apart it gives up: too many runtime alias checks)."""
     lag = c[COEF.lag]
     kx, ky = COEF.stick_kx, c[COEF.stick_ky]
     sw, sb = c[COEF.share_wheel], c[COEF.share_body]
@@ -463,8 +467,8 @@ def _period(c, n_sub, m, src, dst, wfy, wcmd, wy, wev, tmp):  # pragma: no cover
     for s in range(n_sub):
         for k in range(m):
             wfy[k] = lag * wfy[k] + (1.0 - lag) * wcmd[k]
-        any_event = False
-        # Every car in its start mode: both candidates on SIMD lanes, then a select.
+        # Every car in its start mode: both candidates on SIMD lanes, then a select (the
+        # loop body is branch-free so that LLVM vectorises it).
         for k in range(m):
             x0, x1, x2, x3, x4, x5 = (
                 src[0, k],
@@ -478,7 +482,8 @@ def _period(c, n_sub, m, src, dst, wfy, wcmd, wy, wev, tmp):  # pragma: no cover
             v = x1 - x0
             fc = _dot6(c, kx, x0, x1, x2, x3, x4, x5) + ky * y0
             stick = (v == 0.0) & (abs(fc) <= fy) & (fy > 0.0)
-            sigma = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else (1.0 if fc > 0.0 else -1.0))
+            sigma_at_zero = 1.0 if fc > 0.0 else -1.0
+            sigma = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else sigma_at_zero)
             f = sigma * fy
             a0, a1, a2, a3, a4, a5 = _lin6(c, p0, q0, r0, x0, x1, x2, x3, x4, x5, y0, y1)
             b0, b1, b2, b3, b4, b5 = _lin6(c, p1, q1, r1, x0, x1, x2, x3, x4, x5, y0, y1)
@@ -490,14 +495,17 @@ def _period(c, n_sub, m, src, dst, wfy, wcmd, wy, wev, tmp):  # pragma: no cover
             a5 += c[f0 + 5] * f
             fce = _dot6(c, kx, b0, b1, b2, b3, b4, b5) + ky * y1
             fca = _dot6(c, kx, a0, a1, a2, a3, a4, a5) + ky * y1
-            # slip: the end sign, and whether the relative velocity may have dipped through
-            # zero and back inside the substep (then the scalar pass looks closer)
-            gs = sigma * rel_gain
-            dip = _may_dip(sigma * v, sigma * (a1 - a0), gs * (fc - f), gs * (fca - f))
-            code = 2 if (abs(fce) > fy if stick else sigma * (a1 - a0) < 0.0) else 0
-            if code == 0 and dip and not stick:
-                code = 1
-            ended = code if fy > 0.0 else 0
+            # Slip: the end sign, and whether the relative velocity may have dipped through
+            # zero and back inside the substep (then the scalar pass looks closer).
+            v_start, v_end = sigma * v, sigma * (a1 - a0)
+            d0, d1 = sigma * rel_gain * (fc - f), sigma * rel_gain * (fca - f)
+            low = v_start if v_start < v_end else v_end
+            m0 = -d0 if d0 < 0.0 else 0.0
+            m1 = d1 if d1 > 0.0 else 0.0
+            dip = low < (4.0 / 27.0) * (m0 + m1)
+            definite = (abs(fce) > fy) if stick else (v_end < 0.0)
+            code = 2.0 if definite else (1.0 if dip and not stick else 0.0)
+            wev[k] = code if fy > 0.0 else 0.0
             vp = sw * b0 + sb * b1
             dst[0, k] = vp if stick else a0
             dst[1, k] = vp if stick else a1
@@ -505,25 +513,29 @@ def _period(c, n_sub, m, src, dst, wfy, wcmd, wy, wev, tmp):  # pragma: no cover
             dst[3, k] = b3 if stick else a3
             dst[4, k] = b4 if stick else a4
             dst[5, k] = b5 if stick else a5
-            wev[k] = ended
-            any_event |= ended != 0
-        if any_event:
+        any_event = 0.0
+        for k in range(m):
+            any_event += wev[k]
+        if any_event > 0.0:
             for k in range(m):
-                if wev[k] == 0:
+                if wev[k] == 0.0:
                     continue
                 for j in range(6):
                     tmp[j] = src[j, k]
                     tmp[6 + j] = dst[j, k]
-                fy, y0, y1 = wfy[k], wy[s, k], wy[s + 1, k]
-                if wev[k] == 1:  # a possible dip: look closer
-                    mode, _ = _mode_at(c, tmp, y0, fy)
-                    if _slip_check(c, mode, fy, tmp, y0, tmp[6:], y1, c[COEF.dt]) == 0:
+                # (names of their own: a value of the vectorised loop used after it would
+                # stop LLVM from vectorising it)
+                fy_k, ya, yb = wfy[k], wy[s, k], wy[s + 1, k]
+                if wev[k] == 1.0:  # a possible dip: look closer
+                    mode_k = _mode_at(c, tmp, ya, fy_k)[0]
+                    if _slip_check(c, mode_k, fy_k, tmp, ya, tmp[6:], yb, c[COEF.dt]) == 0:
                         continue
-                _event_substep(c, fy, y0, y1, tmp, tmp[6:])
+                _event_substep(c, fy_k, ya, yb, tmp, tmp[6:])
                 for j in range(6):
                     dst[j, k] = tmp[j]
-        src, dst = dst, src
-    return src
+        for j in range(6):
+            for k in range(m):
+                src[j, k] = dst[j, k]
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -539,16 +551,13 @@ def _outputs(c, x, y, f, out, i):  # pragma: no cover - compiled
     out[CAR.road, i] = y
 
 
-@numba.njit(cache=True, nogil=True)
-def _advance(c, n_sub, buf, cars, ncars, wy):  # pragma: no cover - compiled
-    """Advance the listed cars (``cars[:ncars]`` into ``buf``) over one period; their road
-    samples are ``wy[:, k]`` for the k-th listed car (k < _BLOCK). Writes state, yield force
-    and outputs into ``buf``."""
-    m = ncars
+@numba.njit(cache=True, nogil=True, inline="always")
+def _advance(c, n_sub, buf, cars, m, wy):  # pragma: no cover - compiled
+    """Advance the listed cars (``cars[:m]`` into ``buf``) over one period; their road
+    samples are ``wy[:, k]`` for the k-th listed car. Writes state, yield force and outputs
+    into ``buf``. Allocates the workspace (see :func:`_period`)."""
     src, dst = np.empty((6, _BLOCK)), np.empty((6, _BLOCK))
-    w3 = np.empty((2, _BLOCK))
-    wfy, wcmd = w3[0], w3[1]
-    wev = np.empty(_BLOCK, dtype=np.int8)
+    wfy, wcmd, wev = np.empty(_BLOCK), np.empty(_BLOCK), np.empty(_BLOCK)
     tmp = np.empty(12)
     i0 = cars[0]
     run = cars[m - 1] - i0 + 1 == m
@@ -562,38 +571,60 @@ def _advance(c, n_sub, buf, cars, ncars, wy):  # pragma: no cover - compiled
                 src[j, k] = buf[j, cars[k]]
             wfy[k] = buf[CAR.yield_force, cars[k]]
             wcmd[k] = buf[CAR.command, cars[k]]
-    fin = _period(c, n_sub, m, src, dst, wfy, wcmd, wy, wev, tmp)
+    _period(c, n_sub, m, src, dst, wfy, wcmd, wev, wy, tmp)
+    # the outputs at the period's end, on SIMD lanes (dst is free again: it holds them)
+    kx, ky = COEF.stick_kx, c[COEF.stick_ky]
+    oc, od = COEF.out_c, COEF.out_d
     for k in range(m):
-        i = cars[k]
-        for j in range(6):
-            tmp[j] = fin[j, k]
-            buf[j, i] = tmp[j]
-        y = wy[n_sub, k]
-        buf[CAR.yield_force, i] = wfy[k]
-        _outputs(c, tmp, y, _mr_force(c, tmp, y, wfy[k]), buf, i)
+        x0, x1, x2, x3, x4, x5 = src[0, k], src[1, k], src[2, k], src[3, k], src[4, k], src[5, k]
+        y, fy = wy[n_sub, k], wfy[k]
+        v = x1 - x0
+        fc = _dot6(c, kx, x0, x1, x2, x3, x4, x5) + ky * y
+        # the Bingham law at the instant (as _mode_at, branch-free)
+        stuck = (v == 0.0) & (abs(fc) <= fy) & (fy > 0.0)
+        sigma_at_zero = 1.0 if fc > 0.0 else -1.0
+        sigma = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else sigma_at_zero)
+        f = fc if stuck else sigma * fy
+        dst[0, k] = _dot6(c, oc, x0, x1, x2, x3, x4, x5) + c[od] * f + c[od + 1] * y
+        dst[1, k] = _dot6(c, oc + 6, x0, x1, x2, x3, x4, x5) + c[od + 2] * f + c[od + 3] * y
+        dst[2, k] = _dot6(c, oc + 12, x0, x1, x2, x3, x4, x5) + c[od + 4] * f + c[od + 5] * y
+        dst[3, k] = _dot6(c, oc + 18, x0, x1, x2, x3, x4, x5) + c[od + 6] * f + c[od + 7] * y
+        dst[4, k] = f
+    if run:
+        buf[0:6, i0 : i0 + m] = src[:, :m]
+        buf[CAR.yield_force, i0 : i0 + m] = wfy[:m]
+        buf[CAR.body_acc : CAR.body_acc + _N_OUT + 1, i0 : i0 + m] = dst[: _N_OUT + 1, :m]
+        buf[CAR.road, i0 : i0 + m] = wy[n_sub, :m]
+    else:
+        for k in range(m):
+            i = cars[k]
+            for j in range(6):
+                buf[j, i] = src[j, k]
+            buf[CAR.yield_force, i] = wfy[k]
+            for j in range(_N_OUT + 1):
+                buf[CAR.body_acc + j, i] = dst[j, k]
+            buf[CAR.road, i] = wy[n_sub, k]
 
 
 # -- the road ---------------------------------------------------------------------------------
-@numba.njit(cache=True, nogil=True, inline="always")
-def _road_next(buf, rng, ring, i, g):  # pragma: no cover - compiled
-    """Generate sample ``g`` of car ``i``'s OU road into its ring from sample ``g - 1``."""
-    r = ring.shape[0]
-    ring[g % r, i] = buf[CAR.road_rho, i] * ring[(g - 1) % r, i] + buf[CAR.road_innov, i] * _normal(
-        rng, STREAM.road, i
-    )
-
-
 @numba.njit(cache=True, nogil=True)
 def _fill_ring(buf, rng, ring, replay, i, g0, g1):  # pragma: no cover - compiled
-    """Samples ``g0 .. g1 - 1`` of car ``i``'s road into its ring."""
+    """Samples ``g0 .. g1 - 1`` of car ``i``'s road into its ring (row ``g % len(ring)``):
+    the OU recursion ``z[g] = rho z[g - 1] + innov xi`` or the stored profile."""
     r = ring.shape[0]
+    j = g0 % r
     if buf[CAR.replay, i] != 0.0:
         last = replay.shape[0] - 1
         for g in range(g0, g1):
-            ring[g % r, i] = replay[min(g, last), i]
+            ring[j, i] = replay[min(g, last), i]
+            j = j + 1 if j + 1 < r else 0
     else:
-        for g in range(g0, g1):
-            _road_next(buf, rng, ring, i, g)
+        rho, innov = buf[CAR.road_rho, i], buf[CAR.road_innov, i]
+        z = ring[j - 1 if j > 0 else r - 1, i]
+        for _ in range(g0, g1):
+            z = rho * z + innov * _normal(rng, STREAM.road, i)
+            ring[j, i] = z
+            j = j + 1 if j + 1 < r else 0
 
 
 # -- entry points -----------------------------------------------------------------------------
