@@ -11,6 +11,7 @@ import math
 import numpy as np
 import scipy.signal
 
+from ._validation import choice, finite_array, integer, real
 from .params import RoadParams
 
 __all__ = [
@@ -24,16 +25,27 @@ __all__ = [
 ]
 
 
-def _check_samples(n: int, dt: float) -> None:
-    if int(n) != n or n < 1:
-        raise ValueError(f"n_samples must be an integer >= 1, got {n!r}")
-    if not (math.isfinite(dt) and dt > 0):
-        raise ValueError(f"dt must be a finite number > 0 s, got {dt!r}")
+# Largest record a generator builds: 8e8 bytes of float64. Longer requests are refused with
+# this number instead of failing with a MemoryError (or swapping) half-way.
+MAX_SAMPLES = 10**8
+# Largest accepted elevation magnitude, m: above any road on Earth relative to sea level, and
+# small enough that the car's responses and their squares stay finite.
+MAX_ELEVATION = 1e4
 
 
-def _check_speed(speed: float) -> None:
-    if not (math.isfinite(speed) and speed > 0):
-        raise ValueError(f"speed must be a finite number > 0 m/s, got {speed!r}")
+def _check_samples(n: int, dt: float) -> tuple[int, float]:
+    return (
+        integer("n_samples", n, low=1, high=MAX_SAMPLES),
+        real("dt", dt, low=0.0, low_open=True, unit="s"),
+    )
+
+
+def _check_speed(speed: float) -> float:
+    return real("speed", speed, low=0.0, low_open=True, high=1e3, unit="m/s")
+
+
+def _check_height(name: str, value: float) -> float:
+    return real(name, value, low=-MAX_ELEVATION, high=MAX_ELEVATION, unit="m")
 
 
 def iso8608_psd(n: np.ndarray, road_class: str = "C", n0: float = 0.1) -> np.ndarray:
@@ -73,7 +85,11 @@ def iso8608_road(
     -------
     ndarray, shape (n_samples,)
     """
-    _check_samples(n_samples, dt)
+    if not isinstance(road, RoadParams):
+        raise TypeError(f"road must be a RoadParams, got {type(road).__name__}")
+    n_samples, dt = _check_samples(n_samples, dt)
+    if initial is not None:
+        initial = _check_height("initial", initial)
     var = road.stationary_variance
     rho = math.exp(-road.decay_rate * dt)
     z0 = math.sqrt(var) * rng.standard_normal() if initial is None else float(initial)
@@ -85,9 +101,9 @@ def iso8608_road(
     return z
 
 
-def _times(n_samples: int, dt: float, t0: float = 0.0) -> np.ndarray:
-    _check_samples(n_samples, dt)
-    return t0 + dt * np.arange(n_samples)
+def _times(n_samples: int, dt: float) -> np.ndarray:
+    n_samples, dt = _check_samples(n_samples, dt)
+    return dt * np.arange(n_samples)
 
 
 def bump(
@@ -104,27 +120,30 @@ def bump(
     ``shape="cosine"`` is ``h (1 - cos(2 pi s / L)) / 2`` (ISO 2631-style 1-cos bump, smooth);
     ``shape="half-sine"`` is ``h sin(pi s / L)`` (a kink at either edge).
     """
-    _check_speed(speed)
-    if not (math.isfinite(length) and length > 0):
-        raise ValueError(f"length must be a finite number > 0 m, got {length!r}")
+    speed = _check_speed(speed)
+    height = _check_height("height", height)
+    length = real("length", length, low=0.0, low_open=True, high=1e6, unit="m")
+    start = real("start", start, unit="m")
+    choice("shape", shape, ("cosine", "half-sine"))
     s = (_times(n_samples, dt) * speed - start) / length
     inside = (s >= 0) & (s <= 1)
     if shape == "cosine":
         profile = 0.5 * height * (1.0 - np.cos(2.0 * np.pi * s))
-    elif shape == "half-sine":
-        profile = height * np.sin(np.pi * s)
     else:
-        raise ValueError(f"shape must be 'cosine' or 'half-sine', got {shape!r}")
+        profile = height * np.sin(np.pi * s)
     return np.where(inside, profile, 0.0)
 
 
 def step(dt: float, n_samples: int, height: float = 0.02, at: float = 0.5) -> np.ndarray:
     """A step of ``height`` m at time ``at`` s (a kerb; linear over one sample)."""
+    height, at = _check_height("height", height), real("at", at, unit="s")
     return np.where(_times(n_samples, dt) >= at, height, 0.0)
 
 
 def sine(dt: float, n_samples: int, amplitude: float = 0.01, frequency: float = 1.5) -> np.ndarray:
     """``amplitude sin(2 pi frequency t)``, m (frequency in Hz, as the tire sees it)."""
+    amplitude = _check_height("amplitude", amplitude)
+    frequency = real("frequency", frequency, low=0.0, high=1e6, unit="Hz")
     return amplitude * np.sin(2.0 * np.pi * frequency * _times(n_samples, dt))
 
 
@@ -137,6 +156,9 @@ def sine_sweep(
 ) -> np.ndarray:
     """Logarithmic sine sweep from ``f_start`` to ``f_end`` Hz over the record
     (``scipy.signal.chirp``), m."""
+    amplitude = _check_height("amplitude", amplitude)
+    f_start = real("f_start", f_start, low=0.0, low_open=True, high=1e6, unit="Hz")
+    f_end = real("f_end", f_end, low=0.0, low_open=True, high=1e6, unit="Hz")
     t = _times(n_samples, dt)
     return amplitude * scipy.signal.chirp(
         t, f0=f_start, t1=max(t[-1], dt), f1=f_end, method="logarithmic", phi=-90
@@ -153,18 +175,18 @@ def replay(
     """A measured profile (elevations ``spacing`` m apart) driven at ``speed``, resampled at
     ``dt`` by linear interpolation.
 
-    Raises ``ValueError`` if the profile is shorter than the distance the car covers.
+    Raises ``ValueError`` if the profile is shorter than the distance the car covers, holds
+    non-finite elevations or elevations beyond ``MAX_ELEVATION`` (1e4 m), and ``TypeError``
+    if it is not a numeric array-like.
     """
-    _check_speed(speed)
-    profile = np.asarray(profile, dtype=float)
-    if profile.ndim != 1 or profile.size < 2:
+    speed = _check_speed(speed)
+    profile = finite_array("road_profile", profile, ndim=1, max_abs=MAX_ELEVATION, unit="m")
+    if profile.size < 2:
         raise ValueError(
-            f"road_profile must be a 1-D array of >= 2 elevations, got {profile.shape}"
+            f"road_profile must be a 1-D array of >= 2 elevations, got shape {profile.shape}"
         )
-    if not np.all(np.isfinite(profile)):
-        raise ValueError("road_profile must contain only finite elevations")
-    if not (math.isfinite(spacing) and spacing > 0):
-        raise ValueError(f"road_spacing must be a finite number > 0 m, got {spacing!r}")
+    spacing = real("road_spacing", spacing, low=0.0, low_open=True, high=1e6, unit="m")
+    n_samples, dt = _check_samples(n_samples, dt)
     distance = _times(n_samples, dt) * speed
     covered = spacing * (profile.size - 1)
     if distance[-1] > covered * (1 + 1e-12):
