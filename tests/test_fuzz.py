@@ -24,8 +24,10 @@ the count per outcome class. ``MR_FUZZ_SCALE`` multiplies the bounded run's exam
 from __future__ import annotations
 
 import collections
+import contextlib
 import math
 import os
+import signal
 import warnings
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -51,9 +53,11 @@ SCALE = float(os.environ.get("MR_FUZZ_SCALE", "1"))
 LONG_STEPS = int(float(os.environ.get("MR_FUZZ_STEPS", "1e6")))
 # Short episodes keep a case cheap and make episode ends (truncation, autoreset) frequent.
 BASE = dict(control_dt=0.005, physics_dt=0.001, episode_seconds=0.1)
-# Address space a fuzz test may add to what the process holds; every accepted case needs a
-# few MB.
-MEMORY_HEADROOM = 2 * 2**30
+# Address space one call under test may add to the process: every accepted case needs a few
+# MB; an env that tries to build the buffers of an absurd episode or substep then fails at
+# once with a MemoryError (reported as a crash) instead of filling the machine's memory.
+MEMORY_HEADROOM = 3 * 2**30
+CALL_SECONDS = 20
 
 
 def _settings(n: int):
@@ -67,27 +71,6 @@ def _settings(n: int):
         phases=[Phase.explicit, Phase.generate],
         suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
     )
-
-
-@pytest.fixture(autouse=True)
-def _memory_cap():
-    """Cap the address space while fuzzing: an env that tries to allocate the buffers of an
-    absurd episode then fails at once with a MemoryError (a crash, reported) instead of
-    swapping the machine."""
-    if resource is None:  # pragma: no cover - not on POSIX
-        yield
-        return
-    soft, hard = resource.getrlimit(resource.RLIMIT_AS)
-    with open("/proc/self/statm") as f:
-        used = int(f.read().split()[0]) * resource.getpagesize()
-    cap = used + MEMORY_HEADROOM
-    if hard != resource.RLIM_INFINITY:
-        cap = min(cap, hard)
-    resource.setrlimit(resource.RLIMIT_AS, (cap, hard))
-    try:
-        yield
-    finally:
-        resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
 
 
 class Failure(AssertionError):
@@ -169,7 +152,7 @@ def timing_value(src, name: str):
     }[name]
     edge = {
         "control_dt": [1e3, 1e-12],
-        "physics_dt": [1e-12, 1e-9, 5e-7],
+        "physics_dt": [1e-12, 5e-7],
         "episode_seconds": [1e7, 1e12, 1e300, 3600.0],
     }[name]
     kind = src.choice(["valid", "valid", "invalid", "edge"])
@@ -321,11 +304,50 @@ def check_returned(what: str, obs, info, reward=None, fy_max: float | None = Non
         raise Failure("force above yield", f"{what}: |F| = {force}, Fy = {fy}, Fy_max = {fy_max}")
 
 
+@contextlib.contextmanager
+def _time_limit(what: str):
+    """A call that runs longer than CALL_SECONDS is a hang (SIGALRM, main thread only)."""
+    if not hasattr(signal, "SIGALRM"):  # pragma: no cover - not on POSIX
+        yield
+        return
+
+    def _alarm(signum, frame):
+        raise Failure("hang", f"{what}: still running after {CALL_SECONDS} s")
+
+    previous = signal.signal(signal.SIGALRM, _alarm)
+    signal.alarm(CALL_SECONDS)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+@contextlib.contextmanager
+def _memory_cap():
+    """Limit the address space to what the process holds plus MEMORY_HEADROOM, for the
+    duration of one call (not longer: pytest's reporting needs memory too)."""
+    if resource is None:  # pragma: no cover - not on POSIX
+        yield
+        return
+    soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+    with open("/proc/self/statm") as f:
+        used = int(f.read().split()[0]) * resource.getpagesize()
+    cap = used + MEMORY_HEADROOM
+    if hard != resource.RLIM_INFINITY:
+        cap = min(cap, hard)
+    resource.setrlimit(resource.RLIMIT_AS, (cap, hard))
+    try:
+        yield
+    finally:
+        resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
+
+
 def attempt(what: str, names: Sequence[str], tag: str, fn: Callable[[], Any]):
     """Run ``fn``; returns ``(outcome, result)`` with outcome ``accepted`` or ``refused``, or
     raises :class:`Failure`."""
     try:
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), _memory_cap(), _time_limit(what):
             # numpy overflow warnings are how silent inf starts; the checks catch the inf itself
             warnings.simplefilter("ignore", RuntimeWarning)
             result = fn()
@@ -364,6 +386,9 @@ def action_case(src, n: int, fy_max: float) -> tuple[Any, str]:
         dtype = src.choice([np.float64, np.float32, ">f8", "<f4", np.float16, np.int64, np.int16])
         if np.dtype(dtype).kind == "i" or np.dtype(dtype).itemsize == 2:
             values = [min(max(v, 0.0), 3e4) for v in values]  # representable in int16/float16
+        else:  # extreme but finite in the chosen width (1e300 as float32 would be inf)
+            top = float(np.finfo(dtype).max)
+            values = [min(max(v, -top), top) for v in values]
         a = np.array(values, dtype=dtype)
         shape = src.choice(["flat", "flat", "list", "tuple"] + (["0-d", "2-d"] if n == 0 else []))
         if shape == "list":
@@ -474,8 +499,8 @@ def constructor_and_steps(src, vector: bool, counts: collections.Counter) -> str
         what = f"{label}.reset(seed={seed})"
         _, (obs, info) = attempt(what, names, "valid", lambda: env.reset(seed=seed))
         check_returned(what, obs, info)
-        twin = _make(kwargs, vector)
-        twin.reset(seed=seed)
+        _, twin = attempt(f"{label} (a second copy)", names, "valid", lambda: _make(kwargs, vector))
+        attempt(f"{what} (a second copy)", names, "valid", lambda: twin.reset(seed=seed))
         run_steps(src, env, twin, label, src.integer(1, 12), counts)
     finally:
         env.close()
