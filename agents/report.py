@@ -17,6 +17,9 @@ of the physics:
 - ``pareto.png``: comfort against suspension travel for every baseline, the policy and a
   sweep of the sky-hook gain;
 - ``bump.png``: response to the 5 cm 1-cos bump of :func:`agents.evaluate.bump_test`;
+- ``bouc_wen_loops.png``: force-displacement and force-velocity loops of the modified Bouc-Wen
+  MR damper (:class:`mr_suspension_env.dampers.BoucWen`) for the 2.5 Hz, 1.5 cm sine of
+  Spencer et al. 1997 at 0, 0.75, 1.5 and 2.25 V;
 - ``animation.gif``: the rendered env (``render_mode="rgb_array"``) driven by the policy.
 """
 
@@ -184,6 +187,7 @@ def make_report(
     pareto = _fig_pareto(out, rows, sweep, policy_name)
     bump_rows, bump = _fig_bump(out, trio, policy_name, policy)
     gif = _animation(out, policy, budget.gif_seconds)
+    loops = _fig_bouc_wen(out)
 
     text = _markdown(
         policy_name=policy_name,
@@ -191,7 +195,7 @@ def make_report(
         command=command or "python " + shlex.join(sys.argv),
         budget=budget,
         fast=fast,
-        figures=[bode, timeresp, psd, bars, pareto, bump, gif],
+        figures=[bode, timeresp, psd, bars, pareto, bump, loops, gif],
         rows=rows,
         bump_rows=bump_rows,
         seed_paragraph=_seed_paragraph(bode, psd, rows, policy_name),
@@ -671,6 +675,52 @@ def _fig_bump(out: Path, trio: Mapping[str, Any], policy_name: str, policy):
         + "The table below lists every controller."
     )
     return rows, _Figure("bump.png", "Bump response", caption, {})
+
+
+def _fig_bouc_wen(out: Path) -> _Figure:
+    """Hysteresis loops of the modified Bouc-Wen damper (Spencer et al. 1997, its Fig. 6)."""
+    import matplotlib.pyplot as plt
+
+    from mr_suspension_env.dampers import BoucWen
+
+    damper, dt, amplitude, freq = BoucWen(), 1e-3, 0.015, 2.5
+    t = np.arange(0.0, 3.0 / freq + dt / 2, dt)
+    x = amplitude * np.sin(2 * np.pi * freq * t)
+    cycle = t >= 2.0 / freq - dt / 2  # the third cycle: the start from rest has died out
+    velocity = np.gradient(x, dt)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
+    colours = plt.cm.viridis(np.linspace(0.0, 0.85, 4))
+    peaks = {}
+    for volts, colour in zip((0.0, 0.75, 1.5, 2.25), colours, strict=True):
+        f = damper.force_history(x, dt, volts)[cycle]
+        peaks[volts] = float(np.abs(f).max())
+        label = f"{volts:g} V"
+        axes[0].plot(100 * x[cycle], f, color=colour, label=label)
+        axes[1].plot(100 * velocity[cycle], f, color=colour, label=label)
+    for ax, name in zip(axes, ("displacement (cm)", "velocity (cm/s)"), strict=True):
+        ax.set_xlabel(name)
+        ax.grid(True, alpha=0.3)
+        ax.axhline(0.0, color="0.5", lw=0.6)
+        ax.axvline(0.0, color="0.5", lw=0.6)
+    axes[0].set_ylabel("damper force (N)")
+    axes[0].legend(loc="upper left", fontsize=8)
+    fig.suptitle(
+        f"Modified Bouc-Wen MR damper (Spencer et al. 1997): {freq:g} Hz, "
+        f"{100 * amplitude:g} cm sine, constant voltage"
+    )
+    fig.tight_layout()
+    _save(fig, out / "bouc_wen_loops.png")
+    caption = (
+        "The damper of the paper's Table 1 (not scaled to this car) driven by its 2.5 Hz, "
+        "1.5 cm test; third cycle. Peak force "
+        + " / ".join(f"{peaks[v]:.0f}" for v in peaks)
+        + " N at "
+        + " / ".join(f"{v:g}" for v in peaks)
+        + " V. The force-velocity loops do not pass through the origin (hysteresis) and "
+        "steepen at low velocity (the roll-off of the c1 dashpot); all loops sit "
+        f"{damper.k1 * damper.x0:.0f} N low, the accumulator's preload k1 x0."
+    )
+    return _Figure("bouc_wen_loops.png", "Bouc-Wen MR damper: hysteresis loops", caption, peaks)
 
 
 def _animation(out: Path, policy, seconds: float) -> _Figure:

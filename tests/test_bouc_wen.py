@@ -383,3 +383,18 @@ def test_yield_force_curve_and_its_inverse():
     assert isinstance(d.voltage_for_yield_force(lo * 3.0), float)
     with pytest.raises(ValueError, match="yield_force must be finite"):
         d.voltage_for_yield_force([1.0, math.nan])
+
+
+def test_report_figure_of_the_loops(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from agents.report import _fig_bouc_wen
+
+    fig = _fig_bouc_wen(tmp_path)
+    assert (tmp_path / fig.file).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    _, x = _sine(seconds=1.2)
+    third = _sine(seconds=1.2)[0] >= 0.8 - DT / 2
+    for v, peak in fig.facts.items():
+        assert peak == pytest.approx(np.abs(BoucWen().force_history(x, DT, v)[third]).max())
+    assert list(fig.facts) == list(VOLTAGES) and np.all(np.diff(list(fig.facts.values())) > 0)
