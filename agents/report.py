@@ -678,7 +678,7 @@ def _fig_bump(out: Path, trio: Mapping[str, Any], policy_name: str, policy):
 
 
 def _fig_bouc_wen(out: Path) -> _Figure:
-    """Hysteresis loops of the modified Bouc-Wen damper (Spencer et al. 1997, its Fig. 6)."""
+    """Hysteresis loops of the modified Bouc-Wen damper (Spencer et al. 1997)."""
     import matplotlib.pyplot as plt
 
     from mr_suspension_env.dampers import BoucWen
@@ -711,7 +711,7 @@ def _fig_bouc_wen(out: Path) -> _Figure:
     fig.tight_layout()
     _save(fig, out / "bouc_wen_loops.png")
     caption = (
-        "The damper of the paper's Table 1 (not scaled to this car) driven by its 2.5 Hz, "
+        "The damper with the paper's parameters (not scaled to this car) driven by its 2.5 Hz, "
         "1.5 cm test; third cycle. Peak force "
         + " / ".join(f"{peaks[v]:.0f}" for v in peaks)
         + " N at "

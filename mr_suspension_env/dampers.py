@@ -1,8 +1,8 @@
 """The modified Bouc-Wen MR damper of Spencer, Dyke, Sain & Carlson (1997), standalone.
 
 Source: B. F. Spencer Jr., S. J. Dyke, M. K. Sain, J. D. Carlson, "Phenomenological model for
-magnetorheological dampers", J. Eng. Mech. 123(3), 1997, 230-238 (the "modified Bouc-Wen"
-model of its Fig. 5 and eqs. 11-16, parameters of its Table 1).
+magnetorheological dampers", J. Eng. Mech. 123(3), 1997: its "modified Bouc-Wen" model and
+the parameters it identified for it (a table in N, cm, s, V).
 
 Model
 -----
@@ -31,9 +31,12 @@ rule, whose implicit equation in the increment of ``w`` is a scalar, strictly mo
 equation, solved by safeguarded Newton iteration inside a bracket that always contains the
 root. The filter ``u`` is integrated exactly (``v`` is held over each interval). Each sample
 interval is split into :meth:`BoucWen.substeps` equal substeps so that the relaxation rate
-times the substep stays below :data:`RATE_STEP`. The error against a tight-tolerance
-``scipy.integrate.solve_ivp`` (Radau) solution is stated and tested in
-``tests/test_bouc_wen.py``.
+times the substep stays below :data:`RATE_STEP`; across a yield transition, where ``z`` swings
+from one bound to the other within a fraction of a millisecond, substeps are shortened further
+so that ``z`` moves by at most :data:`Z_STEP` ``z_max`` in one. Measured against a
+tight-tolerance ``scipy.integrate.solve_ivp`` (Radau) solution at 1 ms samples (details and
+tests in ``tests/test_bouc_wen.py``): largest force error 0.16 % of the peak force, largest
+error of the interval-mean force 0.17 %; second order in the substep.
 
 All compiled functions take the parameter array of :meth:`BoucWen.as_array` and nothing else
 but floats, so they can be called from another compiled core, per car and per substep.
@@ -78,7 +81,7 @@ P_C0A, P_C0B, P_K0, P_C1A, P_C1B, P_K1, P_X0, P_ALPHA_A, P_ALPHA_B = range(9)
 P_A, P_ETA, P_ZMAX, P_B_LOAD, P_C_UNLOAD, P_A_UNLOAD, P_B_UNLOAD, P_VMAX = range(9, 17)
 N_PARAMS = 17
 
-_CM = 1e-2  # m per cm: Table 1 of the paper is in N, cm, s, V
+_CM = 1e-2  # m per cm: the paper's parameter table is in N, cm, s, V
 
 
 def _p(default: float, unit: str, doc: str):
@@ -87,9 +90,9 @@ def _p(default: float, unit: str, doc: str):
 
 @dataclass(frozen=True)
 class BoucWen:
-    """Modified Bouc-Wen MR damper (Spencer et al. 1997, Fig. 5, eqs. 11-16), SI units.
+    """Modified Bouc-Wen MR damper (Spencer et al. 1997), SI units.
 
-    Defaults are the paper's identified parameters (its Table 1, N-cm-s-V) converted to SI.
+    Defaults are the paper's identified parameters (its table in N, cm, s, V) converted to SI.
     Force coefficients (``c0*``, ``c1*``, ``k*``, ``alpha_*``) scale together with
     :meth:`scaled`, which scales the force exactly and leaves ``y`` and ``z`` unchanged.
 
@@ -120,7 +123,7 @@ class BoucWen:
     eta : float
         Rate of the first-order filter on the coil voltage, 1/s. Paper: 190 (5.3 ms).
     max_voltage : float
-        Largest command voltage, V. Paper: 2.25 (the range over which Table 1 was identified).
+        Largest command voltage, V. Paper: 2.25 (the range the parameters were identified on).
 
     Raises
     ------
@@ -247,7 +250,7 @@ class BoucWen:
         settles to ``z = z_max`` and ``F = Fy + c0 c1 / (c0 + c1) V``: a Bingham line. ``Fy`` is
         its zero-velocity intercept, which is what the Bingham model's yield force is, so a
         controller's commanded Bingham yield force maps onto it one to one. Below the roll-off
-        velocity the force follows the steep ``c1`` dashpot, as the paper's Fig. 7 shows.
+        velocity the force follows the steep ``c1`` dashpot (the paper's roll-off).
         """
         return _map(bouc_wen_yield_force, self._voltage(voltage), self.as_array())
 
@@ -303,7 +306,12 @@ class BoucWen:
         if not np.all(np.isfinite(x)):
             raise ValueError("displacement must be finite (m)")
         n_sub = self.substeps(dt)
-        v = np.broadcast_to(self._voltage(voltage), x.shape).astype(np.float64)
+        v = self._voltage(voltage)
+        if v.ndim > 1 or v.size not in (1, x.size):
+            raise ValueError(
+                f"voltage must be a scalar or one value per sample ({x.size}), shape {v.shape}"
+            )
+        v = np.broadcast_to(v.reshape(-1), x.shape).astype(np.float64)
         return _history(x, float(dt), v, self.as_array(), n_sub)
 
     def _voltage(self, voltage):

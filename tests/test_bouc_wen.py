@@ -2,7 +2,7 @@
 magnetorheological dampers", 1997): against an independent fine-step solution of the paper's
 equations in the paper's own units, and against the paper's qualitative results.
 
-The reference (:func:`_reference`) integrates the paper's equations with the Table 1 values in
+The reference (:func:`_reference`) integrates the paper's equations with the identified values in
 N, cm, s, V, written out here independently of the package, by ``scipy.integrate.solve_ivp``
 (Radau, rtol 1e-10) restarted at every sample (the piston velocity jumps there). Comparing its
 forces (N) with the SI model's checks the unit conversion and the integration at once.
@@ -26,8 +26,8 @@ from scipy.integrate import solve_ivp
 
 from mr_suspension_env.dampers import BoucWen, _history, bouc_wen_step
 
-# Table 1 of the paper, N-cm-s-V; these numbers are typed from the paper, not from the package.
-TABLE1 = {
+# The paper's identified parameters, N-cm-s-V, typed from the paper, not from the package.
+PAPER = {
     "c0a": 21.0,
     "c0b": 3.50,
     "k0": 46.9,
@@ -47,7 +47,7 @@ DT = 1e-3  # s, the env's default physics substep
 VOLTAGES = (0.0, 0.75, 1.5, 2.25)
 
 
-def _reference(x_m, dt, voltage, table=TABLE1):
+def _reference(x_m, dt, voltage, table=PAPER):
     """Force (N) at each sample and mean force over each interval, from solve_ivp in cm."""
     P = table
     x = np.asarray(x_m) * 100.0  # cm
@@ -116,7 +116,7 @@ def sine_reference():
 def test_defaults_are_table1_in_si():
     d = BoucWen()
     per_cm = {"c0a", "c0b", "k0", "c1a", "c1b", "k1", "alpha_a", "alpha_b"}
-    for name, value in TABLE1.items():
+    for name, value in PAPER.items():
         if name in per_cm:
             expected = value * 100.0  # N/cm -> N/m
         elif name == "x0":
@@ -182,6 +182,7 @@ def test_invalid_scale_is_named(scale):
         ({"displacement": [0.0, math.nan]}, "displacement must be finite"),
         ({"displacement": np.zeros((2, 2))}, "displacement must be a non-empty 1-D array"),
         ({"displacement": []}, "displacement must be a non-empty 1-D array"),
+        ({"voltage": [1.0, 2.0]}, r"voltage must be a scalar or one value per sample \(5\)"),
     ],
 )
 def test_invalid_history_inputs_are_named(kwargs, match):
@@ -234,7 +235,7 @@ def test_random_path_and_voltage_match_reference():
 @pytest.mark.parametrize("beta_cm", [600.0, 100.0])  # unloading by tanh (beta > gamma) and tan
 def test_other_loop_shapes_match_reference(beta_cm):
     _, x = _sine(seconds=0.4)
-    table = {**TABLE1, "beta": beta_cm}
+    table = {**PAPER, "beta": beta_cm}
     f_ref, _ = _reference(x, DT, 2.25, table)
     f = BoucWen(beta=beta_cm * 1e4).force_history(x, DT, 2.25)
     assert np.abs(f - f_ref).max() <= 2e-3 * np.abs(f_ref).max()
@@ -252,7 +253,7 @@ def loops():
 def test_peak_force_rises_with_voltage(loops):
     _, forces = loops
     peaks = [np.abs(forces[v]).max() for v in VOLTAGES]
-    assert np.all(np.diff(peaks) > 100.0)  # N: distinct loops, as in the paper's Fig. 6
+    assert np.all(np.diff(peaks) > 100.0)  # N: distinct loops, as in the paper's figures
 
 
 def test_loops_are_hysteretic_and_dissipate_more_with_voltage(loops):
@@ -263,7 +264,7 @@ def test_loops_are_hysteretic_and_dissipate_more_with_voltage(loops):
         f = forces[v] - d.k1 * (x - d.x0)  # the accumulator stores energy, it does not dissipate
         up, down = np.argmax(x), np.argmin(x)
         # At both ends of the stroke the velocity is zero but the force is not (measured 75-152
-        # N): the force-velocity curve is a loop around the origin (the paper's Fig. 6b), the
+        # N): the force-velocity curve is a loop around the origin (as in the paper), the
         # force keeping the sign of the stroke just finished.
         assert f[up] > 50.0 and f[down] < -50.0
         areas.append(np.trapezoid(f, x))  # one cycle: the work done on the damper, J
