@@ -113,7 +113,7 @@ def sine_reference():
 
 
 # -- parameters -------------------------------------------------------------------------------
-def test_defaults_are_table1_in_si():
+def test_defaults_are_the_papers_values_in_si():
     d = BoucWen()
     per_cm = {"c0a", "c0b", "k0", "c1a", "c1b", "k1", "alpha_a", "alpha_b"}
     for name, value in PAPER.items():
