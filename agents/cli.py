@@ -1,15 +1,41 @@
-"""The ``train.py`` command line: train / evaluate / report / tune."""
+"""The ``train.py`` command line: train / evaluate / report / tune / export.
+
+Safety rules: options are never matched by prefix (``--timestep`` is an error, not
+``--timesteps``); training never writes into a run folder that exists unless ``--resume``
+(continue it, from its own ``config.yml``) or ``--overwrite`` (replace it) is given; a user
+mistake ends in one line on stderr naming the culprit and the accepted choices, exit status 2,
+and no folder left behind.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 __all__ = ["main", "parse_env_kwargs"]
+
+PROG = "train.py"
+EXIT_USAGE = 2
+
+
+class _UsageError(Exception):
+    """Raised for mistakes found before any heavy import (training module not loaded yet)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with prefix matching off and one-line errors."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
+
+    def error(self, message: str):
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def parse_env_kwargs(text: str | None) -> dict[str, Any]:
@@ -22,14 +48,14 @@ def parse_env_kwargs(text: str | None) -> dict[str, Any]:
         try:
             value = json.loads(text)
         except json.JSONDecodeError as e:
-            raise SystemExit(f"--env-kwargs: invalid JSON ({e})") from e
+            raise _UsageError(f"--env-kwargs: invalid JSON ({e})") from e
         if not isinstance(value, dict):
-            raise SystemExit("--env-kwargs: JSON must be an object")
+            raise _UsageError("--env-kwargs: JSON must be an object")
         return value
     out: dict[str, Any] = {}
     for item in text.split(","):
         if "=" not in item:
-            raise SystemExit(f"--env-kwargs: expected key=value, got {item!r}")
+            raise _UsageError(f"--env-kwargs: expected key=value, got {item!r}")
         key, raw = item.split("=", 1)
         try:
             out[key.strip()] = json.loads(raw)
@@ -38,53 +64,170 @@ def parse_env_kwargs(text: str | None) -> dict[str, Any]:
     return out
 
 
-def _add_common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--n-roads", type=int, default=20, help="evaluation roads (default 20)")
-    p.add_argument("--no-robustness", action="store_true", help="skip the robustness table")
+def _parse_set(items: list[str] | None) -> list[tuple[list[str], Any]]:
+    out = []
+    for item in items or []:
+        if "=" not in item:
+            raise _UsageError(f"--set: expected KEY=VALUE, got {item!r}")
+        key, raw = item.split("=", 1)
+        try:
+            value = json.loads(raw)
+        except json.JSONDecodeError:
+            value = raw
+        out.append((key.strip().split("."), value))
+    return out
+
+
+def _add_benchmark_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--n-roads", type=int, default=20, help="evaluation roads of the benchmark (default: 20)"
+    )
+    p.add_argument(
+        "--no-robustness", action="store_true", help="skip the robustness table (default: off)"
+    )
+
+
+def _add_train_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--algo",
+        choices=("ppo", "sac"),
+        default=None,
+        help="algorithm, hyperparameters from hyperparams/<algo>.yml (default: ppo)",
+    )
+    p.add_argument(
+        "--seed", type=int, default=None, help="training seed, 0 <= seed < 10000 (default: 0)"
+    )
+    p.add_argument(
+        "--timesteps",
+        type=int,
+        default=None,
+        help="override n_timesteps; with --resume it may only extend the run "
+        "(default: the YAML's n_timesteps)",
+    )
+    p.add_argument(
+        "--env-kwargs",
+        default=None,
+        help="env constructor arguments, JSON or key=value,key=value (default: none)",
+    )
+    p.add_argument(
+        "--run-dir", default=None, help="run folder (default: results/<algo>-seed<seed>)"
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run in --run-dir from its config.yml and newest valid "
+        "checkpoint (default: off)",
+    )
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an existing run folder (only one that train.py wrote) (default: off)",
+    )
+    p.add_argument(
+        "--randomize",
+        action="store_true",
+        help="domain randomisation: classes B-D, 10-30 m/s, +-20%% mass and "
+        "stiffness (default: off)",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (default: off)")
+    p.add_argument(
+        "--no-benchmark",
+        action="store_true",
+        help="train only, skip the benchmark afterwards (default: off)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=None,
+        metavar="KEY=VALUE",
+        help="override a hyperparameter (dotted keys, JSON values), e.g. "
+        "pretrain.samples=2000; repeatable (default: none)",
+    )
+    _add_benchmark_flags(p)
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="train.py", description="MR damper control on MRQuarterCar-v0 with SB3."
+    parser = _Parser(
+        prog=PROG,
+        description="MR damper control on MRQuarterCar-v0 with SB3. Without a command: train.",
     )
-    sub = parser.add_subparsers(dest="command")
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
     tr = sub.add_parser("train", help="train a policy, then run the standard benchmark (default)")
-    for p in (parser, tr):
-        p.add_argument("--algo", choices=("ppo", "sac"), default="ppo")
-        p.add_argument("--seed", type=int, default=0, help="training seed, < 10000")
-        p.add_argument("--timesteps", type=int, default=None, help="override n_timesteps")
-        p.add_argument("--env-kwargs", default=None, help="JSON or key=value,key=value")
-        p.add_argument("--run-dir", default=None, help="default results/<algo>-seed<seed>")
-        p.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
-        p.add_argument(
-            "--randomize",
-            action="store_true",
-            help="domain randomisation: classes B-D, 10-30 m/s, +-20%% mass and stiffness",
-        )
-        p.add_argument("--no-progress", action="store_true", help="no progress bar")
-        p.add_argument(
-            "--set",
-            action="append",
-            default=[],
-            metavar="KEY=VALUE",
-            help="override a hyperparameter (dotted keys, JSON values), e.g. pretrain.samples=2000",
-        )
-        _add_common(p)
+    _add_train_flags(parser)
+    _add_train_flags(tr)
+
     ev = sub.add_parser("evaluate", help="standard benchmark of a saved or the shipped policy")
-    ev.add_argument("--model", default=None, help="run directory (default: shipped policy)")
-    ev.add_argument("--out", default="results/evaluate")
-    _add_common(ev)
+    ev.add_argument("--model", default=None, help="run folder (default: the shipped policy)")
+    ev.add_argument(
+        "--out", default="results/evaluate", help="output folder (default: results/evaluate)"
+    )
+    _add_benchmark_flags(ev)
+
     rp = sub.add_parser("report", help="figures and report (results/report/report.md)")
-    rp.add_argument("--model", default=None, help="run directory (default: shipped policy)")
-    rp.add_argument("--out", default="results/report")
-    rp.add_argument("--n-roads", type=int, default=20)
+    rp.add_argument("--model", default=None, help="run folder (default: the shipped policy)")
+    rp.add_argument(
+        "--out", default="results/report", help="output folder (default: results/report)"
+    )
+    rp.add_argument("--n-roads", type=int, default=20, help="evaluation roads (default: 20)")
+
     tu = sub.add_parser("tune", help="Optuna search over PPO hyperparameters and reward weights")
-    tu.add_argument("--trials", type=int, default=20)
-    tu.add_argument("--storage", default="sqlite:///results/optuna.db",
-                    help="any SQLAlchemy URL; share one to tune from several machines")  # fmt: skip
-    tu.add_argument("--study-name", default="mrquartercar-ppo")
-    tu.add_argument("--trial-timesteps", type=int, default=300_000)
-    tu.add_argument("--seed", type=int, default=0)
+    tu.add_argument("--trials", type=int, default=20, help="trials this worker runs (default: 20)")
+    tu.add_argument(
+        "--storage",
+        default="sqlite:///results/optuna.db",
+        help="SQLAlchemy URL; point several workers or machines at one "
+        "postgresql://user:password@host/db to share the study "
+        "(default: sqlite:///results/optuna.db)",
+    )
+    tu.add_argument(
+        "--study-name",
+        default="mrquartercar-ppo",
+        help="study to create or join (default: mrquartercar-ppo)",
+    )
+    tu.add_argument(
+        "--trial-timesteps",
+        type=int,
+        default=300_000,
+        help="training steps per trial (default: 300000)",
+    )
+    tu.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="base training seed; trial k trains with seed + k (default: 0)",
+    )
+    tu.add_argument(
+        "--sampler-seed",
+        type=int,
+        default=None,
+        help="TPE sampler seed of this worker, recorded in each trial (default: "
+        "drawn at random, so that workers explore different points)",
+    )
+    tu.add_argument(
+        "--n-roads", type=int, default=20, help="validation roads per trial (default: 20)"
+    )
+    tu.add_argument(
+        "--env-kwargs", default=None, help="fixed env arguments for every trial (default: none)"
+    )
+    tu.add_argument(
+        "--set",
+        action="append",
+        default=None,
+        metavar="KEY=VALUE",
+        help="fix a hyperparameter for every trial, over the sampled ones; "
+        "repeatable (default: none)",
+    )
+
+    ex = sub.add_parser("export", help="ONNX graph: raw observations -> yield force (N)")
+    ex.add_argument("--model", default=None, help="run folder (default: the shipped policy)")
+    ex.add_argument(
+        "--out", default="policy.onnx", help="ONNX file to write (default: policy.onnx)"
+    )
+    ex.add_argument(
+        "--no-check",
+        action="store_true",
+        help="skip the onnxruntime-vs-predict check and latency timing (default: off)",
+    )
     return parser
 
 
@@ -127,6 +270,7 @@ def _benchmark(
     policies.update(extra or {})
     policies[name] = policy
     rows = compare(policies, n_roads=n_roads)
+    out_dir.mkdir(parents=True, exist_ok=True)
     save_results(rows, out_dir, "benchmark")
     print("\n## Standard benchmark (ISO 8608 C, 20 m/s, 20 held-out roads)\n")
     print(format_table(rows))
@@ -182,54 +326,107 @@ def _verdict(rows: list[dict], name: str) -> str:
     return "\n".join(lines)
 
 
-def _train(args) -> int:
-    from .training import resolve_config, train
-
-    env_kwargs = parse_env_kwargs(args.env_kwargs)
-    overrides = _overrides(args.algo, args.set)
-    if args.randomize:
-        overrides["randomize"] = True
-    config = resolve_config(args.algo, args.seed, args.timesteps, env_kwargs, overrides)
-    run_dir = Path(args.run_dir or f"results/{args.algo}-seed{args.seed}")
-    print(f"training {args.algo} for {config['n_timesteps']} steps into {run_dir}")
-    start = time.perf_counter()
-    policy, seconds = train(config, run_dir, resume=args.resume, progress_bar=not args.no_progress)
-    print(f"trained in {seconds:.0f} s")
-    _benchmark(
-        policy, args.algo, run_dir, args.n_roads, not args.no_robustness, _teacher_of(run_dir)
-    )
-    print(f"\nresults in {run_dir}/ (total {time.perf_counter() - start:.0f} s)")
-    return 0
+def _positive(name: str, value: int | None) -> None:
+    if value is not None and value < 1:
+        raise _UsageError(f"{name} must be >= 1, got {value}")
 
 
-def _overrides(algo: str, items: list[str]) -> dict[str, Any]:
+def _overrides(algo: str, items: list[tuple[list[str], Any]]) -> dict[str, Any]:
     """Top-level hyperparameter overrides from ``--set a.b=value`` (nested keys merged into
     the YAML entry)."""
     from .training import load_hyperparams
 
     base = load_hyperparams(algo)
     out: dict[str, Any] = {}
-    for item in items:
-        if "=" not in item:
-            raise SystemExit(f"--set: expected KEY=VALUE, got {item!r}")
-        key, raw = item.split("=", 1)
-        try:
-            value = json.loads(raw)
-        except json.JSONDecodeError:
-            value = raw
-        path = key.strip().split(".")
+    for path, value in items:
         top = path[0]
         if top not in out:
             out[top] = base.get(top) if len(path) > 1 else None
         if len(path) == 1:
             out[top] = value
             continue
+        if out[top] is not None and not isinstance(out[top], dict):
+            raise _UsageError(f"--set {'.'.join(path)}: {top!r} is not a mapping")
         node = out[top] = dict(out[top] or {})
         for part in path[1:-1]:
             node[part] = dict(node.get(part) or {})
             node = node[part]
         node[path[-1]] = value
     return out
+
+
+def _train(args) -> int:
+    from .training import load_run_config, resolve_config, train
+
+    sets = _parse_set(args.set)
+    env_kwargs = parse_env_kwargs(args.env_kwargs)
+    _positive("--timesteps", args.timesteps)
+    algo = args.algo or "ppo"
+    seed = 0 if args.seed is None else args.seed
+    run_dir = Path(args.run_dir or f"results/{algo}-seed{seed}")
+    if args.resume:
+        given = [
+            flag
+            for flag, on in (
+                ("--set", sets),
+                ("--env-kwargs", env_kwargs),
+                ("--randomize", args.randomize),
+            )
+            if on
+        ]
+        if given:
+            raise _UsageError(
+                f"--resume continues the run's own {run_dir}/config.yml; only --timesteps "
+                f"(to extend n_timesteps) may change it, not {', '.join(given)}"
+            )
+        config = load_run_config(run_dir)
+        for flag, mine, theirs in (
+            ("--algo", args.algo, config["algo"]),
+            ("--seed", args.seed, config["seed"]),
+        ):
+            if mine is not None and mine != theirs:
+                raise _UsageError(f"{flag} {mine} differs from {run_dir}/config.yml ({theirs})")
+        if args.timesteps is not None:
+            if args.timesteps < config["n_timesteps"]:
+                raise _UsageError(
+                    f"--timesteps {args.timesteps} is below the run's n_timesteps "
+                    f"{config['n_timesteps']}; with --resume it may only extend the run"
+                )
+            if args.timesteps > config["n_timesteps"]:
+                print(
+                    f"--timesteps extends n_timesteps {config['n_timesteps']} -> {args.timesteps}"
+                )
+                config["n_timesteps"] = args.timesteps
+        print(
+            f"resuming {run_dir} with its config.yml ({config['algo']}, seed "
+            f"{config['seed']}, {config['n_timesteps']} steps)"
+        )
+    else:
+        overrides = _overrides(algo, sets)
+        if args.randomize:
+            overrides["randomize"] = True
+        config = resolve_config(algo, seed, args.timesteps, env_kwargs, overrides)
+        print(f"training {algo} for {config['n_timesteps']} steps into {run_dir}")
+    start = time.perf_counter()
+    policy, seconds = train(
+        config,
+        run_dir,
+        resume=args.resume,
+        overwrite=args.overwrite,
+        progress_bar=not args.no_progress,
+    )
+    print(f"trained in {seconds:.0f} s")
+    if not args.no_benchmark:
+        _benchmark(
+            policy,
+            config["algo"],
+            run_dir,
+            args.n_roads,
+            not args.no_robustness,
+            _teacher_of(run_dir),
+        )
+    print(f"\nresults in {run_dir}/ (total {time.perf_counter() - start:.0f} s)")
+    return 0
 
 
 def _load(model: str | None):
@@ -239,17 +436,11 @@ def _load(model: str | None):
 
 
 def _evaluate(args) -> int:
+    _positive("--n-roads", args.n_roads)
+    policy = _load(args.model)  # first: a bad --model leaves no output folder
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     model_dir = None if args.model is None else Path(args.model)
-    _benchmark(
-        _load(args.model),
-        "learned",
-        out,
-        args.n_roads,
-        not args.no_robustness,
-        _teacher_of(model_dir),
-    )
+    _benchmark(policy, "learned", out, args.n_roads, not args.no_robustness, _teacher_of(model_dir))
     print(f"\nresults in {out}/")
     return 0
 
@@ -257,8 +448,10 @@ def _evaluate(args) -> int:
 def _report(args) -> int:
     from .report import make_report
 
+    _positive("--n-roads", args.n_roads)
+    policy = _load(args.model)
     source = args.model or "shipped policy (agents/pretrained)"
-    path = make_report(_load(args.model), args.out, n_roads=args.n_roads, source=source)
+    path = make_report(policy, args.out, n_roads=args.n_roads, source=source)
     print(f"report written to {path}")
     return 0
 
@@ -266,11 +459,67 @@ def _report(args) -> int:
 def _tune(args) -> int:
     from .tuning import tune
 
-    tune(args.trials, args.storage, args.study_name, args.trial_timesteps, args.seed)
+    _positive("--trials", args.trials)
+    _positive("--trial-timesteps", args.trial_timesteps)
+    _positive("--n-roads", args.n_roads)
+    fixed = _overrides("ppo", _parse_set(args.set))
+    tune(
+        args.trials,
+        args.storage,
+        args.study_name,
+        args.trial_timesteps,
+        args.seed,
+        n_roads=args.n_roads,
+        sampler_seed=args.sampler_seed,
+        fixed=fixed,
+        env_kwargs=parse_env_kwargs(args.env_kwargs),
+    )
+    return 0
+
+
+def _export(args) -> int:
+    from .export import check_export, export_onnx
+
+    out = Path(args.out)
+    if out.suffix != ".onnx":
+        raise _UsageError(f"--out must name a .onnx file, got {str(out)!r}")
+    if not out.parent.is_dir():
+        raise _UsageError(f"--out: folder {out.parent} does not exist")
+    policy = _load(args.model)
+    export_onnx(policy, out)
+    print(f"wrote {out}: raw observations (batch x 9, float32, SI) -> yield force (N)")
+    if not args.no_check:
+        report = check_export(policy, out)
+        print(
+            f"onnxruntime vs predict on {report['n_obs']} observations: max |diff| "
+            f"{report['max_abs_diff_n']:.3g} N\n"
+            f"latency per decision at batch 1 (median): onnxruntime "
+            f"{report['onnxruntime_us']:.1f} us, numpy forward {report['numpy_us']:.1f} us, "
+            f"SB3 predict {report['sb3_predict_us']:.1f} us; control period 5000 us"
+        )
     return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
     command = args.command or "train"
-    return {"train": _train, "evaluate": _evaluate, "report": _report, "tune": _tune}[command](args)
+    handler = {
+        "train": _train,
+        "evaluate": _evaluate,
+        "report": _report,
+        "tune": _tune,
+        "export": _export,
+    }[command]
+    try:
+        return handler(args)
+    except _UsageError as e:
+        message = str(e)
+    except Exception as e:
+        from .training import UserError  # imported here: the module pulls in torch
+
+        if not isinstance(e, UserError):
+            raise
+        message = str(e)
+    print(f"{PROG} {command}: error: {' '.join(message.split())}", file=sys.stderr)
+    return EXIT_USAGE

@@ -1,5 +1,6 @@
-"""Stable-Baselines3 glue: an SB3 ``VecEnv`` over the native vector env, the policy-output to
-yield-force map, and a raw-observation policy wrapper for trained models.
+"""Stable-Baselines3 glue: an SB3 ``VecEnv`` over the native vector env (with the package's
+action map, :mod:`mr_suspension_env.wrappers`), and a raw-observation policy wrapper for trained
+models.
 
 SB3 cannot take a Gymnasium ``VectorEnv`` (it wants its own ``VecEnv`` with per-env info dicts,
 ``terminal_observation`` and ``TimeLimit.truncated``), so :class:`MRQuarterCarSB3VecEnv` adapts
@@ -20,7 +21,8 @@ from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
 from mr_suspension_env import QuarterCarParams
-from mr_suspension_env.env import OBSERVATION_NAMES, MRQuarterCarVectorEnv
+from mr_suspension_env.env import MRQuarterCarVectorEnv
+from mr_suspension_env.wrappers import YieldForceMap, YieldForceVectorAction
 
 __all__ = [
     "LearnedPolicy",
@@ -29,57 +31,6 @@ __all__ = [
     "YieldForceMap",
     "make_sb3_vec_env",
 ]
-
-
-_SUSP_VEL = OBSERVATION_NAMES.index("susp_vel")
-
-
-@dataclass(frozen=True)
-class YieldForceMap:
-    """Map a policy output ``a`` in [-1, 1] to a commanded yield force in N.
-
-    ``mode="force"``: ``Fy = cap ((a + 1) / 2)^p`` with ``cap`` in N.
-    ``mode="damping"``: the policy picks a damping coefficient
-    ``c = cap ((a + 1) / 2)^p`` (``cap`` in N s/m) and ``Fy = c |x2' - x1'|`` with the
-    relative velocity observed at the start of the period: the classic variable-damping view
-    of a semi-active damper, in which exploration noise scales with the motion instead of
-    kicking the body with random forces.
-
-    Why not a linear map onto [0, Fy_max]: on a class C road the forces that matter are a few
-    hundred newtons, under 5 % of Fy_max ~ 12.9 kN; a policy whose initial exploration spans
-    the whole range spends its time locking the suspension. ``a`` outside [-1, 1] is clipped
-    (SAC squashes, PPO's Gaussian does not). Forces beyond Fy_max are clipped by the env.
-    """
-
-    cap: float = 4000.0
-    exponent: float = 1.0
-    mode: str = "damping"
-
-    def __post_init__(self) -> None:
-        if not (np.isfinite(self.cap) and self.cap > 0):
-            raise ValueError(f"cap must be a finite number > 0, got {self.cap!r}")
-        if not (np.isfinite(self.exponent) and self.exponent > 0):
-            raise ValueError(f"exponent must be a finite number > 0, got {self.exponent!r}")
-        if self.mode not in ("force", "damping"):
-            raise ValueError(f"mode must be 'force' or 'damping', got {self.mode!r}")
-
-    def to_force(self, action: np.ndarray, obs: np.ndarray) -> np.ndarray:
-        """Yield forces (N,) for policy outputs (N,) or (N, 1) and raw observations (N, 9)."""
-        a = np.clip(np.asarray(action, dtype=np.float64).reshape(-1), -1.0, 1.0)
-        level = self.cap * ((a + 1.0) / 2.0) ** self.exponent
-        if self.mode == "force":
-            return level
-        return level * np.abs(np.asarray(obs, dtype=np.float64).reshape(a.size, -1)[:, _SUSP_VEL])
-
-    def to_action(self, force: np.ndarray, obs: np.ndarray) -> np.ndarray:
-        """The policy output that :meth:`to_force` maps to ``force`` (clipped to what the map
-        can reach), e.g. to imitate a hand-written controller."""
-        f = np.asarray(force, dtype=np.float64).reshape(-1)
-        if self.mode == "damping":
-            v = np.abs(np.asarray(obs, dtype=np.float64).reshape(f.size, -1)[:, _SUSP_VEL])
-            f = np.divide(f, v, out=np.zeros_like(f), where=v > 0)
-        level = np.clip(f / self.cap, 0.0, 1.0)
-        return 2.0 * level ** (1.0 / self.exponent) - 1.0
 
 
 @dataclass(frozen=True)
@@ -130,22 +81,28 @@ class MRQuarterCarSB3VecEnv(VecEnv):
         if randomize is not None:
             g = max(1, min(int(randomize.group_size), num_envs))
             sizes = [g] * (num_envs // g) + ([num_envs % g] if num_envs % g else [])
-        self.groups = [self._make_group(n) for n in sizes]
-        self.slices = np.cumsum([0] + sizes)
         self.force_map = force_map or YieldForceMap()
+        self.groups = [self._make_group(n) for n in sizes]
+        # the package's action map, one per batched group; it tracks the observations the
+        # policy answers (the damping map reads the relative velocity from them)
+        self._mapped = [self._wrap(g) for g in self.groups]
+        self.slices = np.cumsum([0] + sizes)
         action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
         obs_space = self.groups[0].single_observation_space
         super().__init__(num_envs, obs_space, action_space)
         self._first_seed = seed
         self._domain_rng = np.random.default_rng(seed)
         self._actions: np.ndarray | None = None
-        self._obs: np.ndarray | None = None  # raw observations the actions respond to
 
     def _make_group(self, n: int, params: QuarterCarParams | None = None):
         kw = dict(self.env_kwargs)
         if params is not None:
             kw["params"] = params
         return MRQuarterCarVectorEnv(num_envs=n, autoreset_mode=AutoresetMode.SAME_STEP, **kw)
+
+    def _wrap(self, group: MRQuarterCarVectorEnv) -> YieldForceVectorAction:
+        fm = self.force_map
+        return YieldForceVectorAction(group, fm.cap, fm.exponent, fm.mode)
 
     @property
     def venv(self) -> MRQuarterCarVectorEnv:
@@ -159,7 +116,8 @@ class MRQuarterCarSB3VecEnv(VecEnv):
         new = self._make_group(old.num_envs, params)
         new._rngs = old._rngs
         self.groups[k] = new
-        return new.reset(options=options)[0]
+        self._mapped[k] = self._wrap(new)
+        return self._mapped[k].reset(options=options)[0]
 
     def reset(self) -> np.ndarray:
         seed = self._seeds[0] if self._seeds and self._seeds[0] is not None else None
@@ -169,29 +127,27 @@ class MRQuarterCarSB3VecEnv(VecEnv):
             self._domain_rng = np.random.default_rng(seed)
         options = self._options[0] if self._options else None
         obs = np.empty((self.num_envs, *self.observation_space.shape), np.float32)
-        for k, group in enumerate(self.groups):
+        for k, mapped in enumerate(self._mapped):
             sl = slice(self.slices[k], self.slices[k + 1])
             group_seed = None if seed is None else seed + int(self.slices[k])
-            obs[sl] = group.reset(seed=group_seed, options=options)[0]
+            obs[sl] = mapped.reset(seed=group_seed, options=options)[0]
             if self.randomize is not None:
                 obs[sl] = self._redraw(k)
         self._reset_seeds()
         self._reset_options()
-        self._obs = obs
-        return obs.copy()
+        return obs
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = np.asarray(actions).reshape(self.num_envs)
 
     def step_wait(self):
-        forces = self.force_map.to_force(self._actions, self._obs)
-        obs = np.empty_like(self._obs)
+        obs = np.empty((self.num_envs, *self.observation_space.shape), np.float32)
         rewards = np.empty(self.num_envs, np.float32)
         dones = np.zeros(self.num_envs, dtype=bool)
         infos: list[dict] = [{} for _ in range(self.num_envs)]
-        for k, group in enumerate(self.groups):
+        for k, mapped in enumerate(self._mapped):
             lo, hi = self.slices[k], self.slices[k + 1]
-            o, r, terminated, truncated, info = group.step(forces[lo:hi])
+            o, r, terminated, truncated, info = mapped.step(self._actions[lo:hi, None])
             obs[lo:hi], rewards[lo:hi] = o, r
             done = terminated | truncated
             dones[lo:hi] = done
@@ -200,8 +156,7 @@ class MRQuarterCarSB3VecEnv(VecEnv):
                 infos[lo + i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
             if self.randomize is not None and done.all():
                 obs[lo:hi] = self._redraw(k)
-        self._obs = obs
-        return obs.copy(), rewards, dones, infos
+        return obs, rewards, dones, infos
 
     def close(self) -> None:
         for group in self.groups:

@@ -1,15 +1,26 @@
-"""Training pipeline: resolved configs, SB3 PPO/SAC on the batched env, checkpoints and resume,
-saving and loading runs. ``train.py`` is the thin command line over this module."""
+"""Training pipeline: resolved configs, SB3 PPO/SAC on the batched env, atomic checkpoints and
+resume, saving and loading runs. ``train.py`` is the thin command line over this module.
+
+Hyperparameters live in ``hyperparams/<algo>.yml`` in rl-baselines3-zoo's format (the zoo loads
+the same file); the project's own settings, which the zoo does not know (checkpointing, the
+behaviour-cloning warm start), sit under the file's ``project:`` key.
+"""
 
 from __future__ import annotations
 
 import copy
+import difflib
+import inspect
+import os
+import pickle
+import shutil
 import time
+import zipfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 import yaml
 
 from mr_suspension_env import ENV_ID
@@ -20,9 +31,12 @@ __all__ = [
     "HYPERPARAMS_DIR",
     "PRETRAINED_DIR",
     "TRAINING_SEED_LIMIT",
+    "UserError",
+    "check_env_kwargs",
     "load_hyperparams",
     "load_policy",
     "load_pretrained",
+    "load_run_config",
     "resolve_config",
     "train",
 ]
@@ -32,7 +46,36 @@ HYPERPARAMS_DIR = REPO_ROOT / "hyperparams"
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 # Training seeds stay below the evaluation seeds (agents.evaluate.EVAL_SEED = 10 000 and up).
 TRAINING_SEED_LIMIT = 10_000
-_ALGOS = ("ppo", "sac")
+ALGOS = ("ppo", "sac")
+# The zoo's wrapper entries train.py understands, and the map each one means.
+_WRAPPER_MODES = {
+    "mr_suspension_env.wrappers.ForceMapAction": "force",
+    "mr_suspension_env.wrappers.DampingMapAction": "damping",
+    "mr_suspension_env.wrappers.YieldForceAction": None,
+}
+# Keys of a hyperparameter entry that are not the algorithm's constructor arguments.
+_PIPELINE_KEYS = (
+    "policy",
+    "n_timesteps",
+    "n_envs",
+    "normalize",
+    "force_map",
+    "checkpoint_freq",
+    "checkpoint_seconds",
+    "randomize",
+    "pretrain",
+    "env_kwargs",
+)
+# Wall-clock interval between checkpoints whatever checkpoint_freq says, so that a killed run
+# loses at most this much work.
+DEFAULT_CHECKPOINT_SECONDS = 120.0
+_RUN_FILES = ("config.yml", "model.zip", "vecnormalize.pkl", "checkpoints", "tb")
+
+
+class UserError(ValueError):
+    """A mistake in what was asked for (unknown hyperparameter or env kwarg, a run folder that
+    exists or does not, a corrupt run file). The message names the culprit and what is
+    accepted; the command line prints it on one line and exits with status 2."""
 
 
 def _algo_class(algo: str):
@@ -41,15 +84,98 @@ def _algo_class(algo: str):
     return {"ppo": PPO, "sac": SAC}[algo]
 
 
+def _suggest(name: str, choices) -> str:
+    close = difflib.get_close_matches(name, list(choices), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def _force_map_from_wrappers(spec: Any, source: str) -> dict[str, Any]:
+    """The action map of a zoo ``env_wrapper:`` entry (one of the package's wrappers)."""
+    items = spec if isinstance(spec, list) else [spec]
+    if len(items) != 1:
+        raise UserError(f"{source}: env_wrapper must hold exactly one action-map wrapper")
+    item = items[0]
+    name, kwargs = next(iter(item.items())) if isinstance(item, dict) else (item, {})
+    if name not in _WRAPPER_MODES:
+        raise UserError(
+            f"{source}: env_wrapper {name!r} is not an action map train.py knows; "
+            f"accepted: {sorted(_WRAPPER_MODES)}"
+        )
+    fm = dict(kwargs or {})
+    if _WRAPPER_MODES[name] is not None:
+        fm["mode"] = _WRAPPER_MODES[name]
+    try:
+        return YieldForceMap(**fm).as_dict()
+    except TypeError as e:
+        raise UserError(f"{source}: env_wrapper {name}: {e}") from e
+
+
 def load_hyperparams(algo: str, env_id: str = ENV_ID) -> dict[str, Any]:
-    """The rl-baselines3-zoo style entry ``hyperparams/<algo>.yml[env_id]``."""
-    if algo not in _ALGOS:
-        raise ValueError(f"algo must be one of {_ALGOS}, got {algo!r}")
-    with open(HYPERPARAMS_DIR / f"{algo}.yml") as f:
+    """``hyperparams/<algo>.yml[env_id]`` merged with its ``project:`` settings; the zoo's
+    ``env_wrapper`` entry becomes ``force_map`` (the pipeline applies the same map on its
+    batched env)."""
+    if algo not in ALGOS:
+        raise UserError(f"algo must be one of {ALGOS}, got {algo!r}")
+    path = HYPERPARAMS_DIR / f"{algo}.yml"
+    with open(path) as f:
         table = yaml.safe_load(f)
     if env_id not in table:
-        raise ValueError(f"no hyperparameters for {env_id!r} in {algo}.yml")
-    return copy.deepcopy(table[env_id])
+        raise UserError(f"no hyperparameters for {env_id!r} in {path}")
+    hp = copy.deepcopy(table[env_id])
+    if "env_wrapper" in hp:
+        hp["force_map"] = _force_map_from_wrappers(hp.pop("env_wrapper"), str(path))
+    hp.update(copy.deepcopy(((table.get("project") or {}).get(env_id)) or {}))
+    return hp
+
+
+def _algo_keys(algo: str) -> set[str]:
+    params = inspect.signature(_algo_class(algo).__init__).parameters
+    return {k for k in params if k not in ("self", "env", "policy", "_init_setup_model")}
+
+
+def check_hyperparams(algo: str, hp: dict[str, Any]) -> None:
+    """Refuse keys the pipeline and the algorithm do not know, naming the accepted ones."""
+    accepted = _algo_keys(algo) | set(_PIPELINE_KEYS)
+    for key in hp:
+        if key not in accepted:
+            raise UserError(
+                f"unknown hyperparameter {key!r} for {algo}{_suggest(key, accepted)}; "
+                f"accepted: {', '.join(sorted(accepted))}"
+            )
+    nested = {
+        "pretrain": set(inspect.signature(behaviour_clone).parameters)
+        - {"model", "venv", "force_map"},
+        "force_map": {"cap", "exponent", "mode"},
+    }
+    for top, keys in nested.items():
+        value = hp.get(top) or {}
+        if not isinstance(value, dict):
+            raise UserError(f"hyperparameter {top!r} must be a mapping, got {value!r}")
+        for key in value:
+            if key not in keys:
+                raise UserError(
+                    f"unknown hyperparameter {top}.{key!r}{_suggest(key, keys)}; "
+                    f"accepted: {', '.join(sorted(keys))}"
+                )
+
+
+def check_env_kwargs(env_kwargs: dict[str, Any]) -> None:
+    """Refuse unknown env kwargs (naming the accepted ones) and values the env refuses."""
+    import gymnasium as gym
+
+    from mr_suspension_env.env import MRQuarterCarEnv
+
+    accepted = set(inspect.signature(MRQuarterCarEnv.__init__).parameters) - {"self"}
+    for key in env_kwargs:
+        if key not in accepted:
+            raise UserError(
+                f"unknown env kwarg {key!r}{_suggest(key, accepted)}; "
+                f"accepted: {', '.join(sorted(accepted))}"
+            )
+    try:
+        gym.make(ENV_ID, **env_kwargs).close()
+    except (TypeError, ValueError) as e:
+        raise UserError(f"env kwargs {env_kwargs}: {e}") from e
 
 
 def resolve_config(
@@ -59,20 +185,30 @@ def resolve_config(
     env_kwargs: dict[str, Any] | None = None,
     overrides: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Everything a run needs, as plain data (saved beside the model as ``config.yml``)."""
+    """Everything a run needs, as plain data (saved beside the model as ``config.yml``).
+
+    Raises :class:`UserError` for unknown hyperparameters or env kwargs and bad values.
+    """
     if not (0 <= int(seed) < TRAINING_SEED_LIMIT):
-        raise ValueError(
+        raise UserError(
             f"seed must be in [0, {TRAINING_SEED_LIMIT}) (evaluation seeds start at "
             f"{TRAINING_SEED_LIMIT}), got {seed!r}"
         )
     hp = load_hyperparams(algo)
     hp.update(overrides or {})
+    check_hyperparams(algo, hp)
     if timesteps is not None:
         if int(timesteps) < 1:
-            raise ValueError(f"timesteps must be >= 1, got {timesteps!r}")
+            raise UserError(f"timesteps must be >= 1, got {timesteps!r}")
         hp["n_timesteps"] = int(timesteps)
     env_kw = dict(hp.pop("env_kwargs", {}) or {})
     env_kw.update(env_kwargs or {})
+    check_env_kwargs(env_kw)
+    force_map = dict(hp.pop("force_map", {}) or {})
+    try:
+        YieldForceMap(**force_map)
+    except (TypeError, ValueError) as e:
+        raise UserError(f"force_map {force_map}: {e}") from e
     return {
         "env_id": ENV_ID,
         "algo": algo,
@@ -80,13 +216,39 @@ def resolve_config(
         "n_timesteps": int(hp.pop("n_timesteps")),
         "n_envs": int(hp.pop("n_envs")),
         "normalize": bool(hp.pop("normalize", True)),
-        "force_map": dict(hp.pop("force_map", {}) or {}),
+        "force_map": force_map,
         "checkpoint_freq": int(hp.pop("checkpoint_freq", 100_000)),
+        "checkpoint_seconds": float(hp.pop("checkpoint_seconds", DEFAULT_CHECKPOINT_SECONDS)),
         "randomize": bool(hp.pop("randomize", False)),
         "pretrain": dict(hp.pop("pretrain", {}) or {}),
         "env_kwargs": env_kw,
         "algo_kwargs": hp,
     }
+
+
+def load_run_config(run_dir: str | Path) -> dict[str, Any]:
+    """A run's ``config.yml``, checked; :class:`UserError` naming the file if it is missing,
+    truncated or not a run config."""
+    path = Path(run_dir) / "config.yml"
+    if not Path(run_dir).is_dir():
+        raise UserError(f"run folder {run_dir} does not exist")
+    if not path.is_file():
+        raise UserError(f"{path} is missing: {run_dir} is not a run folder")
+    try:
+        config = yaml.safe_load(path.read_text())
+    except (yaml.YAMLError, UnicodeDecodeError) as e:
+        raise UserError(f"{path} is corrupt: {type(e).__name__}: {_one_line(e)}") from e
+    required = ("algo", "seed", "n_timesteps", "n_envs", "force_map", "algo_kwargs")
+    missing = [k for k in required if not isinstance(config, dict) or k not in config]
+    if missing:
+        raise UserError(f"{path} is not a run config (missing {', '.join(missing)})")
+    if config["algo"] not in ALGOS:
+        raise UserError(f"{path}: algo must be one of {ALGOS}, got {config['algo']!r}")
+    return config
+
+
+def _one_line(e: BaseException) -> str:
+    return " ".join(str(e).split())[:300]
 
 
 def _make_env(config: dict[str, Any]):
@@ -102,17 +264,171 @@ def _make_env(config: dict[str, Any]):
     )
 
 
-def _latest_checkpoint(run_dir: Path) -> tuple[Path, Path | None] | None:
-    ckpts = sorted(
-        (run_dir / "checkpoints").glob("model_*_steps.zip"),
-        key=lambda p: int(p.stem.split("_")[-2]),
-    )
-    if not ckpts:
-        return None
-    last = ckpts[-1]
-    steps = last.stem.split("_")[-2]
-    stats = run_dir / "checkpoints" / f"model_vecnormalize_{steps}_steps.pkl"
-    return last, (stats if stats.exists() else None)
+# --- files written so that a kill at any instant leaves either the old or the new file -------
+
+
+def _atomic_write(path: Path, write: Callable[[Path], None]) -> None:
+    """``write(tmp)`` then fsync and rename over ``path`` (POSIX rename is atomic)."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        write(tmp)
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    dir_fd = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(dir_fd)
+    finally:
+        os.close(dir_fd)
+
+
+def _save_model(model, path: Path) -> None:
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as f:  # a file object: SB3 would append ".zip" to a bare name
+            model.save(f)
+
+    _atomic_write(path, write)
+
+
+def _save_pickle(obj, path: Path) -> None:
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as f:
+            pickle.dump(obj, f)
+
+    _atomic_write(path, write)
+
+
+def _save_replay_buffer(model, path: Path) -> None:
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as f:
+            model.save_replay_buffer(f)
+
+    _atomic_write(path, write)
+
+
+def _write_config(config: dict[str, Any], run_dir: Path) -> None:
+    text = yaml.safe_dump(config, sort_keys=False)
+    _atomic_write(run_dir / "config.yml", lambda tmp: tmp.write_text(text))
+
+
+def _checkpoint_paths(ck_dir: Path, steps: int) -> dict[str, Path]:
+    # SB3 CheckpointCallback's names, so tools that read its checkpoints read these
+    return {
+        "model": ck_dir / f"model_{steps}_steps.zip",
+        "vecnormalize": ck_dir / f"model_vecnormalize_{steps}_steps.pkl",
+        "replay_buffer": ck_dir / f"model_replay_buffer_{steps}_steps.pkl",
+    }
+
+
+def _checkpoint_steps(ck_dir: Path) -> list[int]:
+    steps = []
+    for p in ck_dir.glob("model_*_steps.zip"):
+        middle = p.stem.removeprefix("model_").removesuffix("_steps")
+        if middle.isdigit():
+            steps.append(int(middle))
+    return sorted(steps)
+
+
+def _checkpoint_callback(run_dir: Path, every_steps: int, every_seconds: float, buffer: bool):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class AtomicCheckpoint(BaseCallback):
+        """Checkpoint at the start of a rollout (the model has just been updated, so a resumed
+        run continues on the same rollout grid and ends on the same step count) once
+        ``every_steps`` env steps have passed a multiple, or ``every_seconds`` of wall time
+        since the last one, and at the end. Each file is written atomically and the model
+        zip last, so a checkpoint whose zip exists is complete. Time-triggered checkpoints
+        are pruned once two newer ones exist; step-multiple ones are kept."""
+
+        def __init__(self) -> None:
+            super().__init__(verbose=0)
+            self.saved: list[int] = []
+            self._timed: list[int] = []
+
+        def _on_training_start(self) -> None:
+            self._last_steps = self.model.num_timesteps
+            self._last_time = time.monotonic()
+
+        def _on_rollout_start(self) -> None:
+            n = self.model.num_timesteps
+            if n == self._last_steps:
+                return
+            crossed = n // every_steps > self._last_steps // every_steps
+            if crossed or time.monotonic() - self._last_time >= every_seconds:
+                self.save(timed=not crossed)
+
+        def _on_step(self) -> bool:
+            return True
+
+        def _on_training_end(self) -> None:
+            if self.model.num_timesteps != self._last_steps:
+                self.save(timed=False)
+
+        def save(self, timed: bool) -> None:
+            n = self.model.num_timesteps
+            ck_dir = run_dir / "checkpoints"
+            ck_dir.mkdir(parents=True, exist_ok=True)
+            paths = _checkpoint_paths(ck_dir, n)
+            venv = self.model.get_vec_normalize_env()
+            if venv is not None:
+                _save_pickle(venv, paths["vecnormalize"])
+            if buffer:
+                _save_replay_buffer(self.model, paths["replay_buffer"])
+            _save_model(self.model, paths["model"])
+            self._last_steps, self._last_time = n, time.monotonic()
+            self.saved.append(n)
+            newest_two = set(_checkpoint_steps(ck_dir)[-2:])
+            for old in [s for s in self._timed if s not in newest_two]:
+                for p in _checkpoint_paths(ck_dir, old).values():
+                    p.unlink(missing_ok=True)
+                self._timed.remove(old)
+            if timed:
+                self._timed.append(n)
+
+    return AtomicCheckpoint()
+
+
+def _load_checkpoint(run_dir: Path, steps: int, config: dict[str, Any], venv, algo_cls, tb):
+    """(model, venv) from one checkpoint; raises on any corrupt or missing part."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    paths = _checkpoint_paths(run_dir / "checkpoints", steps)
+    if isinstance(venv, VecNormalize):
+        venv = VecNormalize.load(str(paths["vecnormalize"]), venv.venv)
+    model = algo_cls.load(str(paths["model"]), env=venv, device="cpu", tensorboard_log=tb)
+    if config["algo"] == "sac":  # off-policy: continuing needs the replay buffer
+        model.load_replay_buffer(str(paths["replay_buffer"]))
+    return model, venv
+
+
+def _check_run_dir(run_dir: Path, resume: bool, overwrite: bool) -> None:
+    if resume and overwrite:
+        raise UserError("--resume and --overwrite exclude each other")
+    if resume or not run_dir.exists():
+        return
+    if not run_dir.is_dir():
+        raise UserError(f"run folder {run_dir} exists and is not a folder")
+    content = sorted(p.name for p in run_dir.iterdir())
+    if not content:
+        return
+    if not overwrite:
+        raise UserError(
+            f"run folder {run_dir} already exists (holds {', '.join(content[:5])}"
+            f"{', ...' if len(content) > 5 else ''}); pass --resume to continue it, "
+            "--overwrite to replace it, or another --run-dir"
+        )
+    foreign = [
+        name
+        for name in content
+        if name not in _RUN_FILES and not name.endswith((".csv", ".json", ".txt", ".md", ".png"))
+    ]
+    if not (run_dir / "config.yml").is_file() or foreign:
+        raise UserError(
+            f"refusing to overwrite {run_dir}: it does not look like a run folder "
+            f"(no config.yml, or files train.py does not write: {', '.join(foreign[:5])})"
+        )
 
 
 def train(
@@ -121,51 +437,81 @@ def train(
     resume: bool = False,
     progress_bar: bool = True,
     tensorboard: bool = True,
+    overwrite: bool = False,
+    log: Callable[[str], None] = print,
 ):
     """Train ``config`` into ``run_dir`` (model.zip, vecnormalize.pkl, config.yml, TensorBoard
-    logs, checkpoints). With ``resume``, continue from the newest checkpoint there.
+    logs, checkpoints).
+
+    A run folder that exists and is not empty is refused unless ``resume`` (continue from its
+    newest *valid* checkpoint, falling back past corrupt ones) or ``overwrite`` (replace it;
+    only a folder that looks like a run folder is deleted). The environment and the model are
+    built before anything is written, so a bad configuration leaves no folder behind.
 
     Returns ``(policy, seconds)``: a :class:`LearnedPolicy` and the training wall time.
     """
-    from stable_baselines3.common.callbacks import CheckpointCallback
+    import torch
     from stable_baselines3.common.vec_env import VecNormalize
 
     torch.set_num_threads(1)  # measured: 2 threads make SB3 20-90x slower on 2 cores
     run_dir = Path(run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    with open(run_dir / "config.yml", "w") as f:
-        yaml.safe_dump(config, f, sort_keys=False)
+    _check_run_dir(run_dir, resume, overwrite)
     algo_cls = _algo_class(config["algo"])
-    venv = _make_env(config)
+    tb = str(run_dir / "tb") if tensorboard else None
     kwargs = dict(config["algo_kwargs"])
     policy = kwargs.pop("policy", "MlpPolicy")
-    checkpoint = _latest_checkpoint(run_dir) if resume else None
-    tb = str(run_dir / "tb") if tensorboard else None
-    if checkpoint is not None:
-        model_path, stats_path = checkpoint
-        if stats_path is not None and isinstance(venv, VecNormalize):
-            venv = VecNormalize.load(str(stats_path), venv.venv)
-        model = algo_cls.load(str(model_path), env=venv, device="cpu", tensorboard_log=tb)
-        steps = model_path.stem.split("_")[-2]
-        buffer = run_dir / "checkpoints" / f"model_replay_buffer_{steps}_steps.pkl"
-        if buffer.exists():
-            model.load_replay_buffer(str(buffer))
-    else:
-        model = algo_cls(
-            policy, venv, seed=config["seed"], device="cpu", verbose=0, tensorboard_log=tb,
-            **kwargs,
-        )  # fmt: skip
-    if checkpoint is None and config.get("pretrain"):
-        if config["algo"] != "ppo":
-            raise ValueError("pretrain (behaviour cloning) is implemented for ppo only")
+    try:
+        venv = _make_env(config)
+    except (TypeError, ValueError) as e:
+        raise UserError(f"cannot build the training env: {_one_line(e)}") from e
+    model = None
+    if resume:
+        ck_dir = run_dir / "checkpoints"
+        for steps in reversed(_checkpoint_steps(ck_dir)):
+            try:
+                model, venv = _load_checkpoint(run_dir, steps, config, venv, algo_cls, tb)
+            except Exception as e:  # any unreadable part: fall back to the previous one
+                log(
+                    f"skipping checkpoint {ck_dir}/model_{steps}_steps.zip: "
+                    f"{type(e).__name__}: {_one_line(e)}"
+                )
+                continue
+            log(
+                f"resuming from {ck_dir}/model_{steps}_steps.zip "
+                f"({model.num_timesteps} of {config['n_timesteps']} steps done)"
+            )
+            break
+        else:
+            log(f"no valid checkpoint in {ck_dir}: starting from step 0")
+    if model is None:
+        try:
+            model = algo_cls(
+                policy,
+                venv,
+                seed=config["seed"],
+                device="cpu",
+                verbose=0,
+                tensorboard_log=tb,
+                **kwargs,
+            )
+        except (TypeError, ValueError, AssertionError) as e:
+            venv.close()
+            raise UserError(f"invalid {config['algo']} hyperparameters: {_one_line(e)}") from e
+        if config.get("pretrain") and config["algo"] != "ppo":
+            raise UserError("pretrain (behaviour cloning) is implemented for ppo only")
+    if overwrite and run_dir.exists():
+        shutil.rmtree(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    _write_config(config, run_dir)
+    fresh = model.num_timesteps == 0
+    if fresh and config.get("pretrain"):
         behaviour_clone(model, venv, YieldForceMap(**config["force_map"]), **config["pretrain"])
     remaining = config["n_timesteps"] - model.num_timesteps
-    callback = CheckpointCallback(
-        save_freq=max(config["checkpoint_freq"] // config["n_envs"], 1),
-        save_path=str(run_dir / "checkpoints"),
-        name_prefix="model",
-        save_vecnormalize=True,
-        save_replay_buffer=config["algo"] == "sac",  # off-policy: resume needs the buffer
+    callback = _checkpoint_callback(
+        run_dir,
+        max(int(config["checkpoint_freq"]), 1),
+        float(config.get("checkpoint_seconds", DEFAULT_CHECKPOINT_SECONDS)),
+        buffer=config["algo"] == "sac",
     )
     start = time.perf_counter()
     if remaining > 0:
@@ -173,13 +519,13 @@ def train(
             remaining,
             callback=callback,
             progress_bar=progress_bar,
-            reset_num_timesteps=checkpoint is None and not config.get("pretrain"),
+            reset_num_timesteps=fresh and not config.get("pretrain"),
             tb_log_name=config["algo"],
         )
     seconds = time.perf_counter() - start
-    model.save(run_dir / "model.zip")
     if isinstance(venv, VecNormalize):
-        venv.save(str(run_dir / "vecnormalize.pkl"))
+        _save_pickle(venv, run_dir / "vecnormalize.pkl")
+    _save_model(model, run_dir / "model.zip")
     venv.close()
     return load_policy(run_dir), seconds
 
@@ -271,20 +617,42 @@ def behaviour_clone(
 
 def load_policy(run_dir: str | Path) -> LearnedPolicy:
     """The trained policy in ``run_dir`` (model.zip, config.yml, optional vecnormalize.pkl)
-    behind the ``predict`` protocol, taking raw observations and returning newtons."""
-    import pickle
+    behind the ``predict`` protocol, taking raw observations and returning newtons.
 
+    Raises :class:`UserError` naming the file when the folder, ``config.yml`` or
+    ``model.zip`` is missing, or any of the three files is truncated or corrupt.
+    """
     run_dir = Path(run_dir)
-    with open(run_dir / "config.yml") as f:
-        config = yaml.safe_load(f)
-    model = _algo_class(config["algo"]).load(str(run_dir / "model.zip"), device="cpu")
-    force_map = YieldForceMap(**config["force_map"])
+    config = load_run_config(run_dir)
+    model_path = run_dir / "model.zip"
+    if not model_path.is_file():
+        raise UserError(f"{model_path} is missing (train it, or --resume the run)")
+    try:
+        if not zipfile.is_zipfile(model_path):
+            raise ValueError("not a zip archive")
+        model = _algo_class(config["algo"]).load(str(model_path), device="cpu")
+    except Exception as e:  # SB3 raises AssertionError, KeyError, BadZipFile, ... on bad files
+        raise UserError(
+            f"{model_path} is corrupt or truncated: {type(e).__name__}: {_one_line(e)}"
+        ) from e
+    try:
+        force_map = YieldForceMap(**config["force_map"])
+    except (TypeError, ValueError) as e:
+        raise UserError(f"{run_dir / 'config.yml'}: force_map: {e}") from e
     stats = run_dir / "vecnormalize.pkl"
     if not stats.exists():
         return LearnedPolicy.from_vec_normalize(model, None, force_map)
     # VecNormalize.load needs a live env; the statistics are all the policy needs.
-    with open(stats, "rb") as f:
-        return LearnedPolicy.from_vec_normalize(model, pickle.load(f), force_map)
+    try:
+        with open(stats, "rb") as f:
+            venv = pickle.load(f)
+        obs_rms = venv.obs_rms
+    except Exception as e:  # truncated pickles raise EOFError, UnpicklingError, ...
+        raise UserError(
+            f"{stats} is corrupt or truncated: {type(e).__name__}: {_one_line(e)}"
+        ) from e
+    del obs_rms
+    return LearnedPolicy.from_vec_normalize(model, venv, force_map)
 
 
 def load_pretrained() -> LearnedPolicy:

@@ -3,18 +3,28 @@
 The objective is always the mean return under the env's *default* reward on validation roads
 (seeds ``VALIDATION_SEED`` …, disjoint from training seeds' use and from the evaluation seeds),
 so trials that train with other reward weights are still compared on one scale.
+
+Several workers (processes or machines) share one study by pointing at one storage URL. Each
+worker draws its own sampler seed (recorded in its trials), and trial ``k`` trains with seed
+``seed + k``, so N workers of k trials add N·k distinct trials instead of repeating one
+worker's.
 """
 
 from __future__ import annotations
 
+import copy
+import os
+import random
+import socket
 import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
 from .evaluate import EVAL_SEED, evaluate
-from .training import resolve_config, train
+from .training import TRAINING_SEED_LIMIT, UserError, resolve_config, train
 
-__all__ = ["VALIDATION_SEED", "sample_overrides", "tune"]
+__all__ = ["VALIDATION_SEED", "open_study", "sample_overrides", "storage_url", "tune"]
 
 VALIDATION_SEED = 2_000
 assert VALIDATION_SEED + 1_000 < EVAL_SEED
@@ -53,17 +63,95 @@ def sample_overrides(trial) -> tuple[dict[str, Any], dict[str, Any]]:
     return hp, env_kwargs
 
 
-def _objective(trial, timesteps: int, seed: int, n_roads: int) -> float:
+def _merge(base: dict[str, Any], fixed: dict[str, Any]) -> dict[str, Any]:
+    out = copy.deepcopy(base)
+    for key, value in fixed.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def _objective(trial, timesteps, seed, n_roads, fixed, fixed_env) -> float:
     hp, env_kwargs = sample_overrides(trial)
-    config = resolve_config("ppo", seed=seed, timesteps=timesteps, env_kwargs=env_kwargs,
-                            overrides=hp)  # fmt: skip
+    hp = _merge(hp, fixed)
+    env_kwargs = _merge(env_kwargs, fixed_env)
+    train_seed = (seed + trial.number) % TRAINING_SEED_LIMIT
+    trial.set_user_attr("train_seed", train_seed)
+    config = resolve_config(
+        "ppo", seed=train_seed, timesteps=timesteps, env_kwargs=env_kwargs, overrides=hp
+    )
     with tempfile.TemporaryDirectory() as tmp:
         policy, _ = train(config, Path(tmp), progress_bar=False, tensorboard=False)
-        # default reward, validation roads: the same yardstick for every trial
-        score = evaluate(policy, n_roads=n_roads, seed=VALIDATION_SEED)
+        # default reward, validation roads: the same yardstick for every trial (fixed env
+        # settings such as the episode length apply, fixed reward weights do not)
+        scenario = {k: v for k, v in fixed_env.items() if k != "reward_weights"}
+        score = evaluate(policy, n_roads=n_roads, seed=VALIDATION_SEED, **scenario)
     for key in ("rms_body_acc", "rms_tire_load", "rms_susp_defl"):
         trial.set_user_attr(key, score[key])
     return score["mean_return"]
+
+
+def storage_url(storage: str | None) -> str | None:
+    """``storage`` with a driver SQLAlchemy can load here: a bare ``postgresql://`` means
+    psycopg2 to SQLAlchemy, and the tune extra ships psycopg (3)."""
+    if storage and storage.startswith(("postgresql://", "postgres://")):
+        try:
+            import psycopg2  # noqa: F401
+        except ImportError:
+            return "postgresql+psycopg://" + storage.split("://", 1)[1]
+    return storage
+
+
+def open_study(storage: str | None, study_name: str, sampler, attempts: int = 20):
+    """Create or join ``study_name``; safe when several workers start at once.
+
+    Two workers on a fresh database race to create the schema and the study (on SQLite the
+    loser saw ``table studies already exists``); every such failure is retried after a short
+    random pause, by which time the winner has created what was missing.
+    """
+    import optuna
+    import sqlalchemy.exc
+
+    url = storage_url(storage)
+    if url and url.startswith("sqlite:///"):
+        Path(url.removeprefix("sqlite:///")).parent.mkdir(parents=True, exist_ok=True)
+    rng = random.Random()
+    for attempt in range(attempts):
+        try:
+            if url is None:
+                store = None
+            else:
+                # SQLite: wait for the other worker's write lock instead of failing at once
+                engine_kwargs = (
+                    {"connect_args": {"timeout": 60}} if url.startswith("sqlite") else {}
+                )
+                store = optuna.storages.RDBStorage(url, engine_kwargs=engine_kwargs)
+            return optuna.create_study(
+                study_name=study_name,
+                storage=store,
+                direction="maximize",
+                load_if_exists=True,
+                sampler=sampler,
+            )
+        except (
+            sqlalchemy.exc.OperationalError,
+            sqlalchemy.exc.IntegrityError,
+            sqlalchemy.exc.ProgrammingError,
+            optuna.exceptions.DuplicatedStudyError,
+        ) as e:
+            if attempt == attempts - 1:
+                raise
+            if isinstance(e, sqlalchemy.exc.OperationalError) and "could not connect" in str(e):
+                raise UserError(f"--storage {storage}: cannot connect ({e.orig})") from e
+            time.sleep(0.05 + 0.2 * rng.random())
+        except ImportError as e:
+            raise UserError(
+                f"--storage {storage}: {e}; PostgreSQL needs the tune extra "
+                "(pip install 'mr_suspension_env[tune]')"
+            ) from e
+    raise AssertionError("unreachable")
 
 
 def tune(
@@ -73,21 +161,33 @@ def tune(
     trial_timesteps: int = 300_000,
     seed: int = 0,
     n_roads: int = 20,
+    sampler_seed: int | None = None,
+    fixed: dict[str, Any] | None = None,
+    env_kwargs: dict[str, Any] | None = None,
 ):
     """Run (or join) the study ``study_name`` in ``storage`` (any SQLAlchemy URL; ``None`` for
-    in memory) for ``n_trials`` trials; returns the study."""
+    in memory) for ``n_trials`` trials of this worker; returns the study.
+
+    ``sampler_seed`` seeds this worker's TPE sampler (``None``: drawn from the OS, so that
+    workers differ); it is recorded in every trial as the user attribute ``sampler_seed``,
+    with ``worker`` (host:pid). ``fixed`` hyperparameters and ``env_kwargs`` are applied over
+    the sampled ones in every trial.
+    """
     import optuna
 
-    if storage and storage.startswith("sqlite:///"):
-        Path(storage.removeprefix("sqlite:///")).parent.mkdir(parents=True, exist_ok=True)
-    study = optuna.create_study(
-        study_name=study_name,
-        storage=storage,
-        direction="maximize",
-        load_if_exists=True,
-        sampler=optuna.samplers.TPESampler(seed=seed),
-    )
-    study.optimize(lambda t: _objective(t, trial_timesteps, seed, n_roads), n_trials=n_trials)
+    if sampler_seed is None:
+        sampler_seed = int.from_bytes(os.urandom(4), "little") % (2**31)
+    worker = f"{socket.gethostname()}:{os.getpid()}"
+    study = open_study(storage, study_name, optuna.samplers.TPESampler(seed=sampler_seed))
+    fixed, env_kwargs = dict(fixed or {}), dict(env_kwargs or {})
+
+    def objective(trial):
+        trial.set_user_attr("sampler_seed", sampler_seed)
+        trial.set_user_attr("worker", worker)
+        return _objective(trial, trial_timesteps, seed, n_roads, fixed, env_kwargs)
+
+    print(f"worker {worker}: study {study_name!r}, sampler seed {sampler_seed}")
+    study.optimize(objective, n_trials=n_trials)
     best = study.best_trial
     print(f"best trial {best.number}: mean return {best.value:.1f} (validation roads)")
     for k, v in best.params.items():

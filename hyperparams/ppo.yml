@@ -1,5 +1,8 @@
-# rl-baselines3-zoo style: hyperparameters keyed by env id. The resolved config is saved beside
-# every trained model (results/<run>/config.yml). Why these values: see README "Training".
+# rl-baselines3-zoo hyperparameters, keyed by env id: this file loads in the zoo unchanged
+#   python -m rl_zoo3.train --algo ppo --env MRQuarterCar-v0 --gym-packages mr_suspension_env \
+#       --conf-file hyperparams/ppo.yml --num-threads 1
+# and `python train.py` reads the same entry. The resolved config is saved beside every model
+# train.py trains (results/<run>/config.yml). Why these values: see README "Training".
 MRQuarterCar-v0:
   policy: MlpPolicy
   n_timesteps: 1_000_000
@@ -16,16 +19,24 @@ MRQuarterCar-v0:
     net_arch: [64, 64]
     log_std_init: -4.0
   normalize: true
-  checkpoint_freq: 200_000
-  # policy output a in [-1, 1] -> yield force 3000 ((a + 1) / 2)^2 N (agents.sb3.YieldForceMap)
-  force_map: {cap: 3000.0, exponent: 2.0, mode: force}
-  # behaviour-cloning warm start (agents.training.behaviour_clone). The teacher's gains were
-  # chosen on validation roads (seeds 2000-2039, never the evaluation seeds 10000+): among the
-  # clipped-LQR weights within 0.1 % of the best mean return, the one that Pareto-dominates
-  # sky-hook with the largest smallest margin (README, "How the shipped policy was made").
-  pretrain:
-    teacher: clipped_lqr
-    teacher_kwargs: {q_body_acc: 1.0, q_tire_load: 1.0, q_susp_defl: 3.0, r_force: 3.0}
-    samples: 320_000
-    epochs: 15
-    critic_warmup: 100_000
+  # policy output a in [-1, 1] -> yield force 3000 ((a + 1) / 2)^2 N
+  env_wrapper:
+    - mr_suspension_env.wrappers.ForceMapAction: {cap: 3000.0, exponent: 2.0}
+
+# train.py's own settings, which rl-baselines3-zoo never reads (it reads only the entry of the
+# env it trains). A zoo run therefore trains the same PPO without the warm start.
+project:
+  MRQuarterCar-v0:
+    # a checkpoint every this many env steps (and at least every few minutes, and at the end)
+    checkpoint_freq: 200_000
+    # behaviour-cloning warm start (agents.training.behaviour_clone). The teacher's gains were
+    # chosen on validation roads (seeds 2000-2039, never the evaluation seeds 10000+): among
+    # the clipped-LQR weights within 0.1 % of the best mean return, the one that
+    # Pareto-dominates sky-hook with the largest smallest margin (README, "How the shipped
+    # policy was made").
+    pretrain:
+      teacher: clipped_lqr
+      teacher_kwargs: {q_body_acc: 1.0, q_tire_load: 1.0, q_susp_defl: 3.0, r_force: 3.0}
+      samples: 320_000
+      epochs: 15
+      critic_warmup: 100_000

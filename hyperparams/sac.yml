@@ -1,3 +1,4 @@
+# rl-baselines3-zoo hyperparameters (loads in the zoo unchanged; see ppo.yml for the command).
 # SAC from scratch (no warm start): the shipped policy (`python train.py --algo sac`, ~18 min on
 # 2 cores, ~1 400 env steps/s). Validation return by budget (seeds 2000-2039, 40 roads):
 # 300 k -5645, 600 k -5662, 900 k -5605, 1.2 M -5554, 1.5 M -5552 (clipped LQR -5651).
@@ -17,5 +18,11 @@ MRQuarterCar-v0:
   policy_kwargs:
     net_arch: [64, 64]
   normalize: true
-  checkpoint_freq: 300_000
-  force_map: {cap: 3000.0, exponent: 2.0, mode: force}
+  # policy output a in [-1, 1] -> yield force 3000 ((a + 1) / 2)^2 N
+  env_wrapper:
+    - mr_suspension_env.wrappers.ForceMapAction: {cap: 3000.0, exponent: 2.0}
+
+# train.py's own settings (rl-baselines3-zoo never reads them).
+project:
+  MRQuarterCar-v0:
+    checkpoint_freq: 300_000
