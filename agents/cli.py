@@ -364,6 +364,8 @@ def _train(args) -> int:
     algo = args.algo or "ppo"
     seed = 0 if args.seed is None else args.seed
     run_dir = Path(args.run_dir or f"results/{algo}-seed{seed}")
+    if args.resume and args.overwrite:
+        raise _UsageError("--resume and --overwrite exclude each other")
     if args.resume:
         given = [
             flag
@@ -500,8 +502,38 @@ def _export(args) -> int:
     return 0
 
 
+def _check_options(parser: argparse.ArgumentParser, argv: Sequence[str]) -> None:
+    """Name an unknown option before argparse does: with a value after it, argparse would
+    otherwise report the value as an invalid command instead."""
+    import difflib
+    import re
+
+    commands = {}
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            commands = action.choices
+    command = next((a for a in argv if a in commands), None)
+    target = commands[command] if command else parser
+    known = [s for action in target._actions for s in action.option_strings]
+    for token in argv:
+        if token == "--":
+            break
+        if not token.startswith("-") or re.fullmatch(r"-\d+(\.\d*)?(e-?\d+)?", token):
+            continue
+        name = token.split("=", 1)[0]
+        if name not in known:
+            close = difflib.get_close_matches(name, known, n=1)
+            hint = f" (did you mean {close[0]}?)" if close else ""
+            target.error(
+                f"unrecognized option {name}{hint}; options are never abbreviated; "
+                f"accepted: {' '.join(sorted(set(known)))}"
+            )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    _check_options(parser, argv)
     args = parser.parse_args(argv)
     command = args.command or "train"
     handler = {

@@ -130,7 +130,18 @@ def load_hyperparams(algo: str, env_id: str = ENV_ID) -> dict[str, Any]:
 
 def _algo_keys(algo: str) -> set[str]:
     params = inspect.signature(_algo_class(algo).__init__).parameters
-    return {k for k in params if k not in ("self", "env", "policy", "_init_setup_model")}
+    # the pipeline sets these itself (seed from --seed, cpu, quiet, its own log folder)
+    own = (
+        "self",
+        "env",
+        "policy",
+        "_init_setup_model",
+        "seed",
+        "device",
+        "verbose",
+        "tensorboard_log",
+    )
+    return {k for k in params if k not in own}
 
 
 def check_hyperparams(algo: str, hp: dict[str, Any]) -> None:

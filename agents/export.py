@@ -1,0 +1,233 @@
+"""Export a trained policy for a control unit: one ONNX graph from raw observations
+(batch x 9, float32, SI units, ``mr_suspension_env.env.OBSERVATION_NAMES``) to the commanded
+yield force in N, with the observation normalisation, the network and the action map inside.
+
+    python train.py export [--model RUN_DIR] --out policy.onnx
+
+The graph needs only an ONNX runtime (no SB3, no torch)::
+
+    import onnxruntime as ort
+    sess = ort.InferenceSession("policy.onnx")
+    force = sess.run(None, {"obs": obs.astype(np.float32)})[0]   # (batch, 1), N
+
+:class:`NumpyPolicy` is the same computation in a few lines of numpy, the reference for a
+hand-written fixed-size implementation on an ECU.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mr_suspension_env.wrappers import SUSP_VEL_INDEX, YieldForceMap
+
+from .sb3 import LearnedPolicy
+
+__all__ = ["NumpyPolicy", "check_export", "export_onnx"]
+
+N_OBS = 9
+
+
+def _mlp_layers(*modules) -> list[tuple[str, Any]]:
+    """(kind, params) of a chain of SB3 MLP modules: ("linear", (W, b)) or ("tanh"/"relu")."""
+    import torch.nn as nn
+
+    layers: list[tuple[str, Any]] = []
+    for module in modules:
+        parts = list(module) if isinstance(module, nn.Sequential) else [module]
+        for m in parts:
+            if isinstance(m, nn.Linear):
+                layers.append(("linear", m))
+            elif isinstance(m, nn.Tanh):
+                layers.append(("tanh", None))
+            elif isinstance(m, nn.ReLU):
+                layers.append(("relu", None))
+            elif isinstance(m, (nn.Flatten, nn.Identity)):
+                continue
+            else:
+                raise NotImplementedError(
+                    f"export supports MLP policies (Linear, Tanh, ReLU), found {type(m).__name__}"
+                )
+    return layers
+
+
+def _actor(policy: LearnedPolicy) -> tuple[list[tuple[str, Any]], bool]:
+    """The deterministic actor as layers, and whether its output is tanh-squashed."""
+    from stable_baselines3.common.torch_layers import FlattenExtractor
+
+    sb3 = policy.model.policy
+    if hasattr(sb3, "action_net"):  # PPO/A2C ActorCriticPolicy: the Gaussian's mean
+        if not isinstance(sb3.pi_features_extractor, FlattenExtractor):
+            raise NotImplementedError("export supports the flat MlpPolicy only")
+        return _mlp_layers(sb3.mlp_extractor.policy_net, sb3.action_net), False
+    actor = sb3.actor  # SAC/TD3: squashed by tanh
+    if not isinstance(actor.features_extractor, FlattenExtractor):
+        raise NotImplementedError("export supports the flat MlpPolicy only")
+    return _mlp_layers(actor.latent_pi, actor.mu), True
+
+
+def _normalisation(policy: LearnedPolicy) -> tuple[np.ndarray, np.ndarray, float]:
+    if policy.obs_mean is None:
+        return np.zeros(N_OBS), np.ones(N_OBS), np.inf
+    return policy.obs_mean, np.sqrt(policy.obs_var + policy.epsilon), policy.clip_obs
+
+
+def _graph_module(policy: LearnedPolicy):
+    import torch
+    import torch.nn as nn
+
+    layers, squash = _actor(policy)
+    mean, std, clip = _normalisation(policy)
+    fm: YieldForceMap = policy.force_map
+
+    class Graph(nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            self.register_buffer("mean", torch.tensor(mean, dtype=torch.float32))
+            self.register_buffer("std", torch.tensor(std, dtype=torch.float32))
+            self.net = nn.Sequential(
+                *(
+                    m if kind == "linear" else (nn.Tanh() if kind == "tanh" else nn.ReLU())
+                    for kind, m in layers
+                )
+            )
+
+        def forward(self, obs: torch.Tensor) -> torch.Tensor:
+            z = (obs - self.mean) / self.std
+            if np.isfinite(clip):
+                z = torch.clamp(z, -clip, clip)
+            a = self.net(z)
+            if squash:
+                a = torch.tanh(a)
+            a = torch.clamp(a, -1.0, 1.0)  # what SB3's predict does to a Gaussian's mean
+            level = fm.cap * ((a + 1.0) * 0.5) ** fm.exponent
+            if fm.mode == "damping":
+                level = level * torch.abs(obs[:, SUSP_VEL_INDEX : SUSP_VEL_INDEX + 1])
+            return level
+
+    return Graph().eval()
+
+
+def export_onnx(policy: LearnedPolicy, path: str | Path, opset: int = 18) -> Path:
+    """Write ``policy`` as one ONNX file: input ``obs`` (batch x 9, float32, raw SI
+    observations), output ``yield_force`` (batch x 1, float32, N)."""
+    import torch
+
+    torch.set_num_threads(1)
+    path = Path(path)
+    module = _graph_module(policy)
+    example = torch.zeros((1, N_OBS), dtype=torch.float32)
+    batch = torch.export.Dim("batch", min=1)
+    # the exporter logs one line per torchvision op it cannot register and warns about its
+    # own pytree internals; neither concerns this graph
+    registration = logging.getLogger("torch.onnx._internal.exporter._registration")
+    level = registration.level
+    registration.setLevel(logging.ERROR)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FutureWarning)
+            torch.onnx.export(
+                module,
+                (example,),
+                str(path),
+                input_names=["obs"],
+                output_names=["yield_force"],
+                dynamic_shapes={"obs": {0: batch}},
+                opset_version=opset,
+                external_data=False,  # one self-contained file for the control unit
+                dynamo=True,
+                verbose=False,
+            )
+    finally:
+        registration.setLevel(level)
+    return path
+
+
+class NumpyPolicy:
+    """The exported computation in numpy only: raw observations (N, 9) -> yield force (N, 1)
+    in N, float64 throughout."""
+
+    def __init__(self, policy: LearnedPolicy) -> None:
+        layers, self.squash = _actor(policy)
+        self.layers = [
+            (kind, None if m is None else (m.weight.detach().double().numpy().T.copy(),
+                                           m.bias.detach().double().numpy().copy()))
+            for kind, m in layers
+        ]  # fmt: skip
+        self.mean, self.std, self.clip = _normalisation(policy)
+        self.force_map = policy.force_map
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.atleast_2d(np.asarray(obs, dtype=np.float64))
+        z = np.clip((obs - self.mean) / self.std, -self.clip, self.clip)
+        for kind, p in self.layers:
+            if kind == "linear":
+                z = z @ p[0] + p[1]
+            elif kind == "tanh":
+                z = np.tanh(z)
+            else:
+                z = np.maximum(z, 0.0)
+        if self.squash:
+            z = np.tanh(z)
+        return self.force_map.to_force(z, obs)[:, None]
+
+
+def _observations(policy: LearnedPolicy, n_envs: int = 8, steps: int = 250) -> np.ndarray:
+    """Raw observations the policy meets on class C roads (validation seeds)."""
+    import gymnasium as gym
+
+    from mr_suspension_env import ENV_ID
+
+    from .tuning import VALIDATION_SEED
+
+    env = gym.make_vec(ENV_ID, num_envs=n_envs)
+    obs, _ = env.reset(seed=VALIDATION_SEED)
+    seen = []
+    for _ in range(steps):
+        seen.append(obs.copy())
+        obs = env.step(policy.predict(obs)[0])[0]
+    env.close()
+    return np.concatenate(seen).astype(np.float32)
+
+
+def _median_us(fn, x: np.ndarray, repeats: int = 2000) -> float:
+    for _ in range(50):
+        fn(x)
+    times = np.empty(repeats)
+    for i in range(repeats):
+        t = time.perf_counter()
+        fn(x)
+        times[i] = time.perf_counter() - t
+    return float(np.median(times) * 1e6)
+
+
+def check_export(policy: LearnedPolicy, path: str | Path, repeats: int = 2000) -> dict[str, float]:
+    """Compare onnxruntime on ``path`` with ``policy.predict`` on observations of real
+    episodes, and time one decision (batch 1) with onnxruntime, :class:`NumpyPolicy` and
+    SB3's predict. Returns the largest differences and the median latencies (us)."""
+    import onnxruntime as ort
+
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = 1  # one decision at a time, as on a control unit
+    opts.inter_op_num_threads = 1
+    sess = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+    obs = _observations(policy)
+    expected = policy.predict(obs)[0].astype(np.float64)
+    got = sess.run(None, {"obs": obs})[0].astype(np.float64)
+    numpy_policy = NumpyPolicy(policy)
+    diff = np.abs(got - expected)
+    one = obs[:1]
+    return {
+        "n_obs": len(obs),
+        "max_abs_diff_n": float(diff.max()),
+        "max_rel_excess": float(np.max(diff / np.maximum(0.5, 1e-3 * np.abs(expected)))),
+        "numpy_max_abs_diff_n": float(np.abs(numpy_policy(obs) - expected).max()),
+        "onnxruntime_us": _median_us(lambda x: sess.run(None, {"obs": x}), one, repeats),
+        "numpy_us": _median_us(numpy_policy, one, repeats),
+        "sb3_predict_us": _median_us(lambda x: policy.predict(x), one, repeats),
+    }

@@ -1,0 +1,124 @@
+"""ONNX export: one graph from raw observations to newtons that onnxruntime runs without SB3
+or torch, equal to ``predict`` within 0.5 N or 0.1 %, for both action maps."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("onnxruntime", reason="the export extra is not installed")
+
+from agents.export import NumpyPolicy, check_export, export_onnx  # noqa: E402
+from agents.training import PRETRAINED_DIR, load_policy, resolve_config, train  # noqa: E402
+from mr_suspension_env.env import OBSERVATION_NAMES  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _within_tolerance(got, expected):
+    got, expected = np.asarray(got, np.float64), np.asarray(expected, np.float64)
+    return np.all(np.abs(got - expected) <= np.maximum(0.5, 1e-3 * np.abs(expected)))
+
+
+@pytest.fixture(scope="module")
+def damping_ppo(tmp_path_factory):
+    """A small PPO with the damping map: the graph must carry |x2' - x1'| through."""
+    over = {"n_envs": 4, "n_steps": 64, "batch_size": 128, "pretrain": {},
+            "force_map": {"cap": 4000.0, "exponent": 1.0, "mode": "damping"},
+            "policy_kwargs": {"net_arch": [16, 16], "log_std_init": -1.0}}  # fmt: skip
+    cfg = resolve_config("ppo", seed=4, timesteps=256, env_kwargs={"episode_seconds": 0.5},
+                         overrides=over)  # fmt: skip
+    run = tmp_path_factory.mktemp("ppo_damping")
+    policy, _ = train(cfg, run, progress_bar=False, tensorboard=False)
+    return run, policy
+
+
+def _policies(damping_ppo):
+    out = [("ppo_damping", damping_ppo[1])]
+    if (PRETRAINED_DIR / "model.zip").exists():
+        out.append(("shipped", load_policy(PRETRAINED_DIR)))
+    return out
+
+
+def test_onnx_equals_predict_on_real_episodes(tmp_path, damping_ppo):
+    import onnxruntime as ort
+
+    for name, policy in _policies(damping_ppo):
+        path = export_onnx(policy, tmp_path / f"{name}.onnx")
+        report = check_export(policy, path, repeats=20)
+        assert report["n_obs"] == 2000
+        assert report["max_rel_excess"] <= 1.0, (name, report)
+        # an arbitrary batch size, and observations far from the training distribution
+        rng = np.random.default_rng(7)
+        obs = (rng.normal(size=(33, 9)) * [0.5, 1, 1, 0.05, 1, 0.02, 0.01, 10, 2000]).astype(
+            np.float32
+        )
+        sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+        (got,) = sess.run(None, {"obs": obs})
+        assert got.shape == (33, 1) and got.dtype == np.float32
+        expected = policy.predict(obs)[0]
+        assert _within_tolerance(got, expected), name
+        assert _within_tolerance(NumpyPolicy(policy)(obs), expected), name
+
+
+def test_damping_graph_scales_with_relative_velocity(tmp_path, damping_ppo):
+    import onnxruntime as ort
+
+    path = export_onnx(damping_ppo[1], tmp_path / "p.onnx")
+    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    obs = np.zeros((3, 9), np.float32)
+    obs[:, OBSERVATION_NAMES.index("susp_vel")] = [0.0, 0.1, -0.2]
+    (force,) = sess.run(None, {"obs": obs})
+    assert force[0, 0] == 0.0  # no relative motion, no damping force
+    assert np.all(force[1:] >= 0)
+
+
+def test_onnx_runs_without_torch_or_sb3(tmp_path, damping_ppo):
+    out = export_onnx(damping_ppo[1], tmp_path / "policy.onnx")
+    assert not list(tmp_path.glob("*.data"))  # the weights are inside the one file
+    obs = np.random.default_rng(0).normal(size=(4, 9)).astype(np.float32)
+    expected = damping_ppo[1].predict(obs)[0]
+    np.save(tmp_path / "obs.npy", obs)
+    script = (
+        "import sys; sys.modules['torch'] = None; sys.modules['stable_baselines3'] = None\n"
+        "import numpy as np, onnxruntime as ort\n"
+        f"s = ort.InferenceSession({str(out)!r}, providers=['CPUExecutionProvider'])\n"
+        f"np.save({str(tmp_path / 'f.npy')!r}, "
+        f"s.run(None, {{'obs': np.load({str(tmp_path / 'obs.npy')!r})}})[0])\n"
+    )
+    res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         timeout=120)  # fmt: skip
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert _within_tolerance(np.load(tmp_path / "f.npy"), expected)
+
+
+def test_cli_export_reports_check_and_latency(tmp_path, damping_ppo, capsys):
+    from agents.cli import main
+
+    out = tmp_path / "p.onnx"
+    assert main(["export", "--model", str(damping_ppo[0]), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "latency per decision at batch 1" in text and "max |diff|" in text
+    assert out.is_file()
+
+
+@pytest.mark.parametrize(
+    "args, culprit",
+    [
+        (["--out", "p.txt"], ".onnx"),
+        (["--out", "no/such/folder/p.onnx"], "no/such/folder"),
+        (["--model", "no_such_run", "--out", "p.onnx"], "no_such_run"),
+    ],
+)
+def test_cli_export_refuses_bad_paths(tmp_path, monkeypatch, capsys, args, culprit):
+    from agents.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["export", *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and culprit in err
+    assert list(tmp_path.iterdir()) == []
