@@ -355,6 +355,20 @@ def _overrides(algo: str, items: list[tuple[list[str], Any]]) -> dict[str, Any]:
     return out
 
 
+def _nested(items: list[tuple[list[str], Any]]) -> dict[str, Any]:
+    """``--set`` items as a nested mapping of exactly the keys given (no YAML defaults), for
+    values fixed over what a tuning trial samples."""
+    out: dict[str, Any] = {}
+    for path, value in items:
+        node = out
+        for part in path[:-1]:
+            if not isinstance(node.get(part, {}), dict):
+                raise _UsageError(f"--set {'.'.join(path)}: {part!r} is not a mapping")
+            node = node.setdefault(part, {})
+        node[path[-1]] = value
+    return out
+
+
 def _train(args) -> int:
     from .training import load_run_config, resolve_config, train
 
@@ -464,7 +478,7 @@ def _tune(args) -> int:
     _positive("--trials", args.trials)
     _positive("--trial-timesteps", args.trial_timesteps)
     _positive("--n-roads", args.n_roads)
-    fixed = _overrides("ppo", _parse_set(args.set))
+    fixed = _nested(_parse_set(args.set))
     tune(
         args.trials,
         args.storage,

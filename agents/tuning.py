@@ -178,8 +178,12 @@ def tune(
     if sampler_seed is None:
         sampler_seed = int.from_bytes(os.urandom(4), "little") % (2**31)
     worker = f"{socket.gethostname()}:{os.getpid()}"
-    study = open_study(storage, study_name, optuna.samplers.TPESampler(seed=sampler_seed))
     fixed, env_kwargs = dict(fixed or {}), dict(env_kwargs or {})
+    # refuse unknown fixed keys before any trial is created in a shared study
+    resolve_config(
+        "ppo", seed=seed, timesteps=trial_timesteps, env_kwargs=env_kwargs, overrides=fixed
+    )
+    study = open_study(storage, study_name, optuna.samplers.TPESampler(seed=sampler_seed))
 
     def objective(trial):
         trial.set_user_attr("sampler_seed", sampler_seed)

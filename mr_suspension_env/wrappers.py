@@ -119,7 +119,7 @@ class YieldForceMap:
 _POLICY_SPACE = spaces.Box(-1.0, 1.0, (1,), np.float32)
 
 
-class YieldForceAction(gym.ActionWrapper):
+class YieldForceAction(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
     """Scalar env wrapper: action ``a`` in ``Box(-1, 1, (1,))`` -> yield force (N) by a
     :class:`YieldForceMap`; the damping map reads the relative velocity from the latest
     observation the wrapped env returned (the one the policy is answering).
@@ -135,7 +135,10 @@ class YieldForceAction(gym.ActionWrapper):
     def __init__(
         self, env: gym.Env, cap: float = 4000.0, exponent: float = 1.0, mode: str = "damping"
     ) -> None:
-        super().__init__(env)
+        # recorded so that gym.make can rebuild the wrapped env from its spec (subclasses
+        # record their own, narrower arguments first)
+        gym.utils.RecordConstructorArgs.__init__(self, cap=cap, exponent=exponent, mode=mode)
+        gym.ActionWrapper.__init__(self, env)
         self.force_map = YieldForceMap(cap, exponent, mode)
         self.action_space = _POLICY_SPACE
         self._last_obs: np.ndarray | None = None
@@ -161,6 +164,7 @@ class ForceMapAction(YieldForceAction):
     """:class:`YieldForceAction` with the force map, ``Fy = cap ((a + 1) / 2)^exponent`` N."""
 
     def __init__(self, env: gym.Env, cap: float = 3000.0, exponent: float = 2.0) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, cap=cap, exponent=exponent)
         super().__init__(env, cap, exponent, "force")
 
 
@@ -169,10 +173,11 @@ class DampingMapAction(YieldForceAction):
     ``Fy = cap ((a + 1) / 2)^exponent |x2' - x1'|`` N (``cap`` in N s/m)."""
 
     def __init__(self, env: gym.Env, cap: float = 4000.0, exponent: float = 1.0) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, cap=cap, exponent=exponent)
         super().__init__(env, cap, exponent, "damping")
 
 
-class YieldForceVectorAction(VectorActionWrapper):
+class YieldForceVectorAction(VectorActionWrapper, gym.utils.RecordConstructorArgs):
     """The same map for a vector env (``gym.make_vec("MRQuarterCar-v0", ...)``, a
     ``SyncVectorEnv``/``AsyncVectorEnv`` of scalar envs): actions ``(num_envs, 1)`` in
     [-1, 1] -> yield forces ``(num_envs, 1)`` in N. Works with either autoreset mode: the
@@ -183,7 +188,8 @@ class YieldForceVectorAction(VectorActionWrapper):
     def __init__(
         self, env: VectorEnv, cap: float = 4000.0, exponent: float = 1.0, mode: str = "damping"
     ) -> None:
-        super().__init__(env)
+        gym.utils.RecordConstructorArgs.__init__(self, cap=cap, exponent=exponent, mode=mode)
+        VectorActionWrapper.__init__(self, env)
         self.force_map = YieldForceMap(cap, exponent, mode)
         self.single_action_space = _POLICY_SPACE
         self.action_space = batch_space(_POLICY_SPACE, self.num_envs)
@@ -209,6 +215,7 @@ class ForceMapVectorAction(YieldForceVectorAction):
     """:class:`YieldForceVectorAction` with the force map (see :class:`ForceMapAction`)."""
 
     def __init__(self, env: VectorEnv, cap: float = 3000.0, exponent: float = 2.0) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, cap=cap, exponent=exponent)
         super().__init__(env, cap, exponent, "force")
 
 
@@ -216,4 +223,5 @@ class DampingMapVectorAction(YieldForceVectorAction):
     """:class:`YieldForceVectorAction` with the damping map (see :class:`DampingMapAction`)."""
 
     def __init__(self, env: VectorEnv, cap: float = 4000.0, exponent: float = 1.0) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, cap=cap, exponent=exponent)
         super().__init__(env, cap, exponent, "damping")

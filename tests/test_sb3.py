@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch
@@ -93,3 +94,87 @@ def test_learned_policy_normalises_like_vecnormalize():
     single, _ = pol.predict(raw[0])
     assert single.shape == (1,)
     np.testing.assert_allclose(single, force[0])
+
+
+# --- the package's action maps as Gymnasium wrappers (what the SB3 glue and the zoo use) -----
+
+from gymnasium.utils.env_checker import check_env  # noqa: E402
+
+from mr_suspension_env.wrappers import (  # noqa: E402
+    DampingMapAction,
+    DampingMapVectorAction,
+    ForceMapAction,
+    ForceMapVectorAction,
+)
+
+_V = OBSERVATION_NAMES.index("susp_vel")
+
+
+def _actions(n, seed=0):
+    return np.random.default_rng(seed).uniform(-1.2, 1.2, size=(n, 1)).astype(np.float32)
+
+
+def test_scalar_wrappers_apply_the_map_to_the_latest_observation():
+    for wrapper, fm in ((ForceMapAction, YieldForceMap(3000.0, 2.0, "force")),
+                        (DampingMapAction, YieldForceMap(4000.0, 1.0, "damping"))):  # fmt: skip
+        env = wrapper(gym.make("MRQuarterCar-v0", **SHORT), cap=fm.cap, exponent=fm.exponent)
+        assert env.action_space == gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+        raw = gym.make("MRQuarterCar-v0", **SHORT)
+        o, _ = env.reset(seed=11)
+        r_obs, _ = raw.reset(seed=11)
+        for a in _actions(20):
+            force = fm.to_force(a, r_obs[None])  # the map on the observation being answered
+            r_obs, r_rew, *_ = raw.step(force)
+            o, rew, *_ = env.step(a)
+            np.testing.assert_array_equal(o, r_obs)
+            assert rew == r_rew
+    # the damping map's force follows the relative velocity: none without relative motion
+    env = DampingMapAction(gym.make("MRQuarterCar-v0", **SHORT), cap=2000.0)
+    env.reset(seed=0)
+    env._last_obs = np.zeros(9, np.float32)
+    assert env.action(np.array([1.0]))[0] == 0.0
+    env._last_obs[_V] = -0.25
+    assert env.action(np.array([1.0]))[0] == pytest.approx(500.0)
+
+
+def test_vector_wrappers_match_the_scalar_wrappers_car_by_car():
+    n = 3
+    for vec_wrapper, wrapper in ((ForceMapVectorAction, ForceMapAction),
+                                 (DampingMapVectorAction, DampingMapAction)):  # fmt: skip
+        venv = vec_wrapper(gym.make_vec("MRQuarterCar-v0", num_envs=n, **SHORT))
+        assert venv.single_action_space == gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+        assert venv.action_space.shape == (n, 1)
+        envs = [wrapper(gym.make("MRQuarterCar-v0", **SHORT)) for _ in range(n)]
+        obs, _ = venv.reset(seed=20)
+        for i, e in enumerate(envs):
+            np.testing.assert_array_equal(obs[i], e.reset(seed=20 + i)[0])
+        acts = _actions(19 * n, seed=1).reshape(19, n, 1)
+        for k in range(19):  # 20 steps end the episode; stay inside it
+            obs, rew, *_ = venv.step(acts[k])
+            for i, e in enumerate(envs):
+                o, r, *_ = e.step(acts[k, i])
+                np.testing.assert_array_equal(obs[i], o)
+                assert rew[i] == pytest.approx(r, rel=1e-6)
+        for _ in range(3):  # across the autoreset: the map keeps answering the latest obs
+            obs, rew, *_ = venv.step(np.zeros((n, 1), np.float32))
+            assert np.all(np.isfinite(obs)) and np.all(np.isfinite(rew))
+
+
+def test_wrapped_env_passes_gymnasium_checker_and_validates():
+    for wrapper in (ForceMapAction, DampingMapAction):
+        env = wrapper(gym.make("MRQuarterCar-v0", **SHORT), cap=1500.0)
+        check_env(env, skip_render_check=True)
+        again = gym.make(env.spec)  # the spec rebuilds the wrapped env, arguments included
+        assert isinstance(again, wrapper) and again.force_map == env.force_map
+    with pytest.raises(gym.error.ResetNeeded):
+        DampingMapAction(gym.make("MRQuarterCar-v0", **SHORT)).step(np.zeros(1))
+    with pytest.raises(TypeError, match="cap"):
+        ForceMapAction(gym.make("MRQuarterCar-v0"), cap="3000")
+    with pytest.raises(ValueError, match="exponent"):
+        DampingMapVectorAction(gym.make_vec("MRQuarterCar-v0", num_envs=2), exponent=-1.0)
+
+
+def test_sb3_glue_steps_through_the_package_wrapper():
+    venv = MRQuarterCarSB3VecEnv(2, SHORT, YieldForceMap(2000.0, 1.0, "damping"), seed=0)
+    assert all(type(m).__name__ == "YieldForceVectorAction" for m in venv._mapped)
+    assert all(m.force_map == venv.force_map for m in venv._mapped)
