@@ -84,7 +84,12 @@ def test_onnx_runs_without_torch_or_sb3(tmp_path, damping_ppo):
     expected = damping_ppo[1].predict(obs)[0]
     np.save(tmp_path / "obs.npy", obs)
     script = (
-        "import sys; sys.modules['torch'] = None; sys.modules['stable_baselines3'] = None\n"
+        "import sys\n"
+        "class Block:\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name.split('.')[0] in ('torch', 'stable_baselines3'):\n"
+        "            raise ImportError(name)\n"
+        "sys.meta_path.insert(0, Block())\n"
         "import numpy as np, onnxruntime as ort\n"
         f"s = ort.InferenceSession({str(out)!r}, providers=['CPUExecutionProvider'])\n"
         f"np.save({str(tmp_path / 'f.npy')!r}, "

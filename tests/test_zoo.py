@@ -140,3 +140,37 @@ def test_env_render_fps_is_the_control_rate():
             "sets it (the test above sets it as the core will)"
         )
     assert env.metadata["render_fps"] == 200
+
+
+def test_the_env_installs_and_steps_without_the_training_stack():
+    import tomllib
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    required = {re.split(r"[<>=\[ ;]", d)[0].lower() for d in project["dependencies"]}
+    assert required == {"numpy", "scipy", "numba", "gymnasium", "pillow", "matplotlib"}
+    extras = project["optional-dependencies"]
+    assert {"train", "tune", "export", "video", "zoo", "dev"} <= set(extras)
+    # the env, its wrappers, the baselines and the benchmark import none of the heavy stack
+    script = (
+        "import sys\n"
+        "HEAVY = ('torch', 'stable_baselines3', 'optuna', 'onnxruntime', 'moviepy')\n"
+        "class Block:\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name.split('.')[0] in HEAVY:\n"
+        "            raise ImportError(f'{name} is not installed')\n"
+        "sys.meta_path.insert(0, Block())\n"
+        "import gymnasium as gym, numpy as np\n"
+        "import mr_suspension_env\n"
+        "from mr_suspension_env.wrappers import DampingMapAction\n"
+        "from agents import Skyhook, evaluate\n"
+        "env = DampingMapAction(gym.make('MRQuarterCar-v0', episode_seconds=0.1))\n"
+        "env.reset(seed=0)\n"
+        "for _ in range(20):\n"
+        "    r = env.step(np.array([0.5]))[1]\n"
+        "assert np.isfinite(r)\n"
+        "assert np.isfinite(evaluate(Skyhook(), n_roads=1, episode_seconds=0.1)['mean_return'])\n"
+        "assert not [m for m in sys.modules if m.split('.')[0] in HEAVY]\n"
+    )
+    res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         timeout=120)  # fmt: skip
+    assert res.returncode == 0, res.stderr[-2000:]
