@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -163,7 +165,11 @@ def test_vector_wrappers_match_the_scalar_wrappers_car_by_car():
 def test_wrapped_env_passes_gymnasium_checker_and_validates():
     for wrapper in (ForceMapAction, DampingMapAction):
         env = wrapper(gym.make("MRQuarterCar-v0", **SHORT), cap=1500.0)
-        check_env(env, skip_render_check=True)
+        with warnings.catch_warnings():
+            # the checker advises checking the unwrapped env and flags the unbounded
+            # observation space; the wrapped env is the point here, and the bounds are the env's
+            warnings.simplefilter("ignore", UserWarning)
+            check_env(env, skip_render_check=True)
         again = gym.make(env.spec)  # the spec rebuilds the wrapped env, arguments included
         assert isinstance(again, wrapper) and again.force_map == env.force_map
     with pytest.raises(gym.error.ResetNeeded):

@@ -113,7 +113,8 @@ def test_record_video_plays_at_the_control_rate(tmp_path):
     env = gym.make(ENV_ID, render_mode="rgb_array", episode_seconds=0.25, control_dt=control_dt)
     # one frame per control step: playback in real time needs render_fps = control rate
     env.unwrapped.metadata = dict(env.unwrapped.metadata, render_fps=control_hz)
-    env = RecordVideo(env, str(tmp_path), episode_trigger=lambda _: True, disable_logger=True)
+    folder = tmp_path / "videos"
+    env = RecordVideo(env, str(folder), episode_trigger=lambda _: True, disable_logger=True)
     env.reset(seed=0)
     done, frames = False, 1  # the reset frame, then one per step
     while not done:
@@ -121,7 +122,7 @@ def test_record_video_plays_at_the_control_rate(tmp_path):
         done, frames = terminated or truncated, frames + 1
     env.close()
     assert frames == 51
-    (video,) = tmp_path.glob("*.mp4")
+    (video,) = folder.glob("*.mp4")
     clip = VideoFileClip(str(video))
     try:
         assert clip.fps == pytest.approx(control_hz)
