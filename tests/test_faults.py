@@ -147,3 +147,33 @@ def test_atomic_write_keeps_the_old_file_when_writing_fails(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["model.zip"]  # no temp file left
     _atomic_write(target, lambda tmp: tmp.write_bytes(b"new"))
     assert target.read_bytes() == b"new"
+
+
+def _saved_steps(run: Path) -> list[int]:
+    return sorted(
+        int(p.stem.split("_")[1]) for p in (run / "checkpoints").glob("model_*_steps.zip")
+    )
+
+
+def test_checkpoints_count_steps_from_the_run_start_not_after_the_warm_start(tmp_path):
+    # the warm start's critic phase already took 256 steps; a run of 768 with
+    # checkpoint_freq 512 must still checkpoint when it passes 512, and at its end
+    over = dict(OVER, n_steps=64, checkpoint_freq=512, checkpoint_seconds=1e9,
+                pretrain={"samples": 256, "epochs": 1, "critic_warmup": 256})  # fmt: skip
+    cfg = resolve_config("ppo", seed=6, timesteps=768, env_kwargs=SHORT, overrides=over)
+    train(cfg, tmp_path / "run", progress_bar=False, tensorboard=False)
+    assert _saved_steps(tmp_path / "run") == [512, 768]
+
+
+def test_timed_checkpoints_are_written_and_pruned(tmp_path):
+    # every rollout start is "due" with checkpoint_seconds=0; the step-multiple checkpoints
+    # stay, the time-triggered ones are pruned down to the two newest checkpoints
+    over = dict(OVER, checkpoint_freq=512, checkpoint_seconds=0.0)
+    cfg = resolve_config("ppo", seed=7, timesteps=1280, env_kwargs=SHORT, overrides=over)
+    train(cfg, tmp_path / "run", progress_bar=False, tensorboard=False)
+    steps = _saved_steps(tmp_path / "run")
+    assert steps[-1] == 1280 and {512, 1024} <= set(steps)
+    timed = [s for s in steps if s % 512]
+    assert set(timed) <= set(steps[-2:]), steps  # older timed checkpoints were pruned
+    for s in steps:  # every kept checkpoint is complete
+        assert (tmp_path / "run" / "checkpoints" / f"model_vecnormalize_{s}_steps.pkl").is_file()
