@@ -509,6 +509,7 @@ def train(
             venv.close()
             raise UserError(f"invalid {config['algo']} hyperparameters: {_one_line(e)}") from e
         if config.get("pretrain") and config["algo"] != "ppo":
+            venv.close()
             raise UserError("pretrain (behaviour cloning) is implemented for ppo only")
     if overwrite and run_dir.exists():
         shutil.rmtree(run_dir)
@@ -657,12 +658,12 @@ def load_policy(run_dir: str | Path) -> LearnedPolicy:
     try:
         with open(stats, "rb") as f:
             venv = pickle.load(f)
-        obs_rms = venv.obs_rms
+        if not hasattr(venv, "obs_rms"):
+            raise ValueError(f"holds a {type(venv).__name__}, not VecNormalize statistics")
     except Exception as e:  # truncated pickles raise EOFError, UnpicklingError, ...
         raise UserError(
             f"{stats} is corrupt or truncated: {type(e).__name__}: {_one_line(e)}"
         ) from e
-    del obs_rms
     return LearnedPolicy.from_vec_normalize(model, venv, force_map)
 
 
