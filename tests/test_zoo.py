@@ -14,6 +14,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch
 import yaml
 
 from mr_suspension_env import ENV_ID
@@ -22,8 +23,8 @@ ROOT = Path(__file__).resolve().parent.parent
 ZOO = ["--env", ENV_ID, "--gym-packages", "mr_suspension_env", "--num-threads", "1",
        "--device", "cpu"]  # fmt: skip
 TINY = {
-    "ppo": ["n_envs:4", "n_steps:128", "batch_size:256"],
-    "sac": ["n_envs:2", "learning_starts:200", "buffer_size:5000", "batch_size:64"],
+    "ppo": {"n_envs": 4, "n_steps": 128, "batch_size": 256},
+    "sac": {"n_envs": 2, "learning_starts": 200, "buffer_size": 5000, "batch_size": 64},
 }
 STEPS = {"ppo": 2048, "sac": 1000}
 
@@ -42,7 +43,8 @@ def test_zoo_trains_on_the_yaml_unchanged_and_enjoys_the_result(tmp_path, algo):
     _zoo("rl_zoo3.train", ["--algo", algo, *ZOO, "--conf-file", str(conf), "-n",
                            str(STEPS[algo]), "--eval-freq", "-1", "-f", "logs", "--seed", "0",
                            "--log-interval", "-1", "--env-kwargs", "episode_seconds:0.5",
-                           "--hyperparams", *TINY[algo]], tmp_path)  # fmt: skip
+                           "--hyperparams", *(f"{k}:{v}" for k, v in TINY[algo].items())],
+        tmp_path)  # fmt: skip
     exp = tmp_path / "logs" / algo / f"{ENV_ID}_1"
     assert (exp / f"{ENV_ID}.zip").is_file() and (exp / ENV_ID / "vecnormalize.pkl").is_file()
     saved = yaml.unsafe_load((exp / ENV_ID / "config.yml").read_text())  # zoo's OrderedDict
@@ -54,6 +56,19 @@ def test_zoo_trains_on_the_yaml_unchanged_and_enjoys_the_result(tmp_path, algo):
     model = {"ppo": PPO, "sac": SAC}[algo].load(exp / f"{ENV_ID}.zip", device="cpu")
     assert model.num_timesteps >= STEPS[algo]
     assert model.action_space == gym.spaces.Box(-1.0, 1.0, (1,), np.float32)  # the map's space
+    # train.py on the same file and seed trains the same policy, to the last bit (PPO without
+    # the project's warm start, which the zoo does not know)
+    from agents.training import resolve_config, train
+
+    over = dict(TINY[algo], **({"pretrain": {}} if algo == "ppo" else {}))
+    cfg = resolve_config(algo, seed=0, timesteps=STEPS[algo], env_kwargs={"episode_seconds": 0.5},
+                         overrides=over)  # fmt: skip
+    train(cfg, tmp_path / "ours", progress_bar=False, tensorboard=False)
+    ours = type(model).load(tmp_path / "ours" / "model.zip", device="cpu")
+    assert ours.num_timesteps == model.num_timesteps
+    theirs = model.policy.state_dict()
+    for key, value in ours.policy.state_dict().items():
+        assert torch.equal(value, theirs[key]), key
     out = _zoo("rl_zoo3.enjoy", ["--algo", algo, *ZOO, "-f", "logs", "--exp-id", "1", "-n",
                                  "250", "--no-render"], tmp_path)  # fmt: skip
     lengths = [int(x) for x in re.findall(r"Episode Length (\d+)", out)]
