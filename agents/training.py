@@ -9,6 +9,7 @@ behaviour-cloning warm start), sit under the file's ``project:`` key.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import difflib
 import inspect
 import os
@@ -174,9 +175,9 @@ def check_env_kwargs(env_kwargs: dict[str, Any]) -> None:
     """Refuse unknown env kwargs (naming the accepted ones) and values the env refuses."""
     import gymnasium as gym
 
-    from mr_suspension_env.env import MRQuarterCarEnv
+    from mr_suspension_env.env import EnvConfig
 
-    accepted = set(inspect.signature(MRQuarterCarEnv.__init__).parameters) - {"self"}
+    accepted = {f.name for f in dataclasses.fields(EnvConfig)}
     for key in env_kwargs:
         if key not in accepted:
             raise UserError(

@@ -18,6 +18,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import _core
+from ._validation import choice, finite_array, integer
 from .params import RoadParams
 from .simulator import DEFAULT_REWARD_WEIGHTS, EnvConfig, Simulator
 
@@ -54,27 +55,14 @@ def _action_array(action, n: int) -> np.ndarray:
     """The action as a native float64/float32 array of ``n`` yield forces (N).
 
     Any real numeric array-like of that size is accepted (any byte order or width); bools,
-    complex numbers, strings and objects are refused. Finiteness is checked by the core.
+    complex numbers, strings and objects are refused. Finiteness is checked by the core (a
+    native float array of the right size, the usual case, is passed through unchecked here).
     """
     if type(action) is np.ndarray and action.dtype in _NATIVE_FLOATS and action.size == n:
         if action.ndim == 1 and action.strides[0] == action.itemsize:
             return action
         return np.ascontiguousarray(action.reshape(n))
-    if isinstance(action, (str, bytes, dict)):
-        raise TypeError(
-            f"action must be {n} real yield force(s) in N, got {type(action).__name__} {action!r}"
-        )
-    try:
-        a = np.asarray(action)
-    except (TypeError, ValueError) as e:
-        raise TypeError(f"action must be {n} real yield force(s) in N, got {action!r}") from e
-    if a.dtype.kind not in "iuf":
-        raise TypeError(
-            f"action must be {n} real yield force(s) in N, got dtype {a.dtype} ({action!r})"
-        )
-    if a.size != n:
-        raise ValueError(f"action must hold {n} yield force(s) in N, got shape {a.shape}")
-    return np.ascontiguousarray(a, dtype=np.float64).reshape(n)
+    return finite_array("action", action, size=n, unit="N")
 
 
 class _Shared:
@@ -201,11 +189,7 @@ class MRQuarterCarEnv(_Shared, gym.Env):
     def __init__(
         self, config: EnvConfig | None = None, *, render_mode: str | None = None, **kwargs
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode must be one of {self.metadata['render_modes']} or None, "
-                f"got {render_mode!r}"
-            )
+        render_mode = choice("render_mode", render_mode, [None, *self.metadata["render_modes"]])
         cfg = EnvConfig.from_kwargs(config, kwargs)
         window = 0
         if render_mode is not None:  # keep the road around the tire for drawing
@@ -290,10 +274,7 @@ class MRQuarterCarVectorEnv(_Shared, VectorEnv):
         render_mode: str | None = None,
         **kwargs,
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
-            raise TypeError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        if not 1 <= num_envs <= 10_000_000:
-            raise ValueError(f"num_envs must be an integer in [1, 10000000], got {num_envs!r}")
+        num_envs = integer("num_envs", num_envs, low=1, high=10_000_000)
         if render_mode is not None:
             raise ValueError(
                 f"render_mode must be None: the vector env does not render (got {render_mode!r});"

@@ -33,11 +33,10 @@ GRAVITY = 9.81  # m/s^2
 # (float32) stay finite.
 MAX_YIELD_FORCE_LIMIT = 1e7
 
-# Largest physics substep as a fraction of the fastest passive mode's period. The implicit
-# (Moreau) damper update needs the end-of-substep relative velocity to fall as the force
-# rises; that sensitivity changes sign near half the fastest period (measured over random
-# cars: from 0.48 of it), and then the element injects energy. An eighth keeps a factor of
-# four from that edge and about 8 substeps per oscillation of the fastest mode.
+# Largest physics substep as a fraction of the fastest passive mode's period: the core locates
+# stick/slip events inside a substep from its end states and a cubic bound of the relative
+# velocity between them, which needs the substep well inside the fastest oscillation (an
+# eighth: about 8 substeps per period of the fastest mode).
 MAX_PHYSICS_DT_FRACTION = 1.0 / 8.0
 
 # ISO 8608 degree of roughness Gd(n0) at n0 = 0.1 cycles/m, geometric mean of each class, m^3.
@@ -317,22 +316,11 @@ def _passive_analysis(p: QuarterCarParams) -> tuple[np.ndarray, np.ndarray, np.n
     """``(A, eigenvalues, P)`` of the passive car, or a ``ValueError`` naming the condition
     that fails. ``P`` is the stationary covariance (7x7) of ``[X; y]`` on the standard road.
 
-    ``A`` is seed eq. 6's, with ``X = [x1', x2', x3', x1, x2, x3]`` (seed eqs. 3-5 divided by
-    the masses); the road enters the wheel through ``k1 / m1``.
+    ``A`` is :func:`mr_suspension_env.model.state_space`'s (eq. 6 of the paper).
     """
-    m1, m2, m3 = p.m1, p.m2, p.m3
-    A = np.zeros((6, 6))
-    A[0] = [
-        -(p.c2 + p.c3) / m1,
-        p.c2 / m1,
-        p.c3 / m1,
-        -(p.k1 + p.k2 + p.k3) / m1,
-        p.k2 / m1,
-        p.k3 / m1,
-    ]
-    A[1] = [p.c2 / m2, -p.c2 / m2, 0.0, p.k2 / m2, -p.k2 / m2, 0.0]
-    A[2] = [p.c3 / m3, 0.0, -p.c3 / m3, p.k3 / m3, 0.0, -p.k3 / m3]
-    A[3:, :3] = np.eye(3)
+    from . import model  # (model imports this module: the state space lives there, once)
+
+    A = model.state_space(p)[0]
     if not np.isfinite(A).all():  # pragma: no cover - the field ranges exclude it
         raise ValueError(f"the passive car's state matrix is not finite for {p!r}")
     lam = np.linalg.eigvals(A)
@@ -345,12 +333,8 @@ def _passive_analysis(p: QuarterCarParams) -> tuple[np.ndarray, np.ndarray, np.n
             "N s/m (an undamped car, c2 = c3 = 0, is refused)"
         )
     road = RoadParams()
-    A_aug = np.zeros((7, 7))
-    A_aug[:6, :6] = A
-    A_aug[0, 6] = p.k1 / m1
-    A_aug[6, 6] = -road.decay_rate
-    GGt = np.zeros((7, 7))
-    GGt[6, 6] = road.diffusion**2
+    A_aug, G = model.road_augmented_system(p, road.decay_rate, road.diffusion)
+    GGt = G @ G.T
     with warnings.catch_warnings():
         # scipy warns and perturbs when lambda_i + lambda_j is near 0: judged below instead
         warnings.simplefilter("ignore", RuntimeWarning)
@@ -396,8 +380,9 @@ def check_physics_dt(
     """``physics_dt`` as a float if it resolves the car's fastest mode, else a ``ValueError``.
 
     The substep must not exceed ``fraction`` times :attr:`QuarterCarParams.fastest_mode_period`
-    (default :data:`MAX_PHYSICS_DT_FRACTION`, 1/8): a coarser substep lets the implicit MR
-    element inject energy (see the constant's comment) and blurs the fastest mode.
+    (default :data:`MAX_PHYSICS_DT_FRACTION`, 1/8): the core finds stick/slip events from the
+    relative velocity at a substep's ends and a cubic bound between them, which assumes a
+    substep well inside the fastest mode's period.
 
     Parameters
     ----------

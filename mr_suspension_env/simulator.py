@@ -10,7 +10,6 @@ Gymnasium's spaces or wrappers: :mod:`mr_suspension_env.env` builds both the sca
 from __future__ import annotations
 
 import math
-import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 
@@ -19,37 +18,15 @@ from gymnasium.error import ResetNeeded
 
 from . import _core, model, road
 from ._core import CAR, COMPONENTS, ENVK, INFO, OBS, RESET, STREAM
-from .params import QuarterCarParams, RoadParams
+from ._validation import real
+from .params import QuarterCarParams, RoadParams, check_physics_dt
 
-__all__ = ["DEFAULT_REWARD_WEIGHTS", "EnvConfig", "Simulator", "fastest_mode_period"]
+__all__ = ["DEFAULT_REWARD_WEIGHTS", "EnvConfig", "Simulator"]
 
 DEFAULT_REWARD_WEIGHTS = {"comfort": 1.0, "road_holding": 1.0, "travel": 1.0}
 MAX_SUBSTEPS = 10_000  # per control period: the packed period map grows with it
 MAX_WEIGHT = 1e12  # reward weights beyond this overflow the reward of a rough road
 MAX_NOISE = 1e6  # observation noise in units of the passive RMS
-
-
-def _real(name: str, value, low: float, high: float = math.inf, *, low_open: bool = True):
-    """``value`` as a float in (low, high] (or [low, high]); numpy scalars of any width pass."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise TypeError(f"{name} must be a real number, got {type(value).__name__} {value!r}")
-    v = float(value)
-    ok = math.isfinite(v) and (v > low if low_open else v >= low) and v <= high
-    if not ok:
-        bracket = "(" if low_open else "["
-        raise ValueError(f"{name} must be a finite number in {bracket}{low}, {high}], got {v!r}")
-    return v
-
-
-def fastest_mode_period(params: QuarterCarParams) -> float:
-    """Period of the car's fastest mode, slipping or stuck, s: ``2 pi / max |eigenvalue|``.
-
-    The core locates stick/slip events by their sign change over a substep, which assumes a
-    substep well inside this period.
-    """
-    a_stick = model.stick_system(params)[2]
-    rates = [np.abs(np.linalg.eigvals(a)).max() for a in (model.state_space(params)[0], a_stick)]
-    return 2 * math.pi / max(rates)
 
 
 @dataclass(frozen=True)
@@ -58,8 +35,8 @@ class EnvConfig:
 
     Parameters
     ----------
-    params : QuarterCarParams
-        The car and its MR damper. Default: the paper's values.
+    params : QuarterCarParams or None
+        The car and its MR damper. Default (None): the paper's values.
     road_class : str
         ISO 8608 class ``"A"`` ... ``"H"`` of the random road. Default ``"C"``.
     speed : float
@@ -91,31 +68,40 @@ class EnvConfig:
     observation_noise: float = 0.0
 
     def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        if self.params is None:
+            set_(self, "params", QuarterCarParams())
         if not isinstance(self.params, QuarterCarParams):
             raise TypeError(f"params must be a QuarterCarParams, got {type(self.params).__name__}")
         set_ = object.__setattr__
         set_(self, "speed", RoadParams(road_class=self.road_class, speed=self.speed).speed)
         for name in ("control_dt", "physics_dt"):
-            set_(self, name, _real(name, getattr(self, name), 0.0, 1.0))
-        set_(self, "episode_seconds", _real("episode_seconds", self.episode_seconds, 0.0, 1e9))
+            set_(
+                self,
+                name,
+                real(name, getattr(self, name), low=0.0, low_open=True, high=1.0, unit="s"),
+            )
+        set_(
+            self,
+            "episode_seconds",
+            real(
+                "episode_seconds", self.episode_seconds, low=0.0, low_open=True, high=1e9, unit="s"
+            ),
+        )
+        # whole numbers within float32 rounding (float32 times are valid input)
         ratio = self.control_dt / self.physics_dt
-        if abs(ratio - round(ratio)) > 1e-9 * ratio or not 1 <= round(ratio) <= MAX_SUBSTEPS:
+        if abs(ratio - round(ratio)) > 1e-6 * ratio or not 1 <= round(ratio) <= MAX_SUBSTEPS:
             raise ValueError(
                 f"physics_dt ({self.physics_dt} s) must divide control_dt ({self.control_dt} s) "
                 f"into a whole number of substeps, 1 to {MAX_SUBSTEPS}"
             )
         steps = self.episode_seconds / self.control_dt
-        if round(steps) < 1 or abs(steps - round(steps)) > 1e-9 * steps:
+        if round(steps) < 1 or abs(steps - round(steps)) > 1e-6 * steps:
             raise ValueError(
                 f"episode_seconds ({self.episode_seconds} s) must be a whole number >= 1 of "
                 f"control periods ({self.control_dt} s)"
             )
-        fastest = fastest_mode_period(self.params)
-        if self.physics_dt > fastest / 8:
-            raise ValueError(
-                f"physics_dt ({self.physics_dt} s) is too coarse for this car: its fastest mode "
-                f"has a period of {fastest:.3g} s; use physics_dt <= {fastest / 8:.3g} s"
-            )
+        check_physics_dt(self.params, self.physics_dt)
         weights = dict(DEFAULT_REWARD_WEIGHTS)
         given = {} if self.reward_weights is None else self.reward_weights
         if not isinstance(given, Mapping):
@@ -128,12 +114,12 @@ class EnvConfig:
                 raise ValueError(
                     f"reward_weights keys must be among {sorted(weights)}, got {key!r}"
                 )
-            weights[key] = _real(f"reward_weights[{key!r}]", w, 0.0, MAX_WEIGHT, low_open=False)
+            weights[key] = real(f"reward_weights[{key!r}]", w, low=0.0, high=MAX_WEIGHT)
         set_(self, "reward_weights", weights)
         set_(
             self,
             "observation_noise",
-            _real("observation_noise", self.observation_noise, 0.0, MAX_NOISE, low_open=False),
+            real("observation_noise", self.observation_noise, low=0.0, high=MAX_NOISE),
         )
 
     @classmethod

@@ -40,6 +40,7 @@ from hypothesis import strategies as st
 
 import mr_suspension_env
 from mr_suspension_env import QuarterCarParams
+from mr_suspension_env.env import MRQuarterCarEnv
 
 try:
     import resource
@@ -432,6 +433,11 @@ def _make(kwargs: dict, vector: bool):
     if vector:
         kwargs = dict(kwargs)
         return gym.make_vec(ENV_ID, num_envs=kwargs.pop("num_envs", 3), **kwargs)
+    mode = kwargs.get("render_mode")
+    if mode is not None and not isinstance(mode, str):
+        # Gymnasium's make calls str methods on render_mode before the env sees it (an
+        # AttributeError of Gymnasium's own): the env's constructor is what is under test
+        return MRQuarterCarEnv(**kwargs)
     return gym.make(ENV_ID, **kwargs)
 
 

@@ -33,16 +33,16 @@ def test_outputs_are_true_accelerations_and_deflections():
     np.testing.assert_allclose(y, [xdot[1], xdot[0], x[4] - x[3], x[3] - u[1]], rtol=1e-12)
 
 
-def test_undamped_eigenfrequencies_match_generalised_eigenproblem(seed_values):
-    undamped = dict(seed_values, c2=0.0, c3=0.0)
-    M, _, K = mck(**undamped)
-    omega2 = scipy.linalg.eigh(K, M, eigvals_only=True)
-    A, *_ = model.state_space(QuarterCarParams(**undamped))
-    lam = np.linalg.eigvals(A)
-    np.testing.assert_allclose(np.sort(np.abs(lam.imag))[::2], np.sqrt(np.sort(omega2)), rtol=1e-9)
-    assert np.allclose(lam.real, 0.0, atol=1e-8)
+def test_eigenvalues_match_the_textbook_companion_form(seed_values):
+    """Eq. 6's A has the eigenvalues of M q'' + C q' + K q = 0 read off eqs. 3-5 (the
+    companion form of conftest), and the undamped frequencies are where they belong."""
+    M, C, K = mck(**seed_values)
+    A, *_ = model.state_space(QuarterCarParams(**seed_values))
+    lam = np.sort_complex(np.linalg.eigvals(A))
+    ref = np.sort_complex(np.linalg.eigvals(first_order(M, C, K)))
+    np.testing.assert_allclose(lam, ref, rtol=1e-9)
     # sanity of scale: body bounce near 1.5 Hz, wheel hop near 25 Hz
-    f = np.sqrt(np.sort(omega2)) / (2 * np.pi)
+    f = np.sqrt(np.sort(scipy.linalg.eigh(K, M, eigvals_only=True))) / (2 * np.pi)
     assert 1.0 < f[0] < 2.0 and 20 < f[-1] < 30
 
 

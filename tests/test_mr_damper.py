@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+import types
+
 import numpy as np
 import pytest
 
@@ -34,10 +37,15 @@ def test_force_bound_dissipation_and_energy_under_random_commands(dt):
         assert np.all(model.energy(p, state) <= e0 * (1 + 1e-12))
 
 
-def _one_dof_coulomb_params(fy_free=True):
+def _one_dof_coulomb_params():
     # Wheel pinned to the flat road (huge m1 and k1), motor decoupled (k3 = c3 = 0), no viscous
-    # part (c2 = 0): the body is a mass on a spring with pure Coulomb friction Fy.
-    return QuarterCarParams(m1=1e7, k1=1e13, k3=0.0, c3=0.0, c2=0.0)
+    # part (c2 = 0): the body is a mass on a spring with pure Coulomb friction Fy. The envs
+    # refuse such a car (undamped: no stationary state on a random road), so the integrator
+    # gets the fields directly.
+    seed = QuarterCarParams()
+    values = {f.name: getattr(seed, f.name) for f in dataclasses.fields(seed)}
+    values.update(m1=1e7, k1=1e13, k3=0.0, c3=0.0, c2=0.0)
+    return types.SimpleNamespace(**values, max_yield_force=seed.max_yield_force)
 
 
 def test_coulomb_oscillator_loses_4fy_over_k_per_cycle():
