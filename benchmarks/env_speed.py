@@ -8,14 +8,14 @@ repetition so both see the same machine load; the table reports medians over rep
    user loop with pre-sampled actions (``action_space.sample()``) that resets when an episode
    ends.
 2. Vector env: steps/s (num_envs x vector steps) of ``gym.make_vec("MRQuarterCar-v0", N)`` and
-   CartPole's ``vector_entry_point`` env, N = 1, 64, 1024, 4096. Each repetition spans whole
-   episodes of our env (2 000 control periods each), so every car's autoreset is included
-   once per 2 000 steps, as in training.
-3. Accuracy of the default physics substep (1 ms) against a 10x finer one (0.1 ms) on the same
-   road path (generated at 0.1 ms, every 10th sample for the coarse run), for passive,
-   sky-hook and random commands: relative RMS error of body acceleration, dynamic tire load
-   and suspension deflection, both of the RMS values and of the signals themselves.
-4. PPO training throughput (SB3 PPO, MlpPolicy, ``torch.set_num_threads(1)``) on
+   CartPole's ``vector_entry_point`` env, N = 1, 64, 1024, 4096, and N = 4096 with 2 s
+   episodes. Each repetition spans whole episodes of our env, so every car's autoreset is
+   included, as in training.
+3. Memory: resident memory added by ``gym.make_vec(num_envs=1024, episode_seconds=60)`` and
+   its reset, in a fresh process.
+4. Accuracy of the default settings against an independent 10 us solution, sample by sample
+   (:mod:`benchmarks.core_accuracy`).
+5. PPO training throughput (SB3 PPO, MlpPolicy, ``torch.set_num_threads(1)``) on
    ``agents.sb3.make_sb3_vec_env(16, seed=0)``, and the share of its wall time spent in the env.
 
 Writes ``results/bench/env_speed.md`` and ``env_speed.json``.
@@ -36,7 +36,6 @@ import gymnasium as gym
 import numpy as np
 
 import mr_suspension_env  # noqa: F401  (registers MRQuarterCar-v0)
-from mr_suspension_env import QuarterCarParams, RoadParams, model, road
 from mr_suspension_env.simulator import EnvConfig
 
 OUT_DIR = Path("results/bench")
@@ -155,8 +154,9 @@ def _vector_run(env_id: str, n: int, n_steps: int, seed: int, **kwargs):
     return run
 
 
-def bench_vector(reps: int, sizes=VECTOR_SIZES) -> list[dict]:
-    episode = EnvConfig().n_steps
+def bench_vector(reps: int, sizes=VECTOR_SIZES, episode_seconds: float | None = None) -> list[dict]:
+    kwargs = {} if episode_seconds is None else {"episode_seconds": episode_seconds}
+    episode = EnvConfig(**kwargs).n_steps
     rows = []
     for n in sizes:
         # whole episodes (+1: the step on which next-step autoreset restarts the cars), and
@@ -164,11 +164,11 @@ def bench_vector(reps: int, sizes=VECTOR_SIZES) -> list[dict]:
         n_episodes = max(1, 10 // n)
         n_steps = n_episodes * episode + 1
         runs = {
-            "MRQuarterCar-v0": _vector_run("MRQuarterCar-v0", n, n_steps, 0),
+            "MRQuarterCar-v0": _vector_run("MRQuarterCar-v0", n, n_steps, 0, **kwargs),
             CARTPOLE: _vector_run(CARTPOLE, n, n_steps, 0, vectorization_mode="vector_entry_point"),
         }
         res = _summary(_alternate(runs, reps), "MRQuarterCar-v0", CARTPOLE)
-        res.update(num_envs=n, vector_steps_per_rep=n_steps)
+        res.update(num_envs=n, vector_steps_per_rep=n_steps, episode_seconds=episode * 0.005)
         res["ours_us_per_call"] *= n  # per vector step
         res["ref_us_per_call"] *= n
         rows.append(res)
@@ -176,72 +176,38 @@ def bench_vector(reps: int, sizes=VECTOR_SIZES) -> list[dict]:
     return rows
 
 
-# -- 3. accuracy of the physics substep -------------------------------------------------------
-def _skyhook(state: np.ndarray, fy_max: float, c_sky: float = 2000.0) -> np.ndarray:
-    """Seed eqs. 16-17: Fy = min(C_sky |x2'|, Fy_max) where x2' (x2' - x1') >= 0, else 0."""
-    v2, vrel = state[:, 1], state[:, 1] - state[:, 0]
-    return np.where(v2 * vrel >= 0, np.minimum(c_sky * np.abs(v2), fy_max), 0.0)
+# -- 3. memory ----------------------------------------------------------------------------------
+_MEMORY_SCRIPT = """
+import gymnasium as gym, mr_suspension_env
+def rss():
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * {page}
+envs = gym.make_vec("MRQuarterCar-v0", num_envs=1, episode_seconds=60.0)  # compile, warm up
+envs.reset(seed=0)
+envs.step(envs.action_space.sample())
+before = rss()
+envs = gym.make_vec("MRQuarterCar-v0", num_envs=1024, episode_seconds=60.0)
+envs.reset(seed=0)
+print(rss() - before)
+"""
 
 
-def _simulate(physics_dt, fine_road, fine_dt, x0, law, commands, control_dt=0.005):
-    """Outputs at every control instant, shape (steps, cars, N_OUT), of model.advance at
-    ``physics_dt`` on every ``physics_dt / fine_dt``-th sample of the fine road."""
-    p = QuarterCarParams()
-    n_sub = round(control_dt / physics_dt)
-    stride = round(physics_dt / fine_dt)
-    y = np.ascontiguousarray(fine_road[:, ::stride])
-    disc = model.discretize(p, physics_dt)
-    n_cars, steps = x0.shape[0], commands.shape[0]
-    state, ys = x0.copy(), np.zeros(n_cars)
-    start = np.zeros(n_cars, dtype=np.int64)
-    outs = np.empty((steps, n_cars, model.OUTPUT.size))
-    for k in range(steps):
-        if law == "passive":
-            cmd = np.zeros(n_cars)
-        elif law == "sky-hook":
-            cmd = _skyhook(state, p.max_yield_force)
-        else:
-            cmd = commands[k]
-        outs[k] = model.advance(disc, state, ys, cmd, y, start + k * n_sub, n_sub)
-    return outs
+def bench_memory() -> dict:
+    """Resident memory added by 1024 cars with 60 s episodes, after reset (fresh process)."""
+    import subprocess
+
+    script = _MEMORY_SCRIPT.format(page=os.sysconf("SC_PAGE_SIZE"))
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    if out.returncode:
+        return {"error": out.stderr.strip().splitlines()[-1]}
+    return {"num_envs": 1024, "episode_seconds": 60.0, "rss_bytes": int(out.stdout.split()[-1])}
 
 
-def bench_accuracy(n_cars: int, seconds: float) -> list[dict]:
-    p, rp = QuarterCarParams(), RoadParams()
-    control_dt, fine_dt = 0.005, 1e-4
-    steps = round(seconds / control_dt)
-    rngs = [np.random.default_rng(1000 + i) for i in range(n_cars)]
-    per_period = round(control_dt / fine_dt)
-    fine = np.stack([road.iso8608_road(rp, fine_dt, steps * per_period + 1, g) for g in rngs])
-    normals = np.stack([g.standard_normal(6) for g in rngs])
-    x0 = model.settled_states(p, rp.decay_rate, rp.diffusion, fine[:, 0], normals)
-    cmd_rng = np.random.default_rng(7)
-    policies = {
-        "passive": None,
-        "sky-hook (C_sky 2000 N s/m)": None,
-        "random, uniform 0-Fy_max": cmd_rng.uniform(0, p.max_yield_force, (steps, n_cars)),
-        "random, uniform 0-1500 N": cmd_rng.uniform(0, 1500.0, (steps, n_cars)),
-    }
-    signals = {
-        "body_acc": lambda o: o[..., model.OUTPUT.body_acc],
-        "tire_load": lambda o: p.k1 * o[..., model.OUTPUT.tire_defl],
-        "susp_defl": lambda o: o[..., model.OUTPUT.susp_defl],
-    }
-    rows = []
-    for name, commands in policies.items():
-        law = "passive" if name == "passive" else "sky-hook" if name.startswith("sky") else "cmd"
-        cmds = commands if commands is not None else np.zeros((steps, n_cars))
-        ref = _simulate(fine_dt, fine, fine_dt, x0, law, cmds)
-        for physics_dt in (0.005, 0.001, 0.0005):
-            got = _simulate(physics_dt, fine, fine_dt, x0, law, cmds)
-            row = {"policy": name, "physics_dt": physics_dt}
-            for sig, f in signals.items():
-                a, b = f(got), f(ref)
-                rms_ref = np.sqrt(np.mean(b**2))
-                row[f"{sig}_rms_error"] = abs(np.sqrt(np.mean(a**2)) / rms_ref - 1.0)
-                row[f"{sig}_signal_error"] = np.sqrt(np.mean((a - b) ** 2)) / rms_ref
-            rows.append(row)
-    return rows
+# -- 4. accuracy ------------------------------------------------------------------------------
+def bench_accuracy(seconds: float) -> dict:
+    from benchmarks import core_accuracy
+
+    return core_accuracy.run(seconds=seconds, policies=core_accuracy._shipped_policy())
 
 
 # -- 4. PPO ---------------------------------------------------------------------------------
@@ -332,7 +298,8 @@ def to_markdown(res: dict) -> str:
     )
     for v in res["vector"]:
         lines.append(
-            f"| `gym.make_vec`, N = {v['num_envs']} ({v['vector_steps_per_rep']} vector "
+            f"| `gym.make_vec`, N = {v['num_envs']}, {v['episode_seconds']:g} s episodes "
+            f"({v['vector_steps_per_rep']} vector "
             f"steps/rep) | {_fmt(v['ours_steps_per_s'])} | {_fmt(v['ref_steps_per_s'])} | "
             f"**{v['ratio']:.2f}x** | {v['ours_us_per_call']:.1f} | {v['ref_us_per_call']:.1f} |"
         )
@@ -340,32 +307,27 @@ def to_markdown(res: dict) -> str:
         "",
         "Scalar: one `env.step` per call, `reset()` when an episode ends. Vector: steps/s = "
         "N x vector steps/s, µs per vector step; CartPole's vector env is "
-        '`vectorization_mode="vector_entry_point"`. Our episodes are 2 000 control periods '
-        "long; every repetition covers whole episodes, so each car's autoreset (a new "
-        "10 001-sample random road and settled start) is included. Actions are sampled from "
-        "the action space (uniform 0 to Fy_max: mostly a locked damper).",
+        '`vectorization_mode="vector_entry_point"`. Every repetition covers whole episodes, '
+        "so each car's autoreset (a settled start on a new road) is included. Actions are "
+        "sampled from the action space (uniform 0 to Fy_max: mostly a locked damper).",
         "",
-        "## Accuracy of the physics substep (vs 0.1 ms, same road path)",
+        "## Memory",
         "",
-        f"{res['accuracy_cars']} cars x {res['accuracy_seconds']} s, class C at 20 m/s, "
-        "control period 5 ms. *RMS error*: |RMS / RMS_ref - 1|; *signal error*: "
-        "RMS(x - x_ref) / RMS(x_ref), at the control instants.",
+        _memory_line(res["memory"]),
         "",
-        "| policy | physics_dt | body acc RMS err | tire load RMS err | susp defl RMS err | "
-        "body acc signal err | tire load signal err | susp defl signal err |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|",
+        "## Accuracy at the default settings, sample by sample (vs an independent 10 us solution)",
+        "",
+        f"`python -m benchmarks.core_accuracy`: {res['accuracy_seconds']:g} s of a class C road "
+        "at 20 m/s; error = ||x - x_ref|| / ||x_ref|| over every 5 ms sample.",
+        "",
+        "| scenario | body acc | susp. defl. | tire load | MR force |",
+        "|---|---:|---:|---:|---:|",
     ]
-    for r in res["accuracy"]:
-        default = " (default)" if r["physics_dt"] == 0.001 else ""
-        lines.append(
-            f"| {r['policy']} | {r['physics_dt'] * 1e3:g} ms{default} | "
-            + " | ".join(
-                f"{100 * r[f'{s}_{kind}_error']:.3f} %"
-                for kind in ("rms", "signal")
-                for s in ("body_acc", "tire_load", "susp_defl")
-            )
-            + " |"
+    for name, r in res["accuracy"].items():
+        cells = " | ".join(
+            f"{100 * r[k]:.2f} %" for k in ("body_acc", "susp_defl", "tire_load", "mr_force")
         )
+        lines.append(f"| {name} | {cells} |")
     ppo = res.get("ppo")
     lines += ["", "## PPO training throughput", ""]
     if isinstance(ppo, dict) and "steps_per_s" in ppo:
@@ -383,29 +345,44 @@ def to_markdown(res: dict) -> str:
         ]
     else:
         lines.append(f"Not run: {ppo}")
-    lines += ["", "## Targets (issue 6)", "", "| target | measured | met |", "|---|---|---|"]
+    lines += ["", "## Targets", "", "| target | measured | met |", "|---|---|---|"]
     for name, value, ok in targets(res):
         lines.append(f"| {name} | {value} | {'yes' if ok else '**no**'} |")
     return "\n".join(lines) + "\n"
 
 
+def _memory_line(mem: dict) -> str:
+    if "rss_bytes" not in mem:
+        return f"Not measured: {mem.get('error')}"
+    return (
+        f"`gym.make_vec(num_envs=1024, episode_seconds=60)` and its reset add "
+        f"{mem['rss_bytes'] / 2**20:.2f} MiB of resident memory (fresh process)."
+    )
+
+
 def targets(res: dict) -> list[tuple[str, str, bool]]:
-    """(target, measured, met) for each of the issue's targets."""
+    """(target, measured, met) for each target of the core."""
     scalar = res["scalar"]["ratio"]
     vec = next(v["ratio"] for v in res["vector"] if v["num_envs"] == 1024)
-    worst = max(
-        r[f"{s}_rms_error"]
-        for r in res["accuracy"]
-        if r["physics_dt"] == 0.001
-        for s in ("body_acc", "tire_load", "susp_defl")
-    )
+    short = next(v["ratio"] for v in res["vector"] if v["episode_seconds"] == 2.0)
+    acc = res["accuracy"]
+    worst_open = max(acc["open loop"][k] for k in ("body_acc", "susp_defl", "tire_load"))
+    worst_sky = max(acc["sky-hook"][k] for k in ("body_acc", "susp_defl", "tire_load"))
+    rss = res["memory"].get("rss_bytes", float("inf"))
     out = [
         ("scalar env >= 1.0x CartPole-v1", f"{scalar:.2f}x", scalar >= 1.0),
         ("vector env, N = 1024, >= 1.0x CartPole's vector env", f"{vec:.2f}x", vec >= 1.0),
+        ("vector env, N = 4096, 2 s episodes, >= 0.7x", f"{short:.2f}x", short >= 0.7),
+        ("memory, 1024 cars x 60 s, <= 8 MB", f"{rss / 1e6:.2f} MB", rss <= 8e6),
         (
-            "default substep (1 ms): RMS error < 1 % (worst case)",
-            f"{100 * worst:.2f} %",
-            worst < 0.01,
+            "open loop: body acc, defl., tire load <= 2 %; MR force <= 2 %",
+            f"{100 * worst_open:.2f} %, {100 * acc['open loop']['mr_force']:.2f} %",
+            worst_open <= 0.02 and acc["open loop"]["mr_force"] <= 0.02,
+        ),
+        (
+            "sky-hook: body acc, defl., tire load <= 2 %; MR force <= 5 %",
+            f"{100 * worst_sky:.2f} %, {100 * acc['sky-hook']['mr_force']:.2f} %",
+            worst_sky <= 0.02 and acc["sky-hook"]["mr_force"] <= 0.05,
         ),
     ]
     ppo = res.get("ppo")
@@ -418,7 +395,7 @@ def targets(res: dict) -> list[tuple[str, str, bool]]:
 
 
 def main(argv: list[str] | None = None) -> dict:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0], allow_abbrev=False)
     ap.add_argument("--quick", action="store_true", help="a short run (fewer, shorter reps)")
     ap.add_argument("--out", type=Path, default=OUT_DIR, help="output folder")
     ap.add_argument("--no-ppo", action="store_true", help="skip the PPO benchmark")
@@ -430,11 +407,13 @@ def main(argv: list[str] | None = None) -> dict:
     res["scalar"] = bench_scalar(5_000 if quick else 20_000, reps)
     print(f"scalar: {res['scalar']['ratio']:.2f}x CartPole", flush=True)
     res["vector"] = []
-    for n in VECTOR_SIZES:
-        res["vector"] += bench_vector(reps, (n,))
+    for n, seconds in [(n, None) for n in VECTOR_SIZES] + [(4096, 2.0)]:
+        res["vector"] += bench_vector(reps, (n,), seconds)
         print(f"vector N={n}: {res['vector'][-1]['ratio']:.2f}x CartPole", flush=True)
-    res["accuracy_cars"], res["accuracy_seconds"] = (2, 5.0) if quick else (8, 20.0)
-    res["accuracy"] = bench_accuracy(res["accuracy_cars"], res["accuracy_seconds"])
+    res["memory"] = bench_memory()
+    print(_memory_line(res["memory"]), flush=True)
+    res["accuracy_seconds"] = 2.0 if quick else 10.0
+    res["accuracy"] = bench_accuracy(res["accuracy_seconds"])
     print("accuracy: done", flush=True)
     if args.no_ppo:
         res["ppo"] = "skipped (--no-ppo)"
