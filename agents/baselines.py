@@ -3,16 +3,16 @@
 Every controller maps the env's raw observation (shape ``(9,)`` or a batch ``(N, 9)``, see
 :data:`mr_suspension_env.env.OBSERVATION_NAMES`) to the commanded yield force ``Fy`` in N
 (shape ``(1,)`` or ``(N, 1)``, float32, always in ``[0, Fy_max]``). The damper picks the force's
-sign: the MR force is ``F = Fy sgn(x2' - x1')`` on the wheel and ``-F`` on the body (seed eq. 2),
+sign: the MR force is ``F = Fy sgn(x2' - x1')`` on the wheel and ``-F`` on the body (paper eq. 2),
 so a controller can only choose *how much* the damper resists, and only ever dissipates energy.
 The inherent viscous ``c2 (x2' - x1')`` always acts on top; ``Fy = 0`` is the passive car.
 
 A desired force ``u`` on the wheel (``-u`` on the body) is *realisable* when it has the sign the
 damper gives it, ``u (x2' - x1') >= 0``; then ``Fy = |u|``, otherwise the best the damper can
-do is ``Fy = 0`` (the clipped-optimal rule of sky-hook, seed eq. 17). All continuous laws here
+do is ``Fy = 0`` (the clipped-optimal rule of sky-hook, paper eq. 17). All continuous laws here
 use that one rule (:func:`realisable_yield_force`).
 
-Default gains: sky-hook keeps the seed's ``C_sky = 2000 N s/m``; the others come from a coarse
+Default gains: sky-hook keeps the paper's ``C_sky = 2000 N s/m``; the others come from a coarse
 sweep on the standard benchmark scenario (class C, 20 m/s) with *training* roads (seeds 0-19,
 never the evaluation seeds of :mod:`agents.evaluate`), each class's docstring says how. The
 criterion is the env's own scalar objective, the mean episode return (equal weights on body
@@ -115,18 +115,18 @@ class BaselineController:
 
 
 class Passive(BaselineController):
-    """The passive car: ``Fy = 0``, only the MR damper's inherent ``c2`` acts (seed Fig. 1b)."""
+    """The passive car: ``Fy = 0``, only the MR damper's inherent ``c2`` acts (paper Fig. 1b)."""
 
     def yield_force(self, obs):
         return np.zeros(obs.shape[0])
 
 
 class Skyhook(BaselineController):
-    """Clipped continuous sky-hook, exactly seed eqs. 7, 16, 17 (Karnopp et al. 1974).
+    """Clipped continuous sky-hook, exactly paper eqs. 7, 16, 17 (Karnopp et al. 1974).
 
     Desired body force ``Fd = -C_sky x2'`` (eq. 7); the MR damper realises it when
     ``x2' (x2' - x1') >= 0``, so ``Fy = min(C_sky |x2'|, Fy_max)`` there and 0 otherwise
-    (eq. 17). ``c_sky`` in N s/m; the seed's 2000 N s/m is its compromise of Fig. 3.
+    (eq. 17). ``c_sky`` in N s/m; the paper's 2000 N s/m is its compromise of Fig. 3.
     """
 
     def __init__(self, c_sky: float = 2000.0, params: QuarterCarParams | None = None) -> None:
@@ -147,8 +147,8 @@ class OnOffSkyhook(BaselineController):
     ``f_on`` in N. Default 100 N, the best mean return of a sweep over 25-800 N (-4 % vs
     passive; body acceleration rises and travel falls monotonically with ``f_on``, and above
     ~200 N the return worsens fast: 400 N is +28 % body acceleration). It is of the order of
-    the seed sky-hook's typical force ``C_sky rms(x2')`` ~ 2000 x 0.10 = 200 N while on: the
-    scale of "a few hundred newtons" that matters on this road (``shared/DESIGN.md`` §5).
+    the paper's sky-hook's typical force ``C_sky rms(x2')`` ~ 2000 x 0.10 = 200 N while on: the
+    scale of "a few hundred newtons" that matters on this road (``docs/numerics.md``).
     """
 
     def __init__(self, f_on: float = 100.0, params: QuarterCarParams | None = None) -> None:
@@ -245,7 +245,7 @@ class ADD(_TwoState):
     Two-state law: ``c = c_max`` when ``x2'' (x2' - x1') > 0``, else ``c_min`` (= ``c2``,
     ``Fy = 0``); ``c_max`` is realised as ``Fy = (c_max - c2) |x2' - x1'|``. ``x2''`` is the
     measured body acceleration (observation ``body_acc``, which includes the damper's own
-    force). ``c_max`` in N s/m; default 2000 (the seed's ``C_sky``, ~1.7 ``c2``). ADD assumes a
+    force). ``c_max`` in N s/m; default 2000 (the paper's ``C_sky``, ~1.7 ``c2``). ADD assumes a
     small ``c_min``; here ``c_min = c2`` dominates ``x2'' = -(k2 d + c2 v + F)/m2``, so its
     condition holds only ~10 % of the time on the standard road and ADD stays near passive:
     every ``c_max`` of a sweep over 1500-12 000 is worse than passive on body acceleration
@@ -271,7 +271,7 @@ class SHADD(_TwoState):
     ``x2'' (x2' - x1') > 0``; ``c = c_max`` when the chosen test holds, ``c_min`` otherwise
     (realised as in :class:`ADD`). ``alpha`` (rad/s) is the crossover frequency between the
     SH and ADD filtering. Defaults: ``c_max`` = 2000 N s/m (as :class:`ADD`) and ``alpha =
-    sqrt(2 k2 / m2)`` (14.0 rad/s, 2.2 Hz with the seed's car), the damping-invariant frequency
+    sqrt(2 k2 / m2)`` (14.0 rad/s, 2.2 Hz with the paper's car), the damping-invariant frequency
     of the body mode: below it more damping filters the body better (SH's domain), above it
     less does (ADD's). A sweep of ``alpha`` over 2 pi (0.5-8 Hz) on training roads trades body
     acceleration (+0.2 % to +6 %) against travel (-1 % to -15 %); the return improves towards
@@ -300,7 +300,7 @@ class SHADD(_TwoState):
 
 
 def lqr_model(params: QuarterCarParams) -> tuple[np.ndarray, ...]:
-    """The car in translation-invariant coordinates, derived from seed eq. 6.
+    """The car in translation-invariant coordinates, derived from paper eq. 6.
 
     State ``z = [x1', x2', x3', x2 - x1, x3 - x1, x1 - y]`` (m/s, m), input ``u = F`` (N, on the
     wheel), disturbance the road velocity ``y'``: ``z' = A z + B u + G y'``. Body acceleration
@@ -342,7 +342,7 @@ class ClippedLQR(BaselineController):
     env's default reward. ``x2''`` depends on ``u`` (``-u/m2``), which gives the cross term
     passed to ``scipy.linalg.solve_continuous_are``; ``u* = -K z``.
 
-    The road (seed eq. 1) is ``y' = -2 pi f0 y + sigma w``: with the filter state ``y`` appended
+    The road (paper eq. 1) is ``y' = -2 pi f0 y + sigma w``: with the filter state ``y`` appended
     the Riccati equation is block triangular (``y`` does not depend on ``z``, the cost not on
     ``y``), so the optimal gain on ``z`` is exactly the one computed here; what is left out is
     the feedforward on the absolute elevation ``y``, which the car cannot measure (and which

@@ -1,4 +1,4 @@
-"""The standard benchmark (``shared/DESIGN.md`` §4): every controller on the same roads.
+"""The standard benchmark: every controller on the same roads.
 
 Scenario: ISO 8608 class C at 20 m/s, ``n_roads = 20`` road realisations of 10 s, control period
 5 ms (the env's defaults). Car ``i`` of the batch is reset with seed ``EVAL_SEED + i``, so every

@@ -1,16 +1,16 @@
-"""Figures and a Markdown report of a policy against the seed's passive and sky-hook cars.
+"""Figures and a Markdown report of a policy against the paper's passive and sky-hook cars.
 
 ``python train.py report [--model PATH]`` calls :func:`make_report`, which writes
-``out_dir/report.md`` with PNG figures, the data behind the seed's Fig. 3 (``fig3_bode.csv``)
+``out_dir/report.md`` with PNG figures, the data behind the paper's Fig. 3 (``fig3_bode.csv``)
 and a GIF of the env. Every number and curve is computed in the run by the project's own core,
-env and controllers (nothing is copied from the seed), so the report is also a regression check
+env and controllers (nothing is copied from the paper), so the report is also a regression check
 of the physics:
 
 - ``fig3_bode.png``: ``|H1| = |X1/Y|`` and ``|H2| = |X2/Y|`` of the ideal linear sky-hook car
-  for ``C_sky`` in :data:`C_SKY_BODE` (seed eqs. 14-15, Fig. 3), from
+  for ``C_sky`` in :data:`C_SKY_BODE` (paper eqs. 14-15, Fig. 3), from
   :func:`mr_suspension_env.analysis.frequency_response`;
 - ``fig5_8_time.png``: body acceleration, suspension deflection, dynamic tire load and tire
-  run-out of passive, sky-hook (seed eq. 17, 2000 N s/m) and the policy on one road (seed
+  run-out of passive, sky-hook (paper eq. 17, 2000 N s/m) and the policy on one road (seed
   Figs. 5-8);
 - ``psd_body_acc.png`` and ``rms_bars.png``: body-acceleration PSD with the ISO 2631-1 Wk
   weighting, and RMS / Wk-RMS bars, on the standard benchmark roads;
@@ -60,7 +60,7 @@ from .evaluate import (
 __all__ = ["BUMP", "C_SKY_BODE", "C_SKY_SWEEP", "make_report"]
 
 C_SKY_BODE = (0.0, 1000.0, 2000.0, 3000.0, 4000.0)
-"""Sky-hook coefficients of the Fig. 3 curves, N s/m (the seed picks 2000 among them)."""
+"""Sky-hook coefficients of the Fig. 3 curves, N s/m (the paper picks 2000 among them)."""
 C_SKY_SWEEP = (0.0, 250.0, 500.0, 1000.0, 1500.0, 2000.0, 3000.0, 4000.0, 6000.0)
 """Sky-hook coefficients of the Pareto sweep, N s/m (0 is the passive car)."""
 BUMP = {
@@ -74,9 +74,9 @@ BUMP = {
 """The bump scenario (:func:`agents.evaluate.bump_test` arguments): its defaults, spelled out so
 that the figure can mark the bump and the table and the curves come from the same runs."""
 
-_STANDARD_ROADS = 20  # shared/DESIGN.md section 4
-_SKY_C = 2000.0  # the seed's compromise gain (Fig. 3), N s/m
-_FREQ_RANGE = (0.1, 50.0)  # Hz, the seed's Fig. 3 axis
+_STANDARD_ROADS = 20  # the standard benchmark (README "Results")
+_SKY_C = 2000.0  # the paper's compromise gain (Fig. 3), N s/m
+_FREQ_RANGE = (0.1, 50.0)  # Hz, the paper's Fig. 3 axis
 _PSD_RANGE = (0.5, 50.0)  # Hz: below 0.5 Hz a 10 s record holds too few cycles to resolve
 _PSD_SEGMENT = 5.0  # s per Welch segment: 0.2 Hz bins, 3 segments per 10 s road
 _GIF_FPS = 25.0
@@ -232,7 +232,7 @@ def _save(fig, path: Path) -> None:
 
 
 def _fig_bode(out: Path, params: QuarterCarParams, n_freqs: int) -> _Figure:
-    """Seed Fig. 3: ``|H1|``, ``|H2|`` of the ideal linear sky-hook car, and the CSV behind it."""
+    """Paper Fig. 3: ``|H1|``, ``|H2|`` of the ideal linear sky-hook car, and the CSV behind it."""
     import matplotlib.pyplot as plt
 
     f = np.logspace(*np.log10(_FREQ_RANGE), n_freqs)
@@ -253,7 +253,7 @@ def _fig_bode(out: Path, params: QuarterCarParams, n_freqs: int) -> _Figure:
         at_body[c] = float(np.abs(frequency_response(params, [f_body], c)[1][0]))
         hop_h1 = np.abs(frequency_response(params, hop, c)[0])
         hop_peak[c] = (float(hop_h1.max()), float(hop[np.argmax(hop_h1)]))
-        label = f"$C_{{sky}}$ = {c:g} N·s/m" + (" (seed's choice)" if c == _SKY_C else "")
+        label = f"$C_{{sky}}$ = {c:g} N·s/m" + (" (the paper's choice)" if c == _SKY_C else "")
         lw = 2.2 if c == _SKY_C else 1.3
         axes[0].plot(f, H1, color=colour, lw=lw, label=label)
         axes[1].plot(f, H2, color=colour, lw=lw, label=label)
@@ -271,7 +271,7 @@ def _fig_bode(out: Path, params: QuarterCarParams, n_freqs: int) -> _Figure:
     axes[1].set_yscale("log")
     axes[1].set_ylim(bottom=1e-3)
     axes[1].legend(loc="lower left", fontsize=8)
-    fig.suptitle("Amplitude–frequency characteristics, ideal sky-hook force (seed eqs. 14–15)")
+    fig.suptitle("Amplitude–frequency characteristics, ideal sky-hook force (paper eqs. 14–15)")
     fig.tight_layout()
     _save(fig, out / "fig3_bode.png")
 
@@ -282,7 +282,7 @@ def _fig_bode(out: Path, params: QuarterCarParams, n_freqs: int) -> _Figure:
 
     c_hi = C_SKY_BODE[-1]
     caption = (
-        f"Seed Fig. 3 recomputed: sky-hook as an ideal force $-C_{{sky}}\\dot x_2$. At the passive "
+        f"Paper Fig. 3 recomputed: sky-hook as an ideal force $-C_{{sky}}\\dot x_2$. At the passive "
         f"body resonance ({f_body:.2f} Hz, dotted) $C_{{sky}}$ = {_SKY_C:g} N·s/m lowers |H2| "
         f"from {at_body[0.0]:.2f} to {at_body[_SKY_C]:.2f} ({at_body[c_hi]:.2f} at {c_hi:g}); "
         f"the wheel-hop peak of |H1| ({hop_peak[0.0][1]:.1f} Hz) moves from "
@@ -294,14 +294,14 @@ def _fig_bode(out: Path, params: QuarterCarParams, n_freqs: int) -> _Figure:
 
 
 def _fig_time(out: Path, trio: Mapping[str, Any], params: QuarterCarParams, window: float):
-    """Seed Figs. 5-8: four stacked time responses of the three cars on one road."""
+    """Paper Figs. 5-8: four stacked time responses of the three cars on one road."""
     import matplotlib.pyplot as plt
 
     traces = {
         name: run_episode(p, 1, EVAL_SEED, episode_seconds=window) for name, p in trio.items()
     }
     # (label, unit, scale, signal): the tire is a linear spring, so its run-out x1 - y is the
-    # dynamic load over k1 (the seed plots both, Figs. 7 and 8).
+    # dynamic load over k1 (the paper plots both, Figs. 7 and 8).
     panels = (
         ("body vertical acceleration", "m/s²", 1.0, "body_acc"),
         ("suspension deflection $x_2-x_1$", "mm", 1e3, "susp_defl"),
@@ -322,7 +322,7 @@ def _fig_time(out: Path, trio: Mapping[str, Any], params: QuarterCarParams, wind
     axes[-1].set_xlabel("time (s)")
     axes[-1].set_xlim(0.0, window)
     fig.suptitle(
-        f"Time responses, ISO 8608 class C at 20 m/s, road seed {EVAL_SEED} (seed Figs. 5–8)"
+        f"Time responses, ISO 8608 class C at 20 m/s, road seed {EVAL_SEED} (paper Figs. 5–8)"
     )
     fig.legend(
         *axes[0].get_legend_handles_labels(),
@@ -775,7 +775,7 @@ def _verb(value: float, reference: float, up: str = "raises", down: str = "lower
 
 
 def _seed_paragraph(bode: _Figure, psd: _Figure, rows, policy_name: str) -> str:
-    """What the seed claims, and what this run measured for each claim."""
+    """What the paper claims, and what this run measured for each claim."""
     by = {r["policy"]: r for r in rows}
     sky, me = by["skyhook"], by[policy_name]
     h2, hop = bode.facts["h2_at_body"], bode.facts["h1_hop_peak"]
@@ -790,16 +790,16 @@ def _seed_paragraph(bode: _Figure, psd: _Figure, rows, policy_name: str) -> str:
     dominates = all(me[k] <= sky[k] for k in keys) and any(me[k] < sky[k] for k in keys)
     low, high = (_pct(band["skyhook"][k], band["passive"][k]) for k in ("low", "high"))
     lines = [
-        "The seed (Fig. 3) says |H2| approaches the ideal as $C_{sky}$ grows while the tire "
+        "The paper (Fig. 3) says |H2| approaches the ideal as $C_{sky}$ grows while the tire "
         f"run-out sharpens. Measured: at the body resonance ({bode.facts['f_body']:.2f} Hz) "
         f"|H2| {_verb(h2[c_hi], h2[0.0], 'rises', 'falls')} from {h2[0.0]:.2f} (passive) to "
         f"{h2[_SKY_C]:.2f} at {_SKY_C:g} N·s/m and "
         f"{h2[c_hi]:.2f} at {c_hi:g} N·s/m; the wheel-hop peak of |H1| "
         f"{_verb(hop[c_hi][0], hop[0.0][0], 'rises', 'falls')} by only {abs(hop_change):.1f} % "
         f"over the same range. Those curves are for an *ideal* sky-hook force.",
-        "The seed (Figs. 5–8) says the MR sky-hook car improves body acceleration "
+        "The paper (Figs. 5–8) says the MR sky-hook car improves body acceleration "
         '"apparently" and restrains the tire run-out compared with passive. Measured here with '
-        f"the clipped MR sky-hook (seed eq. 17) on the benchmark roads: RMS body acceleration "
+        f"the clipped MR sky-hook (paper eq. 17) on the benchmark roads: RMS body acceleration "
         f"{acc:+.1f} % ({wk:+.1f} % Wk-weighted), RMS dynamic tire load {tire:+.1f} % (run-out "
         f"the same, it is load / $k_1$), RMS suspension deflection {defl:+.1f} % vs passive. "
         + f"So in this model sky-hook {'lowers' if acc < 0 else 'does **not** lower'} the body "
@@ -839,12 +839,12 @@ def _markdown(
     )
     stamp = datetime.datetime.now().isoformat(timespec="seconds")
     parts = [
-        f"# MRQuarterCar-v0: {policy_name} vs the seed's passive and sky-hook cars",
+        f"# MRQuarterCar-v0: {policy_name} vs the paper's passive and sky-hook cars",
         f"Policy **{policy_name}**: {source}. Produced by `{command}` ({stamp}, "
         f"{seconds:.0f} s{', fast mode' if fast else ''}).",
         f"Scenario: {scenario} Every number below was computed in this run by the project's "
-        "core, env and controllers; sky-hook is the seed's eq. 17 with $C_{sky}$ = 2000 N·s/m.",
-        "## Compared with the seed",
+        "core, env and controllers; sky-hook is the paper's eq. 17 with $C_{sky}$ = 2000 N·s/m.",
+        "## Compared with the paper",
         seed_paragraph,
     ]
     for fig in figures:

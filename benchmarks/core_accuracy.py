@@ -1,7 +1,7 @@
 """Sample-by-sample accuracy of the physics core at its default settings.
 
 Run ``python -m benchmarks.core_accuracy`` (``make bench`` runs it too). The reference is an
-independent solution of the same equations (seed eqs. 2-6) with the standard implicit
+independent solution of the same equations (paper eqs. 2-6) with the standard implicit
 (Moreau) time stepping of Coulomb friction at a 10 us step, written here and sharing only the
 state-space matrices with the package. Both see the same road: an ISO 8608 class C road at
 20 m/s sampled at the default 1 ms physics step and linear in between (which is the env's road
@@ -10,7 +10,7 @@ model). Every 5 ms control instant is compared; the error of a signal is
 counts, which an RMS comparison would hide).
 
 Scenarios: an open-loop yield-force sequence (0, 150, 400, 900, 1500 N, each held 50 ms, over
-and over), closed-loop sky-hook (seed eq. 17; each solution feeds its own state back), and the
+and over), closed-loop sky-hook (paper eq. 17; each solution feeds its own state back), and the
 shipped policy in the loop. Prints a table and writes ``results/bench/core_accuracy.json``.
 """
 

@@ -1,5 +1,6 @@
 """mr_suspension_env: the 3-DOF quarter car of an in-wheel-motor EV with an MR semi-active
-damper (seed paper in ``shared/seed``) as a physics core and a Gymnasium benchmark.
+damper (the paper "Simulation of magneto-rheological semi-active suspension system of EV
+driven by in-wheel motor") as a physics core and a Gymnasium benchmark.
 
 Importing the package registers ``MRQuarterCar-v0`` (``gym.make`` and ``gym.make_vec``).
 """
@@ -8,9 +9,19 @@ from __future__ import annotations
 
 import gymnasium as gym
 
+from .dampers import BoucWen
 from .params import GRAVITY, ISO8608_G0, QuarterCarParams, RoadParams
+from .simulator import EnvConfig
 
-__all__ = ["ENV_ID", "GRAVITY", "ISO8608_G0", "QuarterCarParams", "RoadParams"]
+__all__ = [
+    "ENV_ID",
+    "GRAVITY",
+    "ISO8608_G0",
+    "BoucWen",
+    "EnvConfig",
+    "QuarterCarParams",
+    "RoadParams",
+]
 __version__ = "0.1.0"
 
 ENV_ID = "MRQuarterCar-v0"

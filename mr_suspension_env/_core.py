@@ -26,7 +26,7 @@ stick propagator keeps the relative velocity at zero and the velocities are equa
 each stuck substep), and at zero relative velocity the Bingham law itself decides
 (:func:`_mode_at`). So the core keeps no hidden state beyond the car's physical state.
 
-Road: the ISO 8608 road of seed eq. 1 is an Ornstein-Uhlenbeck process, sampled exactly one
+Road: the ISO 8608 road of paper eq. 1 is an Ornstein-Uhlenbeck process, sampled exactly one
 physics step at a time as the car advances (``z+ = rho z + s xi``), from a per-car random
 stream (:func:`_normal`), into a per-car ring of ``ROAD_RING`` rows: memory per car does not
 grow with the episode. Replayed profiles are copied from the stored profile into the same ring.

@@ -1,9 +1,9 @@
-"""Frequency responses of the quarter car (seed eqs. 11-15).
+"""Frequency responses of the quarter car (paper eqs. 11-15).
 
-The seed treats sky-hook as an ideal linear force ``-C_sky x2'`` on the body (eqs. 8-10). Here
+The paper treats sky-hook as an ideal linear force ``-C_sky x2'`` on the body (eqs. 8-10). Here
 that is the state-space model of :func:`mr_suspension_env.model.state_space` with ``C_sky``
 added to the body's absolute damping, so the responses cannot disagree with the simulator.
-(The seed's eq. 11 misprints ``(c3 + k3)`` for ``(c3 S + k3)``.)
+(The paper's eq. 11 misprints ``(c3 + k3)`` for ``(c3 S + k3)``.)
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ __all__ = ["frequency_response", "skyhook_system"]
 
 
 def skyhook_system(params: QuarterCarParams, c_sky: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """``(A, b_y)`` of the car with ideal sky-hook damping ``F_body = -c_sky x2'`` (seed eq. 9)
+    """``(A, b_y)`` of the car with ideal sky-hook damping ``F_body = -c_sky x2'`` (paper eq. 9)
     and road input ``y``."""
     if not (np.isfinite(c_sky) and c_sky >= 0):
         raise ValueError(f"c_sky must be a finite number >= 0 N s/m, got {c_sky!r}")
@@ -30,7 +30,7 @@ def skyhook_system(params: QuarterCarParams, c_sky: float = 0.0) -> tuple[np.nda
 def frequency_response(
     params: QuarterCarParams, freqs_hz: np.ndarray, c_sky: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Complex ``H1 = X1/Y`` (tire, seed eq. 14) and ``H2 = X2/Y`` (body, seed eq. 15).
+    """Complex ``H1 = X1/Y`` (tire, paper eq. 14) and ``H2 = X2/Y`` (body, paper eq. 15).
 
     Parameters
     ----------

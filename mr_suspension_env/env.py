@@ -101,20 +101,23 @@ class MRQuarterCarEnv(_Shared, gym.Env):
     """Quarter car of an in-wheel-motor EV with a magneto-rheological semi-active damper.
 
     ## Description
-    The 3-DOF model of the seed paper (``shared/seed``): wheel ``m1`` on the tire spring
+    The 3-DOF model of the paper "Simulation of magneto-rheological semi-active suspension
+    system of EV driven by in-wheel motor": wheel ``m1`` on the tire spring
     ``k1``; body ``m2`` on the suspension spring ``k2`` and the MR damper (viscous ``c2`` plus
-    the controllable Bingham force, seed eq. 2); in-wheel motor ``m3`` hung on the wheel by
-    ``k3, c3`` (seed eqs. 3-5). The car drives over an ISO 8608 random road (seed eq. 1) or a
+    the controllable Bingham force, paper eq. 2); in-wheel motor ``m3`` hung on the wheel by
+    ``k3, c3`` (paper eqs. 3-5). The car drives over an ISO 8608 random road (paper eq. 1) or a
     replayed profile. The agent sets the damper's field, i.e. its yield force; the damper,
     not the agent, picks the force's sign, opposing the relative velocity, so the MR element
     only dissipates energy.
 
     ## Action Space
     ``Box(0, Fy_max, (1,), float32)``: commanded yield force ``Fy`` in N, held for one control
-    period. ``Fy_max = (3 L Ap / h + pi L D) tau_y`` (seed eq. 2) ~ 12.9 kN. Finite values
-    outside the range are clipped to it (the damper cannot do more, nor less than zero);
-    non-finite values raise ``ValueError``. With ``params.mr_time_constant > 0`` the produced
-    yield force follows the command with that first-order lag.
+    period. ``Fy_max = (3 L Ap / h + pi L D) tau_y`` (paper eq. 2) ~ 12.9 kN. Finite values
+    outside the range are clipped to it (deliberately: the damper cannot do more, nor less than
+    zero); non-finite values raise ``ValueError``. Any real numeric array-like of one element
+    is accepted (any byte order, float or int width); bools, complex numbers, strings and
+    objects raise ``TypeError``. With ``params.mr_time_constant > 0`` the produced yield force
+    follows the command with that first-order lag (updated once per physics substep).
 
     ## Observation Space
     ``Box(-inf, inf, (9,), float32)``, translation invariant (no absolute positions):
@@ -129,7 +132,7 @@ class MRQuarterCarEnv(_Shared, gym.Env):
     | 5     | motor_defl   | motor suspension deflection ``x3 - x1``        | m     |
     | 6     | tire_defl    | tire deflection ``x1 - y``                     | m     |
     | 7     | body_acc     | body vertical acceleration ``x2''``            | m/s^2 |
-    | 8     | mr_force     | MR force applied over the last period, on the  | N     |
+    | 8     | mr_force     | MR force ``F`` at the sample instant, on the   | N     |
     |       |              | wheel (``-mr_force`` acts on the body)         |       |
 
     With ``observation_noise = s > 0``, Gaussian noise of standard deviation ``s`` times the
@@ -149,27 +152,36 @@ class MRQuarterCarEnv(_Shared, gym.Env):
     rest in static equilibrium on the profile's first sample.
 
     ## Episode End
-    Never terminates (no failure state); truncated after ``episode_seconds`` (the env itself
-    truncates because the road for the episode is generated at reset for exactly that length).
+    Never terminates (no failure state); truncated after ``episode_seconds`` (a configuration
+    field, so the env truncates itself; the registration sets no ``max_episode_steps``).
+    ``step()`` after the end, or before the first ``reset()``, raises Gymnasium's
+    ``ResetNeeded``.
 
     ## Arguments
+    ``config`` (:class:`mr_suspension_env.simulator.EnvConfig`) or its fields as keywords:
     ``params`` (QuarterCarParams), ``road_class`` ("A"-"H", default "C"), ``speed`` (m/s,
-    20), ``control_dt`` (s, 0.005), ``physics_dt`` (s, 0.001; must divide ``control_dt``),
-    ``episode_seconds`` (s, 10), ``reward_weights`` (dict, keys ``comfort``,
-    ``road_holding``, ``travel``), ``observation_noise`` (0), ``render_mode``
-    (``"rgb_array"`` or ``"human"``).
+    in (0, 1000], 20), ``control_dt`` (s, in (0, 1], 0.005), ``physics_dt`` (s, 0.001; must
+    divide ``control_dt`` into at most 10 000 substeps and be at most 1/8 of the car's
+    fastest mode's period), ``episode_seconds`` (s, in (0, 1e9], a whole number of control
+    periods, 10), ``reward_weights`` (dict, keys ``comfort``, ``road_holding``, ``travel``,
+    each in [0, 1e12]), ``observation_noise`` (in [0, 1e6], 0); and ``render_mode`` (None,
+    ``"rgb_array"`` or ``"human"``; frames at ``metadata["render_fps"] = 1 / control_dt``, the
+    control rate). Bad values raise ``ValueError``/``TypeError`` naming the argument.
 
     ``reset(options=...)`` keys, for that episode only: ``road_class``, ``speed``,
-    ``road_profile`` (1-D elevations, m) with ``road_spacing`` (m between samples).
+    ``road_profile`` (1-D finite elevations, m, covering the episode) with ``road_spacing``
+    (m between samples).
 
     ## Info
     Every step, SI units: ``body_acc, wheel_acc, susp_defl, susp_vel, tire_defl, tire_load``
-    (dynamic, N), ``yield_force`` (commanded after clipping, N), ``applied_yield_force`` (after
-    the MR lag, N), ``mr_force`` (applied controllable force F on the wheel, N), ``road`` (m),
-    ``reward_components``.
+    (dynamic, N), ``commanded_yield_force`` (the action after clipping, N), ``yield_force``
+    (what the damper produces, after the MR lag, N), ``mr_force`` (the controllable force F on
+    the wheel at the sample instant, N), ``road`` (m), ``reward_components``.
 
     ## Version History
-    * v0: initial version.
+    * v0: initial version. Later in v0: stick/slip events placed inside the substep, the road
+      drawn as the car drives (other realisations for the same seed), ``yield_force`` renamed
+      ``commanded_yield_force`` and ``applied_yield_force`` renamed ``yield_force``.
 
     Examples
     --------

@@ -3,17 +3,17 @@
 This module is the project's one physics core: the envs, the baselines, the figures and the
 tests all step cars through :func:`advance`.
 
-Equations of motion (seed eqs. 3-5; ``F`` is the MR controllable force)::
+Equations of motion (paper eqs. 3-5; ``F`` is the MR controllable force)::
 
     m1 x1'' = -(c2+c3) x1' + c2 x2' + c3 x3' - (k1+k2+k3) x1 + k2 x2 + k3 x3 + k1 y + F
     m2 x2'' = -c2 (x2'-x1') - k2 (x2-x1) - F
     m3 x3'' = -c3 (x3'-x1') - k3 (x3-x1)
 
-State ``X = [x1', x2', x3', x1, x2, x3]`` (m/s, m), input ``U = [F, y]`` (N, m), seed eq. 6.
+State ``X = [x1', x2', x3', x1, x2, x3]`` (m/s, m), input ``U = [F, y]`` (N, m), paper eq. 6.
 Fixes to the print: ``B`` is 6x2 (the print shows a stray seventh row) and the output matrix
 gives the true unsprung *acceleration* (the printed second row of ``C`` would give ``x1'``).
 
-MR damper, Bingham model (seed eq. 2): ``F = Fy sgn(x2' - x1')`` with yield force ``Fy`` set
+MR damper, Bingham model (paper eq. 2): ``F = Fy sgn(x2' - x1')`` with yield force ``Fy`` set
 by the field. At zero relative velocity the element is set-valued: it sticks while the force
 needed to hold it is within ``Fy``. Between such events the car is linear in one of two modes
 (slip with a constant force, stick with body and wheel moving together), each discretised
@@ -55,7 +55,7 @@ OUTPUT_NAMES = ("body_acc", "wheel_acc", "susp_defl", "tire_defl")
 
 
 def state_space(params: QuarterCarParams) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``(A, B, C, D)`` of seed eq. 6 (with the print's misprints fixed).
+    """``(A, B, C, D)`` of paper eq. 6 (with the print's misprints fixed).
 
     ``dX/dt = A X + B U``, ``Y = C X + D U`` with ``X = [x1', x2', x3', x1, x2, x3]``,
     ``U = [F, y]`` and ``Y = [x2'', x1'', x2 - x1, x1 - y]`` (body acceleration, unsprung
@@ -90,7 +90,7 @@ def state_space(params: QuarterCarParams) -> tuple[np.ndarray, np.ndarray, np.nd
 def road_augmented_system(
     params: QuarterCarParams, decay_rate: float, diffusion: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Passive car driven by the road filter of seed eq. 1: ``(A_aug, G)`` of the 7-state SDE
+    """Passive car driven by the road filter of paper eq. 1: ``(A_aug, G)`` of the 7-state SDE
     ``d[X; y] = A_aug [X; y] dt + G dW``."""
     A, B, _, _ = state_space(params)
     A_aug = np.zeros((7, 7))
@@ -135,7 +135,7 @@ def stick_system(params: QuarterCarParams):
     """The locked damper: ``(K_x, K_y, A_stick, b_road_stick)``.
 
     With ``x2' = x1'`` held, the MR force is the constraint force ``F_c = K_x x + K_y y``
-    that makes ``d(x2' - x1')/dt = 0`` in seed eq. 6, and the car follows
+    that makes ``d(x2' - x1')/dt = 0`` in paper eq. 6, and the car follows
     ``x' = A_stick x + b_road_stick y`` (``A + b_F K_x``; its relative velocity stays 0).
     """
     A, B, _, _ = state_space(params)
@@ -222,7 +222,7 @@ class Discretization:
 
 
 def discretize(params: QuarterCarParams, dt: float) -> Discretization:
-    """Exact ZOH (MR force) / FOH (road) discretisation of seed eq. 6 over ``dt`` seconds."""
+    """Exact ZOH (MR force) / FOH (road) discretisation of paper eq. 6 over ``dt`` seconds."""
     if not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"physics_dt must be a finite number > 0 s, got {dt!r}")
     A, B, _, _ = state_space(params)
@@ -308,7 +308,7 @@ def advance(
 def stationary_covariance(
     params: QuarterCarParams, decay_rate: float, diffusion: float
 ) -> np.ndarray:
-    """Stationary covariance (7x7) of ``[X; y]`` for the passive car on the seed-eq.-1 road:
+    """Stationary covariance (7x7) of ``[X; y]`` for the passive car on the paper-eq.-1 road:
     the solution of ``A_aug P + P A_aug^T + G G^T = 0``."""
     A_aug, G = road_augmented_system(params, decay_rate, diffusion)
     return scipy.linalg.solve_continuous_lyapunov(A_aug, -G @ G.T)

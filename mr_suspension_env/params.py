@@ -1,6 +1,7 @@
 """Physical parameters of the quarter car, its MR damper and the road, with units and sources.
 
-Every default is the seed paper's value (``shared/seed``, "Simulation model" section) unless a
+Every default is the value of the paper "Simulation of magneto-rheological semi-active
+suspension system of EV driven by in-wheel motor" ("Simulation model" section) unless a
 comment says otherwise. All quantities are SI.
 """
 
@@ -28,7 +29,7 @@ __all__ = [
 
 GRAVITY = 9.81  # m/s^2
 
-# Largest accepted max_yield_force, N: about 800 times the seed damper's 12.9 kN and beyond
+# Largest accepted max_yield_force, N: about 800 times the paper's damper's 12.9 kN and beyond
 # any automotive MR damper, small enough that forces, powers and Gymnasium's Box bounds
 # (float32) stay finite.
 MAX_YIELD_FORCE_LIMIT = 1e7
@@ -88,40 +89,40 @@ def _p(default: float, unit: str, doc: str, low: float, high: float, *, strict: 
 
 @dataclass(frozen=True)
 class QuarterCarParams:
-    """The 3-DOF quarter car of an in-wheel-motor EV with an MR damper (seed Fig. 1, eqs. 2-6).
+    """The 3-DOF quarter car of an in-wheel-motor EV with an MR damper (paper Fig. 1, eqs. 2-6).
 
     Parameters
     ----------
     m1 : float
-        Unsprung mass (wheel, hub), kg. Seed: 17.
+        Unsprung mass (wheel, hub), kg. Paper: 17.
     m2 : float
-        Sprung mass (quarter body), kg. Seed: 150.
+        Sprung mass (quarter body), kg. Paper: 150.
     m3 : float
-        In-wheel motor mass, hung on the wheel by its own suspension, kg. Seed: 28.
+        In-wheel motor mass, hung on the wheel by its own suspension, kg. Paper: 28.
     k1 : float
-        Tire stiffness, N/m. Seed: 360 000.
+        Tire stiffness, N/m. Paper: 360 000.
     k2 : float
-        Suspension spring stiffness, N/m. Seed: 14 740.
+        Suspension spring stiffness, N/m. Paper: 14 740.
     k3 : float
-        Motor suspension stiffness, N/m. Seed: 41 000.
+        Motor suspension stiffness, N/m. Paper: 41 000.
     c2 : float
-        MR damper inherent (off-state, viscous) damping; also the passive damper, N s/m. Seed: 1190.
+        MR damper inherent (off-state, viscous) damping; also the passive damper, N s/m. Paper: 1190.
     c3 : float
-        Motor suspension damping, N s/m. Seed: 600.
+        Motor suspension damping, N s/m. Paper: 600.
     piston_area : float
-        MR piston effective area ``Ap``, m^2. Seed: 15 cm^2.
+        MR piston effective area ``Ap``, m^2. Paper: 15 cm^2.
     cylinder_diameter : float
-        Cylinder diameter ``D``, m. Seed: 0.1.
+        Cylinder diameter ``D``, m. Paper: 0.1.
     piston_length : float
-        Piston length ``L``, m. Seed: 8.4 cm.
+        Piston length ``L``, m. Paper: 8.4 cm.
     gap : float
-        Gap between piston and cylinder ``h``, m. Seed: 2 mm.
+        Gap between piston and cylinder ``h``, m. Paper: 2 mm.
     yield_stress : float
-        MR fluid shear yield stress at full field ``tau_y``, Pa. Seed: 60 kPa.
+        MR fluid shear yield stress at full field ``tau_y``, Pa. Paper: 60 kPa.
     viscosity : float
-        MR fluid plastic viscosity ``eta`` (the seed prints it as "h" too), Pa s. Seed: 1.3.
+        MR fluid plastic viscosity ``eta`` (the paper prints it as "h" too), Pa s. Paper: 1.3.
     mr_time_constant : float
-        First-order lag of the yield force behind its command, s. 0 (default) is the seed's
+        First-order lag of the yield force behind its command, s. 0 (default) is the paper's
         ideal damper; real MR dampers respond in 5-20 ms.
 
     Raises
@@ -190,7 +191,7 @@ class QuarterCarParams:
 
     @property
     def passive_state_matrix(self) -> np.ndarray:
-        """``A`` of seed eq. 6 (state ``[x1', x2', x3', x1, x2, x3]``), 6x6, 1/s and 1/s^2:
+        """``A`` of paper eq. 6 (state ``[x1', x2', x3', x1, x2, x3]``), 6x6, 1/s and 1/s^2:
         the passive car, MR force zero. A fresh copy."""
         return self._passive[0].copy()
 
@@ -202,27 +203,27 @@ class QuarterCarParams:
 
     @property
     def fastest_mode_period(self) -> float:
-        """``2 pi / max |lambda|`` over the passive car's eigenvalues, s (~41 ms for the seed
+        """``2 pi / max |lambda|`` over the passive car's eigenvalues, s (~41 ms for the paper's
         car: the wheel hop). A physics substep must resolve it: see :func:`check_physics_dt`."""
         return 2.0 * math.pi / float(np.max(np.abs(self._passive[1])))
 
     @property
     def yield_force_factor(self) -> float:
-        """``3 L Ap / h + pi L D`` of seed eq. 2, m^2: yield force per unit yield stress."""
+        """``3 L Ap / h + pi L D`` of paper eq. 2, m^2: yield force per unit yield stress."""
         L, Ap, h, D = self.piston_length, self.piston_area, self.gap, self.cylinder_diameter
         return 3.0 * L * Ap / h + math.pi * L * D
 
     @property
     def max_yield_force(self) -> float:
-        """Largest controllable MR force, seed eq. 2 at full yield stress, N (~12.9 kN)."""
+        """Largest controllable MR force, paper eq. 2 at full yield stress, N (~12.9 kN)."""
         return self.yield_force_factor * self.yield_stress
 
     @property
     def viscous_damping_from_geometry(self) -> float:
         """Parallel-plate viscous damping ``12 eta L Ap^2 / (pi D h^3)``, N s/m (~1173).
 
-        The seed's ``c2 = 1190`` is this value rounded; ``c2`` stays the default so the
-        seed's numbers are reproduced exactly.
+        The paper's ``c2 = 1190`` is this value rounded; ``c2`` stays the default so the
+        paper's numbers are reproduced exactly.
         """
         L, Ap, h, D = self.piston_length, self.piston_area, self.gap, self.cylinder_diameter
         return 12.0 * self.viscosity * L * Ap**2 / (math.pi * D * h**3)
@@ -250,22 +251,22 @@ class QuarterCarParams:
 
 @dataclass(frozen=True)
 class RoadParams:
-    """Random road of seed eq. 1: ISO 8608 roughness as filtered white noise.
+    """Random road of paper eq. 1: ISO 8608 roughness as filtered white noise.
 
     ``dz/dt = -2 pi f0 z + 2 pi n0 sqrt(G0 V) w(t)`` where ``w`` has a *one-sided* PSD of 1
     (two-sided 1/2), so that the elevation's one-sided spatial PSD is
     ``Gd(n) = G0 n0^2 / (n^2 + (f0/V)^2)``, i.e. ISO 8608's ``G0 (n/n0)^-2`` above the cut-off.
-    The seed drops ``n0`` from the printed equation; with it restored, ``G0`` has the units m^3
+    The paper drops ``n0`` from the printed equation; with it restored, ``G0`` has the units m^3
     the ISO table gives.
 
     Parameters
     ----------
     road_class : str
-        ISO 8608 class ``"A"`` … ``"H"``. Seed: ``"C"``.
+        ISO 8608 class ``"A"`` … ``"H"``. Paper: ``"C"``.
     speed : float
-        Vehicle speed V, m/s. Seed: 20.
+        Vehicle speed V, m/s. Paper: 20.
     cutoff_frequency : float
-        Lower cut-off ``f0``, Hz. Seed: 0.1.
+        Lower cut-off ``f0``, Hz. Paper: 0.1.
     n0 : float
         Reference spatial frequency, cycles/m. ISO 8608: 0.1.
 

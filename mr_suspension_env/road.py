@@ -1,4 +1,4 @@
-"""Road inputs: ISO 8608 random roads (seed eq. 1), bumps, steps, sines, replayed profiles.
+"""Road inputs: ISO 8608 random roads (paper eq. 1), bumps, steps, sines, replayed profiles.
 
 Every generator returns the elevation under the tire, in metres, sampled at the instants
 ``t = t0 + k dt``; the simulator treats it as linear between samples (first-order hold).
@@ -61,7 +61,7 @@ def iso8608_road(
     rng: np.random.Generator,
     initial: float | None = None,
 ) -> np.ndarray:
-    """Random road of seed eq. 1, sampled exactly at ``dt`` (an Ornstein-Uhlenbeck process).
+    """Random road of paper eq. 1, sampled exactly at ``dt`` (an Ornstein-Uhlenbeck process).
 
     ``z[k+1] = rho z[k] + s e[k]`` with ``rho = exp(-2 pi f0 dt)``,
     ``s^2 = var (1 - rho^2)`` and ``e`` standard normal: the exact transition of

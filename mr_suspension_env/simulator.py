@@ -31,7 +31,7 @@ MAX_NOISE = 1e6  # observation noise in units of the passive RMS
 
 @dataclass(frozen=True)
 class EnvConfig:
-    """Everything that defines ``MRQuarterCar-v0`` but the seed: validated once, here.
+    """Everything that defines ``MRQuarterCar-v0`` but the random seed: validated once, here.
 
     Parameters
     ----------

@@ -11,7 +11,7 @@ SEED = dict(m1=17.0, m2=150.0, m3=28.0, k1=360e3, k2=14740.0, k3=41e3, c2=1190.0
 
 
 def mck(m1, m2, m3, k1, k2, k3, c2, c3):
-    """M q'' + C q' + K q = f for q = [x1, x2, x3], read off seed eqs. 3-5."""
+    """M q'' + C q' + K q = f for q = [x1, x2, x3], read off paper eqs. 3-5."""
     M = np.diag([m1, m2, m3])
     C = np.array([[c2 + c3, -c2, -c3], [-c2, c2, 0.0], [-c3, 0.0, c3]])
     K = np.array([[k1 + k2 + k3, -k2, -k3], [-k2, k2, 0.0], [-k3, 0.0, k3]])

@@ -1,4 +1,4 @@
-"""Frequency responses (seed eqs. 11-15) against the seed's own Laplace-domain equations."""
+"""Frequency responses (paper eqs. 11-15) against the paper's own Laplace-domain equations."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from mr_suspension_env.analysis import frequency_response, skyhook_system
 
 
 def _seed_laplace(s, c_sky):
-    """Solve seed eqs. 11-13 (with eq. 11's (c3 + k3) read as (c3 S + k3)) for X/Y."""
+    """Solve paper eqs. 11-13 (with eq. 11's (c3 + k3) read as (c3 S + k3)) for X/Y."""
     m1, m2, m3, k1, k2, k3, c2, c3 = [
         SEED[k] for k in ("m1", "m2", "m3", "k1", "k2", "k3", "c2", "c3")
     ]

@@ -53,7 +53,7 @@ def test_passive_is_zero():
         (0.1, -0.2, 200.0),  # x2' (x2' - x1') = 0.03 >= 0: Fy = 2000 * 0.1
         (0.1, 0.3, 0.0),  # x2' (x2' - x1') < 0
         (-0.1, 0.2, 200.0),  # both negative: the damper pushes the body up
-        (0.1, 0.1, 200.0),  # x2' = x1': seed eq. 17 uses >=
+        (0.1, 0.1, 200.0),  # x2' = x1': paper eq. 17 uses >=
         (10.0, 0.0, FY_MAX),  # saturation
     ],
 )
@@ -147,7 +147,7 @@ def test_cap_is_float32_safe():
 
 
 def test_lqr_model_matches_equations_of_motion(seed_values):
-    """z' = A z + B u + G y' against the hand-assembled seed eqs. 3-5 (conftest)."""
+    """z' = A z + B u + G y' against the hand-assembled paper eqs. 3-5 (conftest)."""
     A, B, G, C_acc, D_acc = lqr_model(PARAMS)
     M, C, K = mck(**seed_values)
     A_q = first_order(M, C, K)
@@ -174,7 +174,7 @@ def test_lqr_model_keeps_the_car_modes():
 def test_lqr_closed_loop_stable_and_better_than_passive_unclipped():
     lqr = ClippedLQR()
     assert np.linalg.eigvals(lqr.closed_loop).real.max() < 0
-    # Stationary cost of the unclipped (active) loop on the seed-eq.-1 road, state [z; y],
+    # Stationary cost of the unclipped (active) loop on the paper-eq.-1 road, state [z; y],
     # must beat K = 0 (the passive car): the design minimises exactly this cost.
     rp = RoadParams()
     ref = model.passive_stationary_rms(PARAMS, rp)

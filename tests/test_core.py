@@ -34,7 +34,7 @@ def test_layouts_are_consecutive_named_offsets():
         assert type(lay).size == sum(sizes.values())
     # the state comes first, in the state-space order
     assert _core.CAR._fields[:6] == _core.STATE_NAMES
-    assert OBSERVATION_NAMES == _core.OBS._fields
+    assert _core.OBS._fields == OBSERVATION_NAMES
     assert set(INFO_KEYS) | set(_core.COMPONENTS) | {"reward"} == set(_core.INFO._fields)
 
 
@@ -46,7 +46,9 @@ def test_packed_coefficients_hold_one_period_of_substeps():
         c = disc.period(n_sub)
         assert (c.size - _core.COEF.period_w) // 6 - 1 == n_sub
         # level 0 of the slip block is the substep's own propagator
-        np.testing.assert_array_equal(c[_core.COEF.slip_phi : _core.COEF.slip_phi + 36], disc.Phi.ravel())
+        np.testing.assert_array_equal(
+            c[_core.COEF.slip_phi : _core.COEF.slip_phi + 36], disc.Phi.ravel()
+        )
 
 
 # -- random streams and the road ---------------------------------------------------------------
@@ -67,7 +69,7 @@ def test_stream_normals_are_standard_normal():
 
 
 def test_the_road_the_cars_drive_has_the_iso8608_psd():
-    """The on-the-fly OU road of seed eq. 1, recorded at every physics instant (control
+    """The on-the-fly OU road of paper eq. 1, recorded at every physics instant (control
     period = substep, so nothing aliases): its spatial PSD equals Gd(n) = G0 (n/n0)^-2
     within 10 % on 0.05-2 cycles/m (Welch, averaged over 16 cars x 6 km and within
     third-octave-like bands, as for the road generator in test_road.py)."""

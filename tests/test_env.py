@@ -1,5 +1,5 @@
-"""The scalar env ``MRQuarterCar-v0`` against its contract (DESIGN.md section 3, the
-``MRQuarterCarEnv`` docstring), with known answers: Newton's second law, the seed's damper
+"""The scalar env ``MRQuarterCar-v0`` against its contract (the
+``MRQuarterCarEnv`` docstring), with known answers: Newton's second law, the paper's damper
 formula, the exact Lyapunov stationary RMS assembled by hand in ``test_stationary.py``,
 linearity of the passive car in the road amplitude, and exact rest on a flat road."""
 
@@ -24,11 +24,11 @@ from mr_suspension_env.env import INFO_KEYS, OBSERVATION_NAMES, MRQuarterCarEnv
 OBS = {name: i for i, name in enumerate(OBSERVATION_NAMES)}
 COMPONENTS = ("comfort", "road_holding", "travel")
 SHORT = dict(episode_seconds=0.5)  # 100 control periods of 5 ms
-# Seed eq. 2 at full field, from the seed's geometry: (3 L Ap / h + pi L D) tau_y.
+# Paper eq. 2 at full field, from the paper's geometry: (3 L Ap / h + pi L D) tau_y.
 FY_MAX = (3 * 0.084 * 15e-4 / 2e-3 + math.pi * 0.084 * 0.1) * 60e3
 
 # The only warnings the checkers may raise: the action is in newtons (not normalised) and the
-# observation is unbounded physics, both deliberate (DESIGN.md section 3).
+# observation is unbounded physics, both deliberate (see the env docstring).
 ALLOWED_WARNINGS = (
     r"symmetric and normali[sz]ed",
     r"observation space minimum value is -infinity",
@@ -107,7 +107,7 @@ def test_registration_and_spaces(env_id):
     assert isinstance(a, gym.spaces.Box) and a.shape == (1,) and a.dtype == np.float32
     assert a.low[0] == 0.0
     assert a.high[0] == np.float32(QuarterCarParams().max_yield_force)
-    assert a.high[0] == pytest.approx(FY_MAX, rel=1e-6)  # ~12.9 kN from the seed's geometry
+    assert a.high[0] == pytest.approx(FY_MAX, rel=1e-6)  # ~12.9 kN from the paper's geometry
     o = env.observation_space
     assert isinstance(o, gym.spaces.Box) and o.shape == (9,) and o.dtype == np.float32
     obs, info = env.reset(seed=0)
@@ -240,12 +240,12 @@ def test_info_every_step_obeys_the_physics():
         assert F * v >= -1e-12 * max(1.0, abs(F)), (k, F, v)
         assert abs(F) <= info["commanded_yield_force"] * (1 + 1e-12) + 1e-12
         n_sticking += abs(F) < info["commanded_yield_force"] * (1 - 1e-9)
-        # Newton on the body (seed eq. 4): m2 x2'' = -c2 (x2'-x1') - k2 (x2-x1) - F
+        # Newton on the body (paper eq. 4): m2 x2'' = -c2 (x2'-x1') - k2 (x2-x1) - F
         terms = [-p.c2 * v, -p.k2 * info["susp_defl"], -F]
         assert p.m2 * info["body_acc"] == pytest.approx(
             sum(terms), abs=1e-9 * (1 + sum(map(abs, terms)))
         )
-        # Newton on the wheel (seed eq. 3), motor quantities from the (float32) observation:
+        # Newton on the wheel (paper eq. 3), motor quantities from the (float32) observation:
         # m1 x1'' = c2 (x2'-x1') + c3 (x3'-x1') + k2 (x2-x1) + k3 (x3-x1) - k1 (x1-y) + F
         rel_motor_vel = float(obs[OBS["motor_vel"]]) - float(obs[OBS["wheel_vel"]])
         terms = [
@@ -396,7 +396,7 @@ def test_road_class_scales_the_passive_car_exactly():
 
 
 def test_speed_option_scales_the_road_and_matches_the_constructor():
-    """Road variance ~ V (seed eq. 1, time-domain pole independent of V): at 80 m/s the
+    """Road variance ~ V (paper eq. 1, time-domain pole independent of V): at 80 m/s the
     passive car moves exactly 2x as at 20 m/s for the same seed."""
     zeros = np.zeros((100, 1))
     o20, *_ = _rollout(MRQuarterCarEnv(**SHORT), 8, zeros)

@@ -1,4 +1,4 @@
-"""The Bingham MR element (seed eq. 2) under the implicit time stepping of model.advance."""
+"""The Bingham MR element (paper eq. 2) under the implicit time stepping of model.advance."""
 
 from __future__ import annotations
 

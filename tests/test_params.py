@@ -24,7 +24,7 @@ def test_defaults_are_the_seed_values(seed_values):
 
 
 def test_yield_force_by_hand():
-    # seed eq. 2: (3 L Ap / h + pi L D) tau = (3*0.084*15e-4/2e-3 + pi*0.084*0.1) * 60e3
+    # paper eq. 2: (3 L Ap / h + pi L D) tau = (3*0.084*15e-4/2e-3 + pi*0.084*0.1) * 60e3
     by_hand = (0.189 + math.pi * 0.0084) * 60e3
     assert QuarterCarParams().max_yield_force == pytest.approx(by_hand, rel=1e-12)
     assert 12.9e3 < by_hand < 12.95e3
@@ -161,7 +161,7 @@ def test_yield_stress_beyond_range_is_refused(value):
 
 
 def test_max_yield_force_is_capped():
-    # 1e9 Pa is within yield_stress's range but gives 2.15e8 N with the seed geometry
+    # 1e9 Pa is within yield_stress's range but gives 2.15e8 N with the paper's geometry
     assert QuarterCarParams(yield_stress=7e5).max_yield_force < MAX_YIELD_FORCE_LIMIT
     with pytest.raises(ValueError, match=r"max_yield_force .* exceeds 1e\+07 N"):
         QuarterCarParams(yield_stress=1e9)

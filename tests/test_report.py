@@ -1,5 +1,5 @@
-"""``agents.report.make_report`` (issue 5): every figure is written and valid, the report links
-them, and the data behind Fig. 3 are the seed's transfer functions."""
+"""``agents.report.make_report``: every figure is written and valid, the report links
+them, and the data behind Fig. 3 are the paper's transfer functions."""
 
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     # A sky-hook of another gain stands in for the learned policy: cheap, and its curves
-    # differ from the seed's sky-hook so a mix-up of the two would show.
+    # differ from the paper's sky-hook so a mix-up of the two would show.
     out = tmp_path_factory.mktemp("report")
     return make_report(Skyhook(1500.0), out, policy_name="learned", fast=True, command="pytest")
 
@@ -69,7 +69,7 @@ def test_markdown_embeds_every_figure_and_both_tables(report):
     assert text.startswith("# ")
     for name in (*FIGURES, "animation.gif", "fig3_bode.csv"):
         assert f"]({name})" in text, name
-    assert "## Compared with the seed" in text
+    assert "## Compared with the paper" in text
     assert "`pytest`" in text  # the command line that produced it
     assert "**not** the standard benchmark" in text  # fast mode says so
     assert "| policy | body acc RMS (m/s²)" in text  # benchmark table
@@ -91,14 +91,14 @@ def test_bode_csv_matches_frequency_response(bode):
 
 
 def test_bode_csv_matches_seed_laplace_system(bode):
-    # Independent of the package: seed eqs. 11-13 solved by hand near the body resonance.
+    # Independent of the package: paper eqs. 11-13 solved by hand near the body resonance.
     i = int(np.argmin(np.abs(bode["freq_hz"] - 1.4)))
     s = 2j * np.pi * bode["freq_hz"][i]
     for c in C_SKY_BODE:
         x1, x2, _ = _seed_laplace(s, c)
         assert bode[f"H1_abs_csky{c:g}"][i] == pytest.approx(abs(x1), rel=1e-9)
         assert bode[f"H2_abs_csky{c:g}"][i] == pytest.approx(abs(x2), rel=1e-9)
-    # and the curves say what the seed's Fig. 3 says of the body: more C_sky, lower |H2|
+    # and the curves say what the paper's Fig. 3 says of the body: more C_sky, lower |H2|
     at_body = [bode[f"H2_abs_csky{c:g}"][i] for c in C_SKY_BODE]
     assert np.all(np.diff(at_body) < 0)
 

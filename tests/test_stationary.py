@@ -14,7 +14,7 @@ from mr_suspension_env import QuarterCarParams, RoadParams, model, road
 def _exact_output_rms():
     M, C, K = mck(**SEED)
     A = first_order(M, C, K)  # state [x1', x2', x3', x1, x2, x3]
-    a = 2 * np.pi * 0.1  # seed eq. 1: 2 pi f0
+    a = 2 * np.pi * 0.1  # paper eq. 1: 2 pi f0
     # unit *one-sided* white noise has two-sided intensity 1/2
     sigma2 = (2 * np.pi * 0.1) ** 2 * 256e-6 * 20.0 / 2
     Aa = np.zeros((7, 7))
