@@ -282,7 +282,8 @@ def _fig_bode(out: Path, params: QuarterCarParams, n_freqs: int) -> _Figure:
 
     c_hi = C_SKY_BODE[-1]
     caption = (
-        f"Paper Fig. 3 recomputed: sky-hook as an ideal force $-C_{{sky}}\\dot x_2$. At the passive "
+        "Paper Fig. 3 recomputed: sky-hook as an ideal force $-C_{sky}\\dot x_2$. "
+        f"At the passive "
         f"body resonance ({f_body:.2f} Hz, dotted) $C_{{sky}}$ = {_SKY_C:g} N·s/m lowers |H2| "
         f"from {at_body[0.0]:.2f} to {at_body[_SKY_C]:.2f} ({at_body[c_hi]:.2f} at {c_hi:g}); "
         f"the wheel-hop peak of |H1| ({hop_peak[0.0][1]:.1f} Hz) moves from "

@@ -106,7 +106,8 @@ class QuarterCarParams:
     k3 : float
         Motor suspension stiffness, N/m. Paper: 41 000.
     c2 : float
-        MR damper inherent (off-state, viscous) damping; also the passive damper, N s/m. Paper: 1190.
+        MR damper inherent (off-state, viscous) damping; also the passive damper, N s/m.
+        Paper: 1190.
     c3 : float
         Motor suspension damping, N s/m. Paper: 600.
     piston_area : float
