@@ -748,12 +748,15 @@ def reset_cars(c, ahead, cars, rk, buf, step_index, rng, ring, replay):  # pragm
 
 
 @numba.njit(cache=True, nogil=True)
-def observe(buf, rng, envk, noisy, obs, info):  # pragma: no cover - compiled
-    """Every car's observation (row ``i`` of ``obs``) and info, reward components and reward
-    (column ``i`` of ``info``); observation noise on the cars where ``noisy``."""
+def observe(buf, rng, envk, cars, obs, info):  # pragma: no cover - compiled
+    """The observation (row ``i`` of ``obs``, with its noise) and info, reward components
+    and reward (column ``i`` of ``info``) of every car ``i`` where ``cars[i]``; the other
+    cars' rows and columns are left as they are."""
     n = buf.shape[1]
     k1 = envk[ENVK.tire_stiffness]
     for i in range(n):
+        if not cars[i]:
+            continue
         v1, v2, v3 = buf[CAR.wheel_vel, i], buf[CAR.body_vel, i], buf[CAR.motor_vel, i]
         susp, tire, acc = buf[CAR.susp_defl, i], buf[CAR.tire_defl, i], buf[CAR.body_acc, i]
         obs[i, OBS.body_vel] = v2
@@ -789,7 +792,7 @@ def observe(buf, rng, envk, noisy, obs, info):  # pragma: no cover - compiled
         )
     if envk[ENVK.noise] > 0.0 or envk[ENVK.noise + 1] > 0.0:
         for i in range(n):
-            if noisy[i]:
+            if cars[i]:
                 for j in range(_N_OBS):
                     if envk[ENVK.noise + j] > 0.0:
                         obs[i, j] += envk[ENVK.noise + j] * _normal(rng, STREAM.noise, i)

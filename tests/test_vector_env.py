@@ -336,7 +336,9 @@ def test_partial_reset_leaves_the_other_cars_noise_stream_alone():
     for _ in range(10):
         obs, *_ = venv.step(a)
         assert np.array_equal(obs[1], twin.step(a[1])[0])
-    venv.reset(options={"reset_mask": np.array([True, False])})
+    before = obs[1].copy()
+    obs, _ = venv.reset(options={"reset_mask": np.array([True, False])})
+    assert np.array_equal(obs[1], before)  # its last (noisy) observation, untouched
     for _ in range(10):
         obs, *_ = venv.step(a)
         assert np.array_equal(obs[1], twin.step(a[1])[0])
