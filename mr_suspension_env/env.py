@@ -41,14 +41,21 @@ _NATIVE_FLOATS = (np.dtype(np.float64), np.dtype(np.float32))
 _RENDER_WINDOW = 3.5  # m of road either side of the tire kept for rendering
 
 
-def _info_dict(values) -> dict:
-    """The info dict from the rows of an info array (a list of floats for the scalar env, the
-    rows of this step's info array for the vector env)."""
-    info = dict(zip(INFO_KEYS, values, strict=False))
-    info["reward_components"] = dict(
-        zip(_core.COMPONENTS, values[_core.INFO.comfort : _core.INFO.reward], strict=True)
-    )
-    return info
+def _make_info_dict():
+    """``_info_dict(values)``: the info dict from the rows of an info array (a list of floats
+    for the scalar env, the rows of this step's info array for the vector env).
+
+    Generated from the INFO layout's names as one dict literal: three times faster than a
+    dict built in a loop, and the scalar env pays it at every step.
+    """
+    row = _core.INFO
+    items = ", ".join(f"{k!r}: v[{getattr(row, k)}]" for k in INFO_KEYS)
+    parts = ", ".join(f"{k!r}: v[{getattr(row, k)}]" for k in _core.COMPONENTS)
+    source = f"lambda v: {{{items}, 'reward_components': {{{parts}}}}}"
+    return eval(source)  # noqa: S307 - built from the layout's own names
+
+
+_info_dict = _make_info_dict()
 
 
 def _action_array(action, n: int) -> np.ndarray:
