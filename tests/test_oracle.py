@@ -1,0 +1,181 @@
+"""The clairvoyant bound: its roads, its model against the env, and its honesty (the metrics
+are the env's for the returned forces) and dominance (no baseline beats it on any road)."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+import mr_suspension_env
+from agents import Skyhook, all_baselines, evaluate
+from agents.evaluate import compare, run_episode
+from agents.oracle import ReplayPolicy, TorchCar, bound, bound_rows, episode_roads
+from mr_suspension_env.simulator import EnvConfig
+
+SHORT = {"episode_seconds": 0.5}  # 100 control periods
+SEED = 2000  # validation seeds
+FAST = {"starts": ("skyhook", "clipped_lqr"), "widths": (100.0, 0.0), "iterations": (15, 10)}
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def _rollout(config, x0, road, forces, width=0.0):
+    car = TorchCar(config)
+    out = car.rollout(torch.tensor(x0), torch.tensor(road), torch.tensor(forces), width)
+    return {k: v.detach().numpy() for k, v in out.items()}
+
+
+def test_episode_roads_are_the_env_roads():
+    cfg = EnvConfig(**SHORT)
+    road, x0 = episode_roads(2, SEED, cfg)
+    envs = gym.make_vec(mr_suspension_env.ENV_ID, num_envs=2, **SHORT)
+    obs, info = envs.reset(seed=SEED)
+    np.testing.assert_array_equal(info["road"], road[:, 0])
+    # observation entries 0-2 are the velocities x2', x1', x3' (float32)
+    np.testing.assert_allclose(obs[:, :3], x0[:, [1, 0, 2]], rtol=1e-6)
+    seen = []
+    for _ in range(cfg.n_steps):
+        _, _, _, _, info = envs.step(np.full((2, 1), 3000.0))
+        seen.append(info["road"])
+    envs.close()
+    np.testing.assert_array_equal(np.stack(seen, 1), road[:, cfg.n_sub :: cfg.n_sub])
+
+
+def test_torch_model_is_exact_for_the_passive_car():
+    cfg = EnvConfig(**SHORT)
+    road, x0 = episode_roads(2, SEED, cfg)
+    tr = run_episode(all_baselines()["passive"], 2, SEED, **SHORT)
+    out = _rollout(cfg, x0, road, np.zeros((2, cfg.n_steps)))
+    for key in ("body_acc", "susp_defl", "tire_load"):
+        np.testing.assert_allclose(out[key], tr[key], rtol=1e-9, atol=1e-9 * np.abs(tr[key]).max())
+    np.testing.assert_allclose(out["cost"].sum(1), -tr["reward"].sum(1), rtol=1e-12)
+
+
+def _errors(physics_dt, width=0.0):
+    """RMS model-minus-env error relative to the env's RMS, and relative cost error, with
+    sky-hook's own forces (many stick/slip events)."""
+    kw = dict(SHORT, physics_dt=physics_dt)
+    cfg = EnvConfig(**kw)
+    road, x0 = episode_roads(2, SEED, cfg)
+    tr = run_episode(Skyhook(), 2, SEED, **kw)
+    out = _rollout(cfg, x0, road, tr["commanded_yield_force"], width)
+    rel = {
+        k: float(np.sqrt(np.mean((out[k] - tr[k]) ** 2) / np.mean(tr[k] ** 2)))
+        for k in ("body_acc", "susp_defl", "tire_load")
+    }
+    rel["cost"] = float(np.max(np.abs(out["cost"].sum(1) / -tr["reward"].sum(1) - 1)))
+    return rel
+
+
+def test_torch_model_follows_the_env_with_the_same_forces():
+    # The implicit (time-stepping) damper places stick/slip events at substep ends, the env
+    # within 1/128 of a substep: at the env's 1 ms substep the trajectories agree within a
+    # few per cent RMS, the episode cost within 1 %, and the error shrinks with the substep.
+    coarse = _errors(0.001)
+    assert max(coarse["body_acc"], coarse["susp_defl"], coarse["tire_load"]) < 0.03, coarse
+    assert coarse["cost"] < 0.01, coarse
+    fine = _errors(0.00025)
+    for key in ("body_acc", "susp_defl", "cost"):
+        assert fine[key] < 0.5 * coarse[key], (key, coarse, fine)
+
+
+def test_smoothed_damper_tends_to_the_projection():
+    cfg = EnvConfig(**SHORT)
+    road, x0 = episode_roads(2, SEED, cfg)
+    forces = run_episode(Skyhook(), 2, SEED, **SHORT)["commanded_yield_force"]
+    exact = _rollout(cfg, x0, road, forces)["susp_defl"]
+    err = [
+        np.abs(_rollout(cfg, x0, road, forces, w)["susp_defl"] - exact).max()
+        for w in (300.0, 30.0, 3.0, 0.3)
+    ]
+    assert all(b < a for a, b in zip(err, err[1:], strict=False)), err
+    assert err[-1] < 1e-3 * np.abs(exact).max(), err
+
+
+def test_gradient_of_the_smoothed_model():
+    cfg = EnvConfig(episode_seconds=0.02)  # 4 periods
+    road, x0 = episode_roads(2, SEED, cfg)
+    car = TorchCar(cfg)
+    cmd = torch.tensor([[400.0, 0.0, 900.0, 200.0], [50.0, 700.0, 300.0, 0.0]], requires_grad=True)
+    torch.autograd.gradcheck(
+        lambda c: car.rollout(torch.tensor(x0), torch.tensor(road), c, 50.0)["cost"],
+        (cmd,),
+        eps=1e-3,
+        atol=1e-6,
+        rtol=1e-4,
+    )
+
+
+@pytest.fixture(scope="module")
+def short_bound(tmp_path_factory):
+    cache = tmp_path_factory.mktemp("oracle")
+    return bound(2, SEED, settings=FAST, cache_dir=cache, **SHORT), cache
+
+
+def test_replay_equals_report(short_bound):
+    b, _ = short_bound
+    assert b["forces"].shape == (2, 100)
+    assert np.all((b["forces"] >= 0) & (b["forces"] <= b["forces"].max()))
+    # each road replayed in its own scalar env (not the vector env the bound was scored in)
+    for i in range(2):
+        env = gym.make(mr_suspension_env.ENV_ID, **SHORT)
+        env.reset(seed=SEED + i)
+        ret = sum(env.step([f])[1] for f in b["forces"][i])
+        env.close()
+        assert ret == pytest.approx(-b["road_cost"][i], rel=1e-12)
+    assert b["mean_return"] == pytest.approx(-np.mean(b["road_cost"]), rel=1e-12)
+    again = evaluate(ReplayPolicy(b["forces"]), n_roads=2, seed=SEED, **SHORT)
+    for key, value in again.items():
+        assert b[key] == value, key
+
+
+def test_bound_is_at_or_below_every_baseline_on_every_road(short_bound):
+    b, _ = short_bound
+    best = np.inf
+    for name, policy in all_baselines().items():
+        cost = -run_episode(policy, 2, SEED, **SHORT)["reward"].sum(1)
+        assert np.all(b["road_cost"] <= cost), name
+        best = min(best, cost.mean())
+    # and the optimiser improved on the best of them
+    assert b["road_cost"].mean() < best
+    assert "optimised" in b["source"]
+
+
+def test_bound_is_cached_by_scenario(short_bound):
+    b, cache = short_bound
+    again = bound(2, SEED, settings=FAST, cache_dir=cache, **SHORT)
+    assert again["seconds"] == 0.0
+    np.testing.assert_array_equal(again["forces"], b["forces"])
+    assert len(list(cache.iterdir())) == 1
+
+
+def test_bound_rows_gap_closed(short_bound):
+    b, _ = short_bound
+    pair = {"passive": all_baselines()["passive"], "skyhook": Skyhook()}
+    rows = bound_rows(compare(pair, n_roads=2, seed=SEED, **SHORT), b)
+    by = {r["policy"]: r for r in rows}
+    assert by["skyhook"]["gap_closed"] == 0.0
+    assert by["bound"]["gap_closed"] == 1.0
+    assert by["bound"]["mean_return_vs_passive_pct"] < 0
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"n_roads": 0}, "n_roads"),
+        ({"settings": {"step": 1}}, "unknown settings"),
+        ({"settings": {"starts": ("nobody",)}}, "starts"),
+        ({"settings": {"widths": (1.0,), "iterations": (1, 2)}}, "same length"),
+    ],
+)
+def test_bad_input(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        bound(**{"n_roads": 1, **kwargs}, cache_dir=None, **SHORT)
