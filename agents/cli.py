@@ -162,6 +162,12 @@ def _parser() -> argparse.ArgumentParser:
         "--out", default="results/evaluate", help="output folder (default: results/evaluate)"
     )
     _add_benchmark_flags(ev)
+    ev.add_argument(
+        "--bound",
+        action="store_true",
+        help="add the clairvoyant bound as a row and the share of the sky-hook -> bound gap "
+        "closed as a column (minutes the first time; cached in results/oracle) (default: off)",
+    )
 
     rp = sub.add_parser("report", help="figures and report (results/report/report.md)")
     rp.add_argument("--model", default=None, help="run folder (default: the shipped policy)")
@@ -254,8 +260,10 @@ def _benchmark(
     n_roads: int,
     robustness: bool,
     extra: dict[str, Any] | None = None,
+    with_bound: bool = False,
 ) -> list[dict]:
     from .evaluate import (
+        BENCHMARK_METRICS,
         BUMP_METRICS,
         all_baselines,
         bump_table,
@@ -270,10 +278,16 @@ def _benchmark(
     policies.update(extra or {})
     policies[name] = policy
     rows = compare(policies, n_roads=n_roads)
+    columns = BENCHMARK_METRICS
+    if with_bound:
+        from .oracle import GAP_COLUMN, bound, bound_rows
+
+        rows = bound_rows(rows, bound(n_roads))
+        columns = {**BENCHMARK_METRICS, **GAP_COLUMN}
     out_dir.mkdir(parents=True, exist_ok=True)
     save_results(rows, out_dir, "benchmark")
     print("\n## Standard benchmark (ISO 8608 C, 20 m/s, 20 held-out roads)\n")
-    print(format_table(rows))
+    print(format_table(rows, columns))
     verdict = _verdict(rows, name)
     print("\n" + verdict)
     (out_dir / "verdict.txt").write_text(verdict + "\n")
@@ -456,7 +470,15 @@ def _evaluate(args) -> int:
     policy = _load(args.model)  # first: a bad --model leaves no output folder
     out = Path(args.out)
     model_dir = None if args.model is None else Path(args.model)
-    _benchmark(policy, "learned", out, args.n_roads, not args.no_robustness, _teacher_of(model_dir))
+    _benchmark(
+        policy,
+        "learned",
+        out,
+        args.n_roads,
+        not args.no_robustness,
+        _teacher_of(model_dir),
+        with_bound=args.bound,
+    )
     print(f"\nresults in {out}/")
     return 0
 

@@ -30,7 +30,7 @@ from __future__ import annotations
 import hashlib
 import json
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import fields
 from pathlib import Path
 
@@ -61,7 +61,7 @@ DEFAULT_SETTINGS = {
     "starts": ("clipped_lqr", "skyhook", "passive"),
     # softplus corner width of the smoothed clip per stage, N (0: the exact projection)
     "widths": (300.0, 60.0, 10.0),
-    "iterations": (60, 60, 60),  # L-BFGS-B iterations per stage
+    "iterations": (40, 30, 30),  # L-BFGS-B iterations per stage
 }
 
 
@@ -141,7 +141,6 @@ class TorchCar:
             each period, and ``cost``: the per-period ``-reward`` of the env.
         """
         n_sub = self.config.n_sub
-        n_steps = command.shape[1]
         g0, g1, stop = (torch.as_tensor(a, dtype=self.dtype) for a in self._road)
         # road terms of every substep, computed once: [end-state part, stopping-force part]
         y0, y1 = road[:, :-1, None], road[:, 1:, None]
@@ -252,6 +251,7 @@ def _optimise(
     starts: np.ndarray,
     settings: Mapping,
     replay,
+    verbose: bool = False,
 ) -> tuple[list[np.ndarray], list[dict]]:
     """L-BFGS-B over all starts at once (their costs simply add); returns the forces after
     each stage (each (S, n_roads, n_steps)) and a log of the cost per stage."""
@@ -273,7 +273,7 @@ def _optimise(
             history.append(value)
             return value, cmd.grad.numpy().reshape(-1) * fmax
 
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = scipy.optimize.minimize(
             fun,
             u,
@@ -288,6 +288,7 @@ def _optimise(
         replayed = [replay(f) for f in forces]
         log.append(
             {
+                "cpu_seconds": time.process_time() - c0,
                 "width": float(width),
                 "iterations": int(res.nit),
                 "evaluations": int(res.nfev),
@@ -297,6 +298,8 @@ def _optimise(
                 "replayed_cost": float(np.mean(replayed)),
             }
         )
+        if verbose:
+            print(json.dumps(log[-1]), flush=True)
     return stages, log
 
 
@@ -400,7 +403,7 @@ def _compute(n_roads, seed, config, env_kwargs, opts, verbose):
         car = TorchCar(config)
         starts = np.stack([own[s] for s in opts["starts"]])
         stages, log = _optimise(
-            car, x0, road, starts, opts, lambda f: replay_costs(f, seed, **env_kwargs)
+            car, x0, road, starts, opts, lambda f: replay_costs(f, seed, **env_kwargs), verbose
         )
         for forces in stages:
             for f in forces:
@@ -412,8 +415,6 @@ def _compute(n_roads, seed, config, env_kwargs, opts, verbose):
         source = [names[b] for b in best]
         seconds = time.perf_counter() - t0
         if verbose:
-            for entry in log:
-                print(json.dumps(entry))
             print(f"bound: {seconds:.1f} s; sources {sorted(set(source))}")
         return forces, source, log, seconds
     finally:

@@ -34,7 +34,7 @@ def main(argv=None) -> None:
     print(f"bound() wall time {time.perf_counter() - t0:.1f} s (optimisation {b['seconds']:.1f} s)")
     print(
         "per-road source of the kept forces:",
-        dict(zip(*np.unique(b["source"], return_counts=True))),
+        dict(zip(*np.unique(b["source"], return_counts=True), strict=True)),
     )
     cost = {
         "passive": -evaluate(Passive(), n, seed)["mean_return"],
@@ -46,7 +46,8 @@ def main(argv=None) -> None:
     for name, c in cost.items():
         closed = (cost["skyhook"] - c) / gap
         print(
-            f"{name:15s} cost {c:9.1f}  / passive {c / cost['passive']:.4f}  gap closed {closed:+.3f}"
+            f"{name:15s} cost {c:9.1f}  / passive {c / cost['passive']:.4f}  "
+            f"gap closed {closed:+.3f}"
         )
     # local optimality in the env: multiplicative and additive perturbations of the forces
     rng = np.random.default_rng(0)

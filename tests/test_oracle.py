@@ -83,7 +83,8 @@ def test_torch_model_follows_the_env_with_the_same_forces():
     assert max(coarse["body_acc"], coarse["susp_defl"], coarse["tire_load"]) < 0.03, coarse
     assert coarse["cost"] < 0.01, coarse
     fine = _errors(0.00025)
-    for key in ("body_acc", "susp_defl", "cost"):
+    # first order in the substep (the cost error, a few 1e-4, is a sum of errors of both signs)
+    for key in ("body_acc", "susp_defl", "tire_load"):
         assert fine[key] < 0.5 * coarse[key], (key, coarse, fine)
 
 
@@ -104,7 +105,11 @@ def test_gradient_of_the_smoothed_model():
     cfg = EnvConfig(episode_seconds=0.02)  # 4 periods
     road, x0 = episode_roads(2, SEED, cfg)
     car = TorchCar(cfg)
-    cmd = torch.tensor([[400.0, 0.0, 900.0, 200.0], [50.0, 700.0, 300.0, 0.0]], requires_grad=True)
+    cmd = torch.tensor(
+        [[400.0, 0.0, 900.0, 200.0], [50.0, 700.0, 300.0, 0.0]],
+        dtype=torch.float64,
+        requires_grad=True,
+    )
     torch.autograd.gradcheck(
         lambda c: car.rollout(torch.tensor(x0), torch.tensor(road), c, 50.0)["cost"],
         (cmd,),
