@@ -105,8 +105,9 @@ def _checkpoints(run_dir: Path, force_map: YieldForceMap):
         stats = run_dir / "checkpoints" / f"model_vecnormalize_{steps}_steps.pkl"
         with open(stats, "rb") as f:
             vn = pickle.load(f)
-        yield int(steps), LearnedPolicy.from_vec_normalize(
-            PPO.load(str(ckpt), device="cpu"), vn, force_map
+        yield (
+            int(steps),
+            LearnedPolicy.from_vec_normalize(PPO.load(str(ckpt), device="cpu"), vn, force_map),
         )
 
 
