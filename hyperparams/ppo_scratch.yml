@@ -20,7 +20,12 @@ MRQuarterCar-v0:
     net_arch: [64, 64]
     log_std_init: -1.0
   normalize: true
-  env_kwargs: {}
+  # Training reward only: suspension travel weighted 1.7 (default 1). The benchmark and every
+  # validation score use the env's default weights (1/1/1). With 1.0 PPO lands on the
+  # comfortable, long-travel side of sky-hook (travel +2.4 %); 1.7 is where all validation
+  # seeds tried land better than sky-hook on all three metrics.
+  env_kwargs:
+    reward_weights: {travel: 1.7}
   checkpoint_freq: 500_000
   # policy output a in [-1, 1] -> damping c = 4000 (a + 1) / 2 N s/m, Fy = c |x2' - x1'|
   # (agents.sb3.YieldForceMap): exploration noise scales with the motion
