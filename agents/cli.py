@@ -95,6 +95,13 @@ def _add_train_flags(p: argparse.ArgumentParser) -> None:
         help="algorithm, hyperparameters from hyperparams/<algo>.yml (default: ppo)",
     )
     p.add_argument(
+        "--conf-file",
+        default=None,
+        metavar="YAML",
+        help="hyperparameter file instead of hyperparams/<algo>.yml, same format (default: "
+        "none), e.g. hyperparams/ppo_bc.yml",
+    )
+    p.add_argument(
         "--seed", type=int, default=None, help="training seed, 0 <= seed < 10000 (default: 0)"
     )
     p.add_argument(
@@ -345,12 +352,12 @@ def _positive(name: str, value: int | None) -> None:
         raise _UsageError(f"{name} must be >= 1, got {value}")
 
 
-def _overrides(algo: str, items: list[tuple[list[str], Any]]) -> dict[str, Any]:
+def _overrides(algo: str, items: list[tuple[list[str], Any]], conf=None) -> dict[str, Any]:
     """Top-level hyperparameter overrides from ``--set a.b=value`` (nested keys merged into
     the YAML entry)."""
     from .training import load_hyperparams
 
-    base = load_hyperparams(algo)
+    base = load_hyperparams(algo, path=conf)
     out: dict[str, Any] = {}
     for path, value in items:
         top = path[0]
@@ -432,10 +439,12 @@ def _train(args) -> int:
             f"{config['seed']}, {config['n_timesteps']} steps)"
         )
     else:
-        overrides = _overrides(algo, sets)
+        overrides = _overrides(algo, sets, args.conf_file)
         if args.randomize:
             overrides["randomize"] = True
-        config = resolve_config(algo, seed, args.timesteps, env_kwargs, overrides)
+        config = resolve_config(
+            algo, seed, args.timesteps, env_kwargs, overrides, conf=args.conf_file
+        )
         print(f"training {algo} for {config['n_timesteps']} steps into {run_dir}")
     start = time.perf_counter()
     policy, seconds = train(

@@ -111,15 +111,24 @@ def _force_map_from_wrappers(spec: Any, source: str) -> dict[str, Any]:
         raise UserError(f"{source}: env_wrapper {name}: {e}") from e
 
 
-def load_hyperparams(algo: str, env_id: str = ENV_ID) -> dict[str, Any]:
-    """``hyperparams/<algo>.yml[env_id]`` merged with its ``project:`` settings; the zoo's
-    ``env_wrapper`` entry becomes ``force_map`` (the pipeline applies the same map on its
-    batched env)."""
+def load_hyperparams(
+    algo: str, env_id: str = ENV_ID, path: str | Path | None = None
+) -> dict[str, Any]:
+    """``hyperparams/<algo>.yml[env_id]`` (or ``path``'s) merged with its ``project:``
+    settings; the zoo's ``env_wrapper`` entry becomes ``force_map`` (the pipeline applies the
+    same map on its batched env)."""
     if algo not in ALGOS:
         raise UserError(f"algo must be one of {ALGOS}, got {algo!r}")
-    path = HYPERPARAMS_DIR / f"{algo}.yml"
-    with open(path) as f:
-        table = yaml.safe_load(f)
+    path = HYPERPARAMS_DIR / f"{algo}.yml" if path is None else Path(path)
+    try:
+        with open(path) as f:
+            table = yaml.safe_load(f)
+    except OSError as e:
+        raise UserError(f"hyperparameter file {path}: {e.strerror}") from e
+    except yaml.YAMLError as e:
+        raise UserError(f"hyperparameter file {path} is not valid YAML") from e
+    if not isinstance(table, dict):
+        raise UserError(f"hyperparameter file {path} must map env ids to settings")
     if env_id not in table:
         raise UserError(f"no hyperparameters for {env_id!r} in {path}")
     hp = copy.deepcopy(table[env_id])
@@ -196,8 +205,10 @@ def resolve_config(
     timesteps: int | None = None,
     env_kwargs: dict[str, Any] | None = None,
     overrides: dict[str, Any] | None = None,
+    conf: str | Path | None = None,
 ) -> dict[str, Any]:
-    """Everything a run needs, as plain data (saved beside the model as ``config.yml``).
+    """Everything a run needs, as plain data (saved beside the model as ``config.yml``);
+    hyperparameters from ``conf`` (default ``hyperparams/<algo>.yml``).
 
     Raises :class:`UserError` for unknown hyperparameters or env kwargs and bad values.
     """
@@ -206,7 +217,7 @@ def resolve_config(
             f"seed must be in [0, {TRAINING_SEED_LIMIT}) (evaluation seeds start at "
             f"{TRAINING_SEED_LIMIT}), got {seed!r}"
         )
-    hp = load_hyperparams(algo)
+    hp = load_hyperparams(algo, path=conf)
     hp.update(overrides or {})
     check_hyperparams(algo, hp)
     if timesteps is not None:

@@ -1,6 +1,6 @@
 """Train one PPO-from-scratch configuration and score it against sky-hook on validation roads.
 
-    python -m benchmarks.ppo_sweep                                   # hyperparams/ppo_scratch.yml
+    python -m benchmarks.ppo_sweep                                   # hyperparams/ppo.yml
     python -m benchmarks.ppo_sweep --set gamma=0.98 --set env_kwargs.reward_weights.travel=1.5
     python -m benchmarks.ppo_sweep --seed 1 --timesteps 2000000 --checkpoints
     python -m benchmarks.ppo_sweep --run-dir results/sweep/x --no-train --final-eval
@@ -28,19 +28,18 @@ import yaml
 
 from agents.evaluate import EVAL_SEED, all_baselines, evaluate
 from agents.sb3 import LearnedPolicy, YieldForceMap
-from agents.training import REPO_ROOT, load_policy, resolve_config, train
+from agents.training import REPO_ROOT, load_hyperparams, load_policy, resolve_config, train
 from agents.tuning import VALIDATION_SEED
-from mr_suspension_env import ENV_ID
 
 KEYS = ("rms_body_acc", "rms_tire_load", "rms_susp_defl")
 LABELS = ("body", "tire", "travel")
-DEFAULT_CONF = REPO_ROOT / "hyperparams" / "ppo_scratch.yml"
+DEFAULT_CONF = REPO_ROOT / "hyperparams" / "ppo.yml"
 
 
 def load_entry(path: Path, sets: list[str]) -> dict[str, Any]:
     """The ``MRQuarterCar-v0`` entry of ``path`` with ``--set a.b=value`` overrides merged in
     (values parsed as JSON when they parse)."""
-    entry = copy.deepcopy(yaml.safe_load(Path(path).read_text())[ENV_ID])
+    entry = load_hyperparams("ppo", path=path)
     for item in sets:
         if "=" not in item:
             raise SystemExit(f"--set: expected KEY=VALUE, got {item!r}")

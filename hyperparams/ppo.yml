@@ -1,42 +1,40 @@
 # rl-baselines3-zoo hyperparameters, keyed by env id: this file loads in the zoo unchanged
 #   python -m rl_zoo3.train --algo ppo --env MRQuarterCar-v0 --gym-packages mr_suspension_env \
 #       --conf-file hyperparams/ppo.yml --num-threads 1
-# and `python train.py` reads the same entry. The resolved config is saved beside every model
-# train.py trains (results/<run>/config.yml). Why these values: see README "Training".
+# and `python train.py` (= `make run`) reads the same entry. PPO from scratch: no teacher, no
+# behaviour cloning, no pretraining of any kind. Every value was chosen on validation roads
+# (seeds 2000-2039), never on the evaluation seeds; the evidence is docs/ppo_from_scratch.md,
+# each row reproducible with benchmarks/ppo_sweep.py. The resolved config is saved beside every
+# model train.py trains (results/<run>/config.yml).
 MRQuarterCar-v0:
   policy: MlpPolicy
-  n_timesteps: 1_000_000
-  n_envs: 32
+  n_timesteps: 3_000_000
+  n_envs: 16
   n_steps: 512
-  batch_size: 4096
-  n_epochs: 5
-  learning_rate: 3.0e-5
-  gamma: 0.95
+  batch_size: 2048
+  n_epochs: 10
+  learning_rate: 3.0e-4
+  gamma: 0.99
   gae_lambda: 0.95
-  clip_range: 0.1
+  clip_range: 0.2
   ent_coef: 0.0
   policy_kwargs:
     net_arch: [64, 64]
-    log_std_init: -4.0
+    log_std_init: -1.0
   normalize: true
-  # policy output a in [-1, 1] -> yield force 3000 ((a + 1) / 2)^2 N
+  # Training reward only: suspension travel weighted 1.7 (default 1). The benchmark and every
+  # validation score use the env's default weights (1/1/1). With 1.0 PPO lands on the
+  # comfortable, long-travel side of sky-hook; 1.7 is where all validation seeds tried land
+  # better than sky-hook on all three metrics.
+  env_kwargs:
+    reward_weights: {travel: 1.7}
+  # policy output a in [-1, 1] -> damping c = 4000 (a + 1) / 2 N s/m, Fy = c |x2' - x1'|:
+  # exploration noise scales with the motion
   env_wrapper:
-    - mr_suspension_env.wrappers.ForceMapAction: {cap: 3000.0, exponent: 2.0}
+    - mr_suspension_env.wrappers.DampingMapAction: {cap: 4000.0}
 
-# train.py's own settings, which rl-baselines3-zoo never reads (it reads only the entry of the
-# env it trains). A zoo run therefore trains the same PPO without the warm start.
+# train.py's own settings, which rl-baselines3-zoo never reads.
 project:
   MRQuarterCar-v0:
-    # a checkpoint every this many env steps (and at least every few minutes, and at the end)
-    checkpoint_freq: 200_000
-    # behaviour-cloning warm start (agents.training.behaviour_clone). The teacher's gains were
-    # chosen on validation roads (seeds 2000-2039, never the evaluation seeds 10000+): among
-    # the clipped-LQR weights within 0.1 % of the best mean return, the one that
-    # Pareto-dominates sky-hook with the largest smallest margin (README, "How the shipped
-    # policy was made").
-    pretrain:
-      teacher: clipped_lqr
-      teacher_kwargs: {q_body_acc: 1.0, q_tire_load: 1.0, q_susp_defl: 3.0, r_force: 3.0}
-      samples: 320_000
-      epochs: 15
-      critic_warmup: 100_000
+    checkpoint_freq: 500_000
+    pretrain: {}  # nothing is cloned
