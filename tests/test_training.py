@@ -36,14 +36,28 @@ def _tiny_config(timesteps=1024, seed=1):
     return resolve_config("ppo", seed=seed, timesteps=timesteps, env_kwargs=SHORT, overrides=TINY)
 
 
-def test_cli_smoke_run_writes_results(tmp_path):
+@pytest.mark.parametrize(
+    "recipe",
+    [
+        [],  # make run: PPO from scratch
+        [
+            "--conf-file",
+            str(ROOT / "hyperparams" / "ppo_bc.yml"),
+            "--set",
+            "pretrain.samples=2000",
+            "--set",
+            "pretrain.epochs=2",
+            "--set",
+            "pretrain.critic_warmup=256",
+        ],  # the behaviour-cloning option  # fmt: skip
+    ],
+)
+def test_cli_smoke_run_writes_results(tmp_path, recipe):
     run = tmp_path / "run"
     cmd = [
         sys.executable, str(ROOT / "train.py"), "--timesteps", "1024", "--n-roads", "2",
         "--no-robustness", "--no-progress", "--run-dir", str(run),
-        "--set", "n_envs=4", "--set", "n_steps=64", "--set", "batch_size=128",
-        "--set", "pretrain.samples=2000", "--set", "pretrain.epochs=2",
-        "--set", "pretrain.critic_warmup=256",
+        "--set", "n_envs=4", "--set", "n_steps=64", "--set", "batch_size=128", *recipe,
     ]  # fmt: skip
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert out.returncode == 0, out.stderr[-3000:]

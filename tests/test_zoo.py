@@ -40,29 +40,29 @@ def _zoo(module: str, args: list[str], cwd: Path) -> str:
 def test_zoo_trains_on_the_yaml_unchanged_and_enjoys_the_result(tmp_path, algo):
     pytest.importorskip("rl_zoo3", reason="the zoo extra is not installed")
     conf = ROOT / "hyperparams" / f"{algo}.yml"
+    entry = yaml.safe_load(conf.read_text())[ENV_ID]
+    # the zoo's --env-kwargs replaces the file's env_kwargs (train.py merges them): repeat them
+    env_kwargs = [f"{k}:{v!r}" for k, v in (entry.get("env_kwargs") or {}).items()]
     _zoo("rl_zoo3.train", ["--algo", algo, *ZOO, "--conf-file", str(conf), "-n",
                            str(STEPS[algo]), "--eval-freq", "-1", "-f", "logs", "--seed", "0",
                            "--log-interval", "-1", "--env-kwargs", "episode_seconds:0.5",
+                           *env_kwargs,
                            "--hyperparams", *(f"{k}:{v}" for k, v in TINY[algo].items())],
         tmp_path)  # fmt: skip
     exp = tmp_path / "logs" / algo / f"{ENV_ID}_1"
     assert (exp / f"{ENV_ID}.zip").is_file() and (exp / ENV_ID / "vecnormalize.pkl").is_file()
     saved = yaml.unsafe_load((exp / ENV_ID / "config.yml").read_text())  # zoo's OrderedDict
-    assert dict(saved)["env_wrapper"] == [
-        {"mr_suspension_env.wrappers.ForceMapAction": {"cap": 3000.0, "exponent": 2.0}}
-    ]
+    assert dict(saved)["env_wrapper"] == entry["env_wrapper"]  # the package's action map
     from stable_baselines3 import PPO, SAC
 
     model = {"ppo": PPO, "sac": SAC}[algo].load(exp / f"{ENV_ID}.zip", device="cpu")
     assert model.num_timesteps >= STEPS[algo]
     assert model.action_space == gym.spaces.Box(-1.0, 1.0, (1,), np.float32)  # the map's space
-    # train.py on the same file and seed trains the same policy, to the last bit (PPO without
-    # the project's warm start, which the zoo does not know)
+    # train.py on the same file and seed trains the same policy, to the last bit
     from agents.training import resolve_config, train
 
-    over = dict(TINY[algo], **({"pretrain": {}} if algo == "ppo" else {}))
     cfg = resolve_config(algo, seed=0, timesteps=STEPS[algo], env_kwargs={"episode_seconds": 0.5},
-                         overrides=over)  # fmt: skip
+                         overrides=dict(TINY[algo]))  # fmt: skip
     train(cfg, tmp_path / "ours", progress_bar=False, tensorboard=False)
     ours = type(model).load(tmp_path / "ours" / "model.zip", device="cpu")
     assert ours.num_timesteps == model.num_timesteps
@@ -83,7 +83,7 @@ def test_yaml_env_entries_hold_only_what_the_zoo_and_the_algorithm_take():
     from stable_baselines3 import PPO, SAC
 
     zoo_keys = {"n_timesteps", "n_envs", "normalize", "env_wrapper", "policy", "callback",
-                "frame_stack", "vec_env_wrapper", "normalize_kwargs"}  # fmt: skip
+                "frame_stack", "vec_env_wrapper", "normalize_kwargs", "env_kwargs"}  # fmt: skip
     for algo, cls in (("ppo", PPO), ("sac", SAC)):
         table = yaml.safe_load((ROOT / "hyperparams" / f"{algo}.yml").read_text())
         accepted = zoo_keys | set(inspect.signature(cls.__init__).parameters)
@@ -126,8 +126,7 @@ def test_record_video_plays_at_the_control_rate(tmp_path):
     control_dt = 0.005
     control_hz = 1.0 / control_dt
     env = gym.make(ENV_ID, render_mode="rgb_array", episode_seconds=0.25, control_dt=control_dt)
-    # one frame per control step: playback in real time needs render_fps = control rate
-    env.unwrapped.metadata = dict(env.unwrapped.metadata, render_fps=control_hz)
+    # one frame per control step: the env's render_fps is the control rate (real time)
     folder = tmp_path / "videos"
     env = RecordVideo(env, str(folder), episode_trigger=lambda _: True, disable_logger=True)
     env.reset(seed=0)
@@ -147,15 +146,10 @@ def test_record_video_plays_at_the_control_rate(tmp_path):
         clip.close()
 
 
-def test_env_render_fps_is_the_control_rate():
-    env = gym.make(ENV_ID)
-    if env.metadata["render_fps"] != 200:
-        pytest.skip(
-            f"render_fps is {env.metadata['render_fps']}, not the 200 Hz control rate of the "
-            "default 5 ms period: RecordVideo plays 200/render_fps times slow until the core "
-            "sets it (the test above sets it as the core will)"
-        )
-    assert env.metadata["render_fps"] == 200
+@pytest.mark.parametrize(("control_dt", "fps"), [(0.005, 200.0), (0.02, 50.0)])
+def test_env_render_fps_is_the_control_rate(control_dt, fps):
+    env = gym.make(ENV_ID, control_dt=control_dt, physics_dt=0.001)
+    assert env.metadata["render_fps"] == pytest.approx(fps)
 
 
 def test_the_env_installs_and_steps_without_the_training_stack():
