@@ -57,7 +57,14 @@ __all__ = [
     "OUT",
     "RESET",
     "STREAM",
+    "BW",
+    "MAX_REFINE",
+    "Z_STEP",
     "advance_given_road",
+    "bouc_wen_force",
+    "bouc_wen_step",
+    "bouc_wen_voltage",
+    "bouc_wen_yield_force",
     "normals",
     "observe",
     "reset_cars",
@@ -105,11 +112,44 @@ CAR = layout(
     "tire_defl",  # x1 - y, m
     "mr_force",  # controllable MR force F at that instant, on the wheel (-F on the body), N
     "road",  # road elevation under the tire, m
+    # the modified Bouc-Wen damper (COEF.damper == 1), piston displacement x2 - x1
+    "bw_y",  # internal displacement y, m
+    "bw_z",  # evolutionary variable z, m
+    "bw_u",  # filtered coil voltage u, V
+    "bw_force",  # damper force held over the last physics substep, N
 )
 OUT = layout("body_acc", "wheel_acc", "susp_defl", "tire_defl")  # rows of C x + D [F, y]
 
 # Per-car random streams (uint64 states): the road's and the observation noise's.
 STREAM = layout("road", "noise")
+
+# The modified Bouc-Wen damper's parameter array (dampers.BoucWen.as_array): its SI
+# parameters, then derived constants of the exact z update (see _z_along).
+BW = layout(
+    "c0a",
+    "c0b",
+    "k0",
+    "c1a",
+    "c1b",
+    "k1",
+    "x0",
+    "alpha_a",
+    "alpha_b",
+    "A",
+    "eta",
+    "z_max",
+    "b_load",  # sqrt(A (beta + gamma)): the loading branch z_max tanh(b_load w)
+    "c_unload",  # beta - gamma, and the unloading branch's constants (tanh or tan)
+    "a_unload",
+    "b_unload",
+    "max_voltage",
+)
+Z_STEP = 0.1
+"""Largest change of ``z`` in one damper substep, as a fraction of ``z_max``: substeps are
+shortened to it across yield transitions (at most :data:`MAX_REFINE` times)."""
+MAX_REFINE = 32
+"""Most a damper substep is shortened by :data:`Z_STEP`: bounds the cost at extreme
+velocities, where the exact ``z`` update keeps the scheme bounded without it."""
 
 # Every coefficient of a discretised car, packed in one float64 array (numba's call overhead
 # grows with the number of arguments). ``*_phi`` etc. hold one block per bisection level.
@@ -131,6 +171,10 @@ COEF = layout(
     "dt",  # the physics substep h, s
     "lag",  # exp(-h / tau) of the MR lag (0: ideal damper)
     "max_yield",  # N
+    "damper",  # 0: Bingham (the modes above), 1: modified Bouc-Wen (the block bw)
+    "bw_sub",  # damper substeps per physics substep (dampers.BoucWen.substeps)
+    "bw_c2",  # the car's passive damping c2, N s/m: mr_force is the damper force beyond it
+    ("bw", BW.size),  # the damper's parameters (layout BW)
     ("period_phi", 36),  # Phi(h)^n_sub: a whole control period of the passive car
     "period_w",  # then (n_sub + 1) x 6 road weights; the array's length sets n_sub
 )
@@ -173,7 +217,11 @@ ENVK = layout(
 )
 
 NOT_FINITE, EPISODE_OVER = -1, -2  # error status of step
-_N_OUT, _N_OBS = OUT.size, OBS.size  # (compiled code reads module constants, not class attributes)
+_N_OUT, _N_OBS, _N_BW = (
+    OUT.size,
+    OBS.size,
+    BW.size,
+)  # (compiled code reads module constants, not class attributes)
 _BLOCK = 128  # cars per block: the workspace stays in L1 between substeps
 _STICK = 0.0
 
@@ -556,6 +604,9 @@ def _advance(c, n_sub, buf, cars, m, wy):  # pragma: no cover - compiled
     """Advance the listed cars (``cars[:m]`` into ``buf``) over one period; their road
     samples are ``wy[:, k]`` for the k-th listed car. Writes state, yield force and outputs
     into ``buf``. Allocates the workspace (see :func:`_period`)."""
+    if c[COEF.damper] != 0.0:
+        _advance_bw(c, n_sub, buf, cars, m, wy)
+        return
     src, dst = np.empty((6, _BLOCK)), np.empty((6, _BLOCK))
     wfy, wcmd, wev = np.empty(_BLOCK), np.empty(_BLOCK), np.empty(_BLOCK)
     tmp = np.empty(12)
@@ -604,6 +655,287 @@ def _advance(c, n_sub, buf, cars, m, wy):  # pragma: no cover - compiled
             for j in range(_N_OUT + 1):
                 buf[CAR.body_acc + j, i] = dst[j, k]
             buf[CAR.road, i] = wy[n_sub, k]
+
+
+# -- the modified Bouc-Wen damper (mr_suspension_env.dampers) ----------------------------------
+@numba.njit(cache=True, nogil=True)
+def bouc_wen_yield_force(voltage, p):  # pragma: no cover - compiled
+    """Quasi-static yield force ``alpha z_max c1 / (c0 + c1)`` (N) at ``voltage`` (V)."""
+    c0 = p[BW.c0a] + p[BW.c0b] * voltage
+    c1 = p[BW.c1a] + p[BW.c1b] * voltage
+    return (p[BW.alpha_a] + p[BW.alpha_b] * voltage) * p[BW.z_max] * c1 / (c0 + c1)
+
+
+@numba.njit(cache=True, nogil=True)
+def bouc_wen_voltage(yield_force, p):  # pragma: no cover - compiled
+    """Voltage (V) of the quasi-static yield force ``yield_force`` (N), clipped to the range.
+
+    ``Fy (c0 + c1) = z_max alpha c1`` is a quadratic ``a u^2 + b u + c = 0`` in ``u`` with
+    ``a >= 0`` and, for ``Fy >= Fy(0)``, ``c <= 0``: its non-negative root, in the form that
+    does not cancel.
+    """
+    if yield_force <= bouc_wen_yield_force(0.0, p):
+        return 0.0
+    vmax = p[BW.max_voltage]
+    if yield_force >= bouc_wen_yield_force(vmax, p):
+        return vmax
+    zm = p[BW.z_max]
+    a = zm * p[BW.alpha_b] * p[BW.c1b]
+    b = zm * (p[BW.alpha_a] * p[BW.c1b] + p[BW.alpha_b] * p[BW.c1a]) - yield_force * (
+        p[BW.c0b] + p[BW.c1b]
+    )
+    c = zm * p[BW.alpha_a] * p[BW.c1a] - yield_force * (p[BW.c0a] + p[BW.c1a])
+    root = math.sqrt(b * b - 4.0 * a * c)
+    u = -2.0 * c / (b + root) if b > 0.0 else (root - b) / (2.0 * a)
+    return min(max(u, 0.0), vmax)
+
+
+@numba.njit(cache=True, nogil=True)
+def _map_loop(kernel, values, p):  # pragma: no cover - compiled
+    out = np.empty_like(values)
+    for i in range(values.size):
+        out[i] = kernel(values[i], p)
+    return out
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _z_along(z0, d, p):  # pragma: no cover - compiled
+    """``z`` after a monotone increment ``d`` (m) of ``w = x - y`` from ``z0``, exactly (n = 2),
+    and ``dz/dw`` there."""
+    if d == 0.0:
+        sgn = 1.0 if z0 >= 0.0 else -1.0
+        return z0, _slope(z0, sgn, p)
+    sgn = 1.0 if d > 0.0 else -1.0
+    # In the frame zeta = sgn z, the increment is positive and zeta < 0 means unloading.
+    zeta, dist = sgn * z0, abs(d)
+    zm, b_load = p[BW.z_max], p[BW.b_load]
+    if zeta < 0.0:
+        c_un, a_un, b_un = p[BW.c_unload], p[BW.a_unload], p[BW.b_unload]
+        # Distance along w at which zeta reaches 0; beyond it the loading branch takes over.
+        if c_un == 0.0:
+            to_zero = -zeta / p[BW.A]
+        elif c_un > 0.0:
+            to_zero = math.atanh(-zeta / a_un) / b_un
+        else:
+            to_zero = math.atan(-zeta / a_un) / b_un
+        if dist < to_zero:
+            if c_un == 0.0:
+                zeta = zeta + p[BW.A] * dist
+            elif c_un > 0.0:
+                q, t = zeta / a_un, math.tanh(b_un * dist)
+                zeta = a_un * (q + t) / (1.0 + q * t)  # tanh addition theorem
+            else:
+                q, t = zeta / a_un, math.tan(b_un * dist)
+                zeta = a_un * (q + t) / (1.0 - q * t)  # tan addition theorem
+            zeta = min(zeta, 0.0)
+            return sgn * zeta, _slope(zeta, -1.0, p)
+        dist -= to_zero
+        zeta = 0.0
+    q, t = zeta / zm, math.tanh(b_load * dist)
+    zeta = min(zm * (q + t) / (1.0 + q * t), zm)
+    return sgn * zeta, _slope(zeta, 1.0, p)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _slope(zeta, branch, p):  # pragma: no cover - compiled
+    """``dz/dw`` at ``|z| = |zeta|`` on the loading (``branch`` 1) or unloading (-1) branch."""
+    if branch > 0.0:
+        r = zeta / p[BW.z_max]
+        return max(p[BW.A] * (1.0 - r * r), 0.0)
+    return p[BW.A] - p[BW.c_unload] * zeta * zeta
+
+
+@numba.njit(cache=True, nogil=True)
+def bouc_wen_step(y, z, u, x_start, x_end, dt, v, p, n_sub):  # pragma: no cover - compiled
+    """Advance the damper over one interval of length ``dt`` (s) with the piston moving
+    linearly from ``x_start`` to ``x_end`` (m) and the command voltage ``v`` (V) held.
+
+    Parameters
+    ----------
+    y, z, u : float
+        State at the interval's start: internal displacement (m), evolutionary variable (m),
+        filtered voltage (V).
+    x_start, x_end, dt, v : float
+        Piston path and command over the interval.
+    p : numpy.ndarray
+        :meth:`BoucWen.as_array`.
+    n_sub : int
+        Equal substeps (:meth:`BoucWen.substeps`).
+
+    Returns
+    -------
+    tuple of float
+        ``(y, z, u, force_end, force_mean)``: the state at the interval's end, the force there
+        (with this interval's velocity) and the force averaged over the interval (trapezoidal
+        over the substeps, consistent with the scheme), N.
+    """
+    c0a, c0b, k0, c1a, c1b = p[BW.c0a], p[BW.c0b], p[BW.k0], p[BW.c1a], p[BW.c1b]
+    k1, x0, al_a, al_b = p[BW.k1], p[BW.x0], p[BW.alpha_a], p[BW.alpha_b]
+    tau_base = dt / n_sub
+    tau_min = tau_base / MAX_REFINE
+    s = (x_end - x_start) / dt
+    eta, zm, u_start = p[BW.eta], p[BW.z_max], u
+    # State of the substep's start: w = x - y and the relaxation velocity r = w'.
+    w = x_start - y
+    c0, c1, al = c0a + c0b * u, c1a + c1b * u, al_a + al_b * u
+    r0 = (c1 * s - al * z - k0 * w) / (c0 + c1)
+    f_prev = c1 * (s - r0) + k1 * (x_start - x0)
+    impulse, t = 0.0, 0.0
+    while t < dt:
+        # Substeps of tau_base, shortened so that z moves by at most Z_STEP z_max in one:
+        # across a yield transition (z from one bound to the other within ~2 z_max / A of w)
+        # the force changes by 2 alpha z_max, faster than the relaxation rate says.
+        g = _slope(z if r0 >= 0.0 else -z, 1.0 if r0 * z >= 0.0 else -1.0, p)
+        tau = tau_base
+        z_rate = abs(r0) * g
+        if z_rate * tau > Z_STEP * zm:
+            tau = max(Z_STEP * zm / z_rate, tau_min)
+        if t + tau >= dt * (1.0 - 1e-12):
+            tau = dt - t
+            t = dt
+            x = x_end
+        else:
+            t += tau
+            x = x_start + s * t
+        half = 0.5 * tau
+        u = v + (u_start - v) * math.exp(-eta * t)  # exact: v is held
+        c0, c1, al = c0a + c0b * u, c1a + c1b * u, al_a + al_b * u
+        inv = 1.0 / (c0 + c1)
+        # Trapezoidal rule d = tau/2 (r0 + r1(d)), r1 decreasing in d: f(d) = d - tau/2
+        # (r0 + r1(d)) increases strictly, f(0) = -a, and the root lies between 0 and a.
+        a = half * (r0 + (c1 * s - al * z - k0 * w) * inv)
+        lo, hi = min(0.0, a), max(0.0, a)
+        # First guess: one Newton step from d = 0 on the branch the increment enters.
+        g = _slope(z if a >= 0.0 else -z, 1.0 if a * z >= 0.0 else -1.0, p)
+        d = a / (1.0 + half * (al * g + k0) * inv)
+        z1, g = _z_along(z, d, p)
+        for _ in range(60):
+            fd = d - half * (r0 + (c1 * s - al * z1 - k0 * (w + d)) * inv)
+            if fd > 0.0:
+                hi = d
+            else:
+                lo = d
+            step = fd / (1.0 + half * (al * g + k0) * inv)
+            if abs(step) <= 1e-12 * abs(d):
+                break
+            d = d - step
+            if not (lo < d < hi):
+                d = 0.5 * (lo + hi)
+            z1, g = _z_along(z, d, p)
+        w += d
+        z = z1
+        r0 = (c1 * s - al * z - k0 * w) * inv
+        f = c1 * (s - r0) + k1 * (x - x0)
+        impulse += half * (f_prev + f)
+        f_prev = f
+    return x_end - w, z, u, f_prev, impulse / dt
+
+
+@numba.njit(cache=True, nogil=True)
+def _history(x, dt, v, p, n_sub):  # pragma: no cover - compiled
+    out = np.empty_like(x)
+    y, z, u = x[0], 0.0, 0.0
+    out[0] = p[BW.k1] * (x[0] - p[BW.x0])  # at rest: y' = 0
+    for k in range(x.size - 1):
+        y, z, u, out[k + 1], _ = bouc_wen_step(y, z, u, x[k], x[k + 1], dt, v[k], p, n_sub)
+    return out
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def bouc_wen_force(y, z, u, x, xdot, p):  # pragma: no cover - compiled
+    """The damper force ``c1 y' + k1 (x - x0)`` (N) at an instant: state ``y, z, u``, piston
+    displacement ``x`` (m) and velocity ``xdot`` (m/s), with ``y'`` from its equation."""
+    c0 = p[BW.c0a] + p[BW.c0b] * u
+    c1 = p[BW.c1a] + p[BW.c1b] * u
+    al = p[BW.alpha_a] + p[BW.alpha_b] * u
+    ydot = (al * z + c0 * xdot + p[BW.k0] * (x - y)) / (c0 + c1)
+    return c1 * ydot + p[BW.k1] * (x - p[BW.x0])
+
+
+@numba.njit(cache=True, nogil=True)
+def _bw_substep(c, p, nb, x, ya, yb, volt, st):  # pragma: no cover - compiled
+    """One physics substep of one car with the Bouc-Wen damper, implicitly coupled.
+
+    The damper force ``F`` is held over the substep, so the car (the linear car without
+    ``c2``: the damper carries it) ends at ``X1 = X_free + g_F F`` and its deflection at
+    ``p_free + b F`` (``b < 0``). ``F`` solves ``G(F) = F - Fbar(p_free + b F) = 0`` with
+    ``Fbar`` the damper's force averaged over the substep for a piston moving linearly to that
+    deflection. ``Fbar`` increases with the end deflection, so ``G' >= 1``: from the last
+    substep's force ``F0``, ``F0 - G(F0)`` is on the other side of the root, and the Illinois
+    method refines that bracket. ``x`` (6,) and ``st`` (y, z, u, F) are updated.
+    """
+    h = c[COEF.dt]
+    gf = COEF.slip_gf
+    b = c[gf + 4] - c[gf + 3]
+    fr = _lin6(
+        c, COEF.slip_phi, COEF.slip_g0, COEF.slip_g1, x[0], x[1], x[2], x[3], x[4], x[5], ya, yb
+    )
+    p0, pf = x[4] - x[3], fr[4] - fr[3]
+    y0, z0, u0 = st[0], st[1], st[2]
+    tol = 1e-9 * (abs(st[3]) + c[COEF.max_yield] + 1.0)
+    fa = st[3]
+    y1, z1, u1, _, mean = bouc_wen_step(y0, z0, u0, p0, pf + b * fa, h, volt, p, nb)
+    ga = fa - mean
+    fb, gb = fa, ga
+    if abs(ga) > tol:
+        fb = fa - ga
+        y1, z1, u1, _, mean = bouc_wen_step(y0, z0, u0, p0, pf + b * fb, h, volt, p, nb)
+        gb = fb - mean
+        for _ in range(100):
+            if abs(gb) <= tol or abs(fb - fa) <= tol or gb == ga:
+                break
+            fn = fb - gb * (fb - fa) / (gb - ga)
+            y1, z1, u1, _, mean = bouc_wen_step(y0, z0, u0, p0, pf + b * fn, h, volt, p, nb)
+            gn = fn - mean
+            if (gn > 0.0) != (gb > 0.0):
+                fa, ga = fb, gb
+            else:
+                ga *= 0.5
+            fb, gb = fn, gn
+    for j in range(6):
+        x[j] = fr[j] + c[gf + j] * fb
+    st[0], st[1], st[2], st[3] = y1, z1, u1, fb
+
+
+@numba.njit(cache=True, nogil=True)
+def _advance_bw(c, n_sub, buf, cars, m, wy):  # pragma: no cover - compiled
+    """:func:`_advance` for the Bouc-Wen damper (``COEF.damper == 1``), car by car.
+
+    The command (a yield force, N) becomes the coil voltage through the inverse of the
+    damper's quasi-static yield-force curve, held over the period. At the period's end the
+    outputs use the damper force at that instant (:func:`bouc_wen_force`, with the car's
+    relative velocity); ``mr_force`` is that force less the passive car's ``c2 (x2' - x1')``
+    (what the Bingham car calls its controllable force), ``yield_force`` the quasi-static
+    yield force of the filtered voltage ``u``.
+    """
+    p = c[COEF.bw : COEF.bw + _N_BW]
+    nb = int(c[COEF.bw_sub])
+    c2 = c[COEF.bw_c2]
+    x, st = np.empty(6), np.empty(4)
+    for k in range(m):
+        i = cars[k]
+        for j in range(6):
+            x[j] = buf[j, i]
+        st[0], st[1], st[2] = buf[CAR.bw_y, i], buf[CAR.bw_z, i], buf[CAR.bw_u, i]
+        st[3] = buf[CAR.bw_force, i]
+        volt = bouc_wen_voltage(buf[CAR.command, i], p)
+        for s in range(n_sub):
+            _bw_substep(c, p, nb, x, wy[s, k], wy[s + 1, k], volt, st)
+        for j in range(6):
+            buf[j, i] = x[j]
+        buf[CAR.bw_y, i], buf[CAR.bw_z, i], buf[CAR.bw_u, i] = st[0], st[1], st[2]
+        buf[CAR.bw_force, i] = st[3]
+        _bw_outputs(c, p, c2, x, wy[n_sub, k], st[0], st[1], st[2], buf, i)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _bw_outputs(c, p, c2, x, y, by, bz, bu, buf, i):  # pragma: no cover - compiled
+    """Outputs of a Bouc-Wen car at an instant (see :func:`_advance_bw`)."""
+    d, dv = x[4] - x[3], x[1] - x[0]
+    f = bouc_wen_force(by, bz, bu, d, dv, p)
+    _outputs(c, x, y, f, buf, i)
+    buf[CAR.mr_force, i] = f - c2 * dv
+    buf[CAR.yield_force, i] = bouc_wen_yield_force(bu, p)
 
 
 # -- the road ---------------------------------------------------------------------------------
@@ -744,7 +1076,16 @@ def reset_cars(c, ahead, cars, rk, buf, step_index, rng, ring, replay):  # pragm
         _fill_ring(buf, rng, ring, replay, i, 1, ahead + 1)
         for j in range(6):
             tmp[j] = buf[j, i]
-        _outputs(c, tmp, y, 0.0, buf, i)
+        if c[COEF.damper] != 0.0:
+            # The Bouc-Wen damper starts unstrained (y = x2 - x1, z = 0) and unpowered,
+            # holding its force at the start velocity.
+            p = c[COEF.bw : COEF.bw + _N_BW]
+            d, dv = tmp[4] - tmp[3], tmp[1] - tmp[0]
+            buf[CAR.bw_y, i], buf[CAR.bw_z, i], buf[CAR.bw_u, i] = d, 0.0, 0.0
+            buf[CAR.bw_force, i] = bouc_wen_force(d, 0.0, 0.0, d, dv, p)
+            _bw_outputs(c, p, c[COEF.bw_c2], tmp, y, d, 0.0, 0.0, buf, i)
+        else:
+            _outputs(c, tmp, y, 0.0, buf, i)
 
 
 @numba.njit(cache=True, nogil=True)

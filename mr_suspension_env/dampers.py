@@ -48,14 +48,26 @@ import math
 import numbers
 from dataclasses import dataclass, field, fields, replace
 
-import numba
 import numpy as np
+
+from ._core import (
+    BW,
+    MAX_REFINE,
+    Z_STEP,
+    _history,
+    _map_loop,
+    bouc_wen_force,
+    bouc_wen_step,
+    bouc_wen_voltage,
+    bouc_wen_yield_force,
+)
 
 __all__ = [
     "MAX_REFINE",
     "RATE_STEP",
     "Z_STEP",
     "BoucWen",
+    "bouc_wen_force",
     "bouc_wen_step",
     "bouc_wen_voltage",
     "bouc_wen_yield_force",
@@ -68,18 +80,9 @@ scheme is second order; with this choice the force at 1 ms samples stays within 
 peak force of a tight-tolerance reference solution (``tests/test_bouc_wen.py``), at about
 75 ns per substep."""
 
-Z_STEP = 0.1
-"""Largest change of ``z`` in one substep, as a fraction of ``z_max``: substeps are shortened
-to it across yield transitions (at most :data:`MAX_REFINE` times)."""
-
-MAX_REFINE = 32
-"""Most a substep is shortened by :data:`Z_STEP`: bounds the cost at extreme velocities, where
-the exact ``z`` update keeps the scheme bounded without it."""
-
-# Layout of the parameter array (BoucWen.as_array): the compiled code reads only this array.
-P_C0A, P_C0B, P_K0, P_C1A, P_C1B, P_K1, P_X0, P_ALPHA_A, P_ALPHA_B = range(9)
-P_A, P_ETA, P_ZMAX, P_B_LOAD, P_C_UNLOAD, P_A_UNLOAD, P_B_UNLOAD, P_VMAX = range(9, 17)
-N_PARAMS = 17
+# The compiled kernels live in the core (numba's on-disk cache only notices edits to a
+# function's own file); this module is their validated, documented front end.
+N_PARAMS = BW.size
 
 _CM = 1e-2  # m per cm: the paper's parameter table is in N, cm, s, V
 
@@ -189,23 +192,22 @@ class BoucWen:
         return (self.A / (self.beta + self.gamma)) ** (1.0 / self.n)
 
     def as_array(self) -> np.ndarray:
-        """The float64 parameter array the compiled functions read (layout ``P_*``)."""
-        p = np.zeros(N_PARAMS)
-        p[P_C0A], p[P_C0B], p[P_K0] = self.c0a, self.c0b, self.k0
-        p[P_C1A], p[P_C1B], p[P_K1], p[P_X0] = self.c1a, self.c1b, self.k1, self.x0
-        p[P_ALPHA_A], p[P_ALPHA_B], p[P_A], p[P_ETA] = self.alpha_a, self.alpha_b, self.A, self.eta
-        p[P_ZMAX] = self.z_max
+        """The float64 parameter array the compiled functions read (layout
+        :data:`mr_suspension_env._core.BW`)."""
+        p = np.zeros(BW.size)
+        for name in ("c0a", "c0b", "k0", "c1a", "c1b", "k1", "x0", "alpha_a", "alpha_b", "A"):
+            p[getattr(BW, name)] = getattr(self, name)
+        p[BW.eta], p[BW.z_max], p[BW.max_voltage] = self.eta, self.z_max, self.max_voltage
         # Loading (sgn(w' z) >= 0): dz/dw = A - (beta + gamma) z^2 = A (1 - (z/z_max)^2),
         # solved by z_max tanh(b w) with b = sqrt(A (beta + gamma)).
-        p[P_B_LOAD] = math.sqrt(self.A * (self.beta + self.gamma))
+        p[BW.b_load] = math.sqrt(self.A * (self.beta + self.gamma))
         # Unloading: dz/dw = A - (beta - gamma) z^2: tanh for beta > gamma, tan for beta <
         # gamma, a straight line for beta = gamma (the paper's case).
         c_un = self.beta - self.gamma
-        p[P_C_UNLOAD] = c_un
+        p[BW.c_unload] = c_un
         if c_un != 0.0:
-            p[P_A_UNLOAD] = math.sqrt(self.A / abs(c_un))
-            p[P_B_UNLOAD] = math.sqrt(self.A * abs(c_un))
-        p[P_VMAX] = self.max_voltage
+            p[BW.a_unload] = math.sqrt(self.A / abs(c_un))
+            p[BW.b_unload] = math.sqrt(self.A * abs(c_un))
         return p
 
     def relaxation_rate(self) -> float:
@@ -278,6 +280,70 @@ class BoucWen:
         target = _positive("max_yield_force", max_yield_force, "N")
         return self.scaled(target / float(self.yield_force(self.max_voltage)))
 
+    @classmethod
+    def for_car(cls, params=None, base: BoucWen | None = None) -> BoucWen:
+        """The damper a car's ``damper="bouc_wen"`` env uses: ``base`` (default: the paper's
+        damper) fitted to the car's Bingham damper ``params`` (default: the paper's car).
+
+        * Controllable part: ``alpha_b``, ``c1a`` and ``c1b`` times one factor ``s``, chosen
+          (by root finding) so that the quasi-static yield force at ``max_voltage`` is the
+          car's ``max_yield_force``. Scaling ``c1`` with ``alpha`` keeps the paper's roll-off
+          velocity ``alpha z_max / c1`` and its pre-yield relaxation rate ``alpha A / (c0 +
+          c1)`` (and with it the substeps per millisecond).
+        * Off state: ``alpha_a = 0`` (the Bingham car produces no yield force at zero
+          command), ``c0a`` such that the series dashpots ``c0a c1a / (c0a + c1a)`` equal the
+          car's passive damping ``c2``, ``c0b`` with the paper's ratio ``c0b / c0a``. With
+          ``k0 = k1 = x0 = 0`` (the car's ``k2`` is the suspension spring; a preload is
+          balanced in the static equilibrium the car's coordinates start from) the damper
+          at 0 V is then exactly a dashpot ``c2``: the passive car.
+        * Unchanged: ``gamma``, ``beta``, ``A``, ``n``, ``eta``, ``max_voltage``.
+        """
+        from scipy.optimize import brentq
+
+        from .params import QuarterCarParams
+
+        p = QuarterCarParams() if params is None else params
+        if not isinstance(p, QuarterCarParams):
+            raise TypeError(f"params must be a QuarterCarParams, got {type(p).__name__}")
+        b = cls() if base is None else base
+        if not isinstance(b, cls):
+            raise TypeError(f"base must be a BoucWen, got {type(b).__name__}")
+        c2, target = p.c2, p.max_yield_force
+        if not (c2 > 0 and target > 0):
+            raise ValueError(
+                "a Bouc-Wen damper needs a car with c2 > 0 and max_yield_force > 0, got "
+                f"c2={c2!r} N s/m, max_yield_force={target!r} N"
+            )
+
+        def damper(s: float) -> BoucWen:
+            c1a = s * b.c1a
+            if c1a <= c2:  # the series dashpots cannot reach c2
+                raise ValueError(
+                    f"c1a of the base damper ({b.c1a!r} N s/m) is too small for c2={c2!r} N s/m"
+                )
+            c0a = c2 * c1a / (c1a - c2)
+            return replace(
+                b,
+                alpha_a=0.0,
+                alpha_b=s * b.alpha_b,
+                c1a=c1a,
+                c1b=s * b.c1b,
+                c0a=c0a,
+                c0b=b.c0b * c0a / b.c0a,
+                k0=0.0,
+                k1=0.0,
+                x0=0.0,
+            )
+
+        def excess(log_s: float) -> float:
+            return math.log(float(damper(math.exp(log_s)).yield_force(b.max_voltage)) / target)
+
+        # The yield force at max_voltage rises with s, from ~0 where c1a s nears c2.
+        lo = math.log(1.001 * c2 / b.c1a)
+        s0 = target / (b.alpha_b * b.max_voltage * b.z_max)  # alpha_b alone, c0 << c1
+        s = math.exp(brentq(excess, lo, max(math.log(s0), lo) + 5.0, xtol=1e-14))
+        return damper(s)
+
     # -- simulation --------------------------------------------------------------------------
     def force_history(self, displacement, dt: float, voltage=0.0) -> np.ndarray:
         """Damper force at each sample instant for a sampled piston displacement.
@@ -335,187 +401,3 @@ def _map(kernel, values: np.ndarray, p: np.ndarray):
     flat = np.ascontiguousarray(values, dtype=np.float64).ravel()
     out = _map_loop(kernel, flat, p).reshape(np.shape(values))
     return float(out) if out.ndim == 0 else out
-
-
-# -- compiled kernels -----------------------------------------------------------------------
-@numba.njit(cache=True, nogil=True)
-def bouc_wen_yield_force(voltage, p):  # pragma: no cover - compiled
-    """Quasi-static yield force ``alpha z_max c1 / (c0 + c1)`` (N) at ``voltage`` (V)."""
-    c0 = p[P_C0A] + p[P_C0B] * voltage
-    c1 = p[P_C1A] + p[P_C1B] * voltage
-    return (p[P_ALPHA_A] + p[P_ALPHA_B] * voltage) * p[P_ZMAX] * c1 / (c0 + c1)
-
-
-@numba.njit(cache=True, nogil=True)
-def bouc_wen_voltage(yield_force, p):  # pragma: no cover - compiled
-    """Voltage (V) of the quasi-static yield force ``yield_force`` (N), clipped to the range.
-
-    ``Fy (c0 + c1) = z_max alpha c1`` is a quadratic ``a u^2 + b u + c = 0`` in ``u`` with
-    ``a >= 0`` and, for ``Fy >= Fy(0)``, ``c <= 0``: its non-negative root, in the form that
-    does not cancel.
-    """
-    if yield_force <= bouc_wen_yield_force(0.0, p):
-        return 0.0
-    vmax = p[P_VMAX]
-    if yield_force >= bouc_wen_yield_force(vmax, p):
-        return vmax
-    zm = p[P_ZMAX]
-    a = zm * p[P_ALPHA_B] * p[P_C1B]
-    b = zm * (p[P_ALPHA_A] * p[P_C1B] + p[P_ALPHA_B] * p[P_C1A]) - yield_force * (
-        p[P_C0B] + p[P_C1B]
-    )
-    c = zm * p[P_ALPHA_A] * p[P_C1A] - yield_force * (p[P_C0A] + p[P_C1A])
-    root = math.sqrt(b * b - 4.0 * a * c)
-    u = -2.0 * c / (b + root) if b > 0.0 else (root - b) / (2.0 * a)
-    return min(max(u, 0.0), vmax)
-
-
-@numba.njit(cache=True, nogil=True)
-def _map_loop(kernel, values, p):  # pragma: no cover - compiled
-    out = np.empty_like(values)
-    for i in range(values.size):
-        out[i] = kernel(values[i], p)
-    return out
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _z_along(z0, d, p):  # pragma: no cover - compiled
-    """``z`` after a monotone increment ``d`` (m) of ``w = x - y`` from ``z0``, exactly (n = 2),
-    and ``dz/dw`` there."""
-    if d == 0.0:
-        sgn = 1.0 if z0 >= 0.0 else -1.0
-        return z0, _slope(z0, sgn, p)
-    sgn = 1.0 if d > 0.0 else -1.0
-    # In the frame zeta = sgn z, the increment is positive and zeta < 0 means unloading.
-    zeta, dist = sgn * z0, abs(d)
-    zm, b_load = p[P_ZMAX], p[P_B_LOAD]
-    if zeta < 0.0:
-        c_un, a_un, b_un = p[P_C_UNLOAD], p[P_A_UNLOAD], p[P_B_UNLOAD]
-        # Distance along w at which zeta reaches 0; beyond it the loading branch takes over.
-        if c_un == 0.0:
-            to_zero = -zeta / p[P_A]
-        elif c_un > 0.0:
-            to_zero = math.atanh(-zeta / a_un) / b_un
-        else:
-            to_zero = math.atan(-zeta / a_un) / b_un
-        if dist < to_zero:
-            if c_un == 0.0:
-                zeta = zeta + p[P_A] * dist
-            elif c_un > 0.0:
-                q, t = zeta / a_un, math.tanh(b_un * dist)
-                zeta = a_un * (q + t) / (1.0 + q * t)  # tanh addition theorem
-            else:
-                q, t = zeta / a_un, math.tan(b_un * dist)
-                zeta = a_un * (q + t) / (1.0 - q * t)  # tan addition theorem
-            zeta = min(zeta, 0.0)
-            return sgn * zeta, _slope(zeta, -1.0, p)
-        dist -= to_zero
-        zeta = 0.0
-    q, t = zeta / zm, math.tanh(b_load * dist)
-    zeta = min(zm * (q + t) / (1.0 + q * t), zm)
-    return sgn * zeta, _slope(zeta, 1.0, p)
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _slope(zeta, branch, p):  # pragma: no cover - compiled
-    """``dz/dw`` at ``|z| = |zeta|`` on the loading (``branch`` 1) or unloading (-1) branch."""
-    if branch > 0.0:
-        r = zeta / p[P_ZMAX]
-        return max(p[P_A] * (1.0 - r * r), 0.0)
-    return p[P_A] - p[P_C_UNLOAD] * zeta * zeta
-
-
-@numba.njit(cache=True, nogil=True)
-def bouc_wen_step(y, z, u, x_start, x_end, dt, v, p, n_sub):  # pragma: no cover - compiled
-    """Advance the damper over one interval of length ``dt`` (s) with the piston moving
-    linearly from ``x_start`` to ``x_end`` (m) and the command voltage ``v`` (V) held.
-
-    Parameters
-    ----------
-    y, z, u : float
-        State at the interval's start: internal displacement (m), evolutionary variable (m),
-        filtered voltage (V).
-    x_start, x_end, dt, v : float
-        Piston path and command over the interval.
-    p : numpy.ndarray
-        :meth:`BoucWen.as_array`.
-    n_sub : int
-        Equal substeps (:meth:`BoucWen.substeps`).
-
-    Returns
-    -------
-    tuple of float
-        ``(y, z, u, force_end, force_mean)``: the state at the interval's end, the force there
-        (with this interval's velocity) and the force averaged over the interval (trapezoidal
-        over the substeps, consistent with the scheme), N.
-    """
-    c0a, c0b, k0, c1a, c1b = p[P_C0A], p[P_C0B], p[P_K0], p[P_C1A], p[P_C1B]
-    k1, x0, al_a, al_b = p[P_K1], p[P_X0], p[P_ALPHA_A], p[P_ALPHA_B]
-    tau_base = dt / n_sub
-    tau_min = tau_base / MAX_REFINE
-    s = (x_end - x_start) / dt
-    eta, zm, u_start = p[P_ETA], p[P_ZMAX], u
-    # State of the substep's start: w = x - y and the relaxation velocity r = w'.
-    w = x_start - y
-    c0, c1, al = c0a + c0b * u, c1a + c1b * u, al_a + al_b * u
-    r0 = (c1 * s - al * z - k0 * w) / (c0 + c1)
-    f_prev = c1 * (s - r0) + k1 * (x_start - x0)
-    impulse, t = 0.0, 0.0
-    while t < dt:
-        # Substeps of tau_base, shortened so that z moves by at most Z_STEP z_max in one:
-        # across a yield transition (z from one bound to the other within ~2 z_max / A of w)
-        # the force changes by 2 alpha z_max, faster than the relaxation rate says.
-        g = _slope(z if r0 >= 0.0 else -z, 1.0 if r0 * z >= 0.0 else -1.0, p)
-        tau = tau_base
-        z_rate = abs(r0) * g
-        if z_rate * tau > Z_STEP * zm:
-            tau = max(Z_STEP * zm / z_rate, tau_min)
-        if t + tau >= dt * (1.0 - 1e-12):
-            tau = dt - t
-            t = dt
-            x = x_end
-        else:
-            t += tau
-            x = x_start + s * t
-        half = 0.5 * tau
-        u = v + (u_start - v) * math.exp(-eta * t)  # exact: v is held
-        c0, c1, al = c0a + c0b * u, c1a + c1b * u, al_a + al_b * u
-        inv = 1.0 / (c0 + c1)
-        # Trapezoidal rule d = tau/2 (r0 + r1(d)), r1 decreasing in d: f(d) = d - tau/2
-        # (r0 + r1(d)) increases strictly, f(0) = -a, and the root lies between 0 and a.
-        a = half * (r0 + (c1 * s - al * z - k0 * w) * inv)
-        lo, hi = min(0.0, a), max(0.0, a)
-        # First guess: one Newton step from d = 0 on the branch the increment enters.
-        g = _slope(z if a >= 0.0 else -z, 1.0 if a * z >= 0.0 else -1.0, p)
-        d = a / (1.0 + half * (al * g + k0) * inv)
-        z1, g = _z_along(z, d, p)
-        for _ in range(60):
-            fd = d - half * (r0 + (c1 * s - al * z1 - k0 * (w + d)) * inv)
-            if fd > 0.0:
-                hi = d
-            else:
-                lo = d
-            step = fd / (1.0 + half * (al * g + k0) * inv)
-            if abs(step) <= 1e-12 * abs(d):
-                break
-            d = d - step
-            if not (lo < d < hi):
-                d = 0.5 * (lo + hi)
-            z1, g = _z_along(z, d, p)
-        w += d
-        z = z1
-        r0 = (c1 * s - al * z - k0 * w) * inv
-        f = c1 * (s - r0) + k1 * (x - x0)
-        impulse += half * (f_prev + f)
-        f_prev = f
-    return x_end - w, z, u, f_prev, impulse / dt
-
-
-@numba.njit(cache=True, nogil=True)
-def _history(x, dt, v, p, n_sub):  # pragma: no cover - compiled
-    out = np.empty_like(x)
-    y, z, u = x[0], 0.0, 0.0
-    out[0] = p[P_K1] * (x[0] - p[P_X0])  # at rest: y' = 0
-    for k in range(x.size - 1):
-        y, z, u, out[k + 1], _ = bouc_wen_step(y, z, u, x[k], x[k + 1], dt, v[k], p, n_sub)
-    return out

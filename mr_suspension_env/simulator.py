@@ -11,14 +11,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 from gymnasium.error import ResetNeeded
 
 from . import _core, model, road
-from ._core import CAR, COMPONENTS, ENVK, INFO, OBS, RESET, STREAM
-from ._validation import real
+from ._core import BW, CAR, COEF, COMPONENTS, ENVK, INFO, OBS, RESET, STREAM
+from ._validation import choice, real
+from .dampers import BoucWen
 from .params import QuarterCarParams, RoadParams, check_physics_dt
 
 __all__ = ["DEFAULT_REWARD_WEIGHTS", "EnvConfig", "Simulator"]
@@ -27,6 +28,7 @@ DEFAULT_REWARD_WEIGHTS = {"comfort": 1.0, "road_holding": 1.0, "travel": 1.0}
 MAX_SUBSTEPS = 10_000  # per control period: the packed period map grows with it
 MAX_WEIGHT = 1e12  # reward weights beyond this overflow the reward of a rough road
 MAX_NOISE = 1e6  # observation noise in units of the passive RMS
+DAMPERS = ("bingham", "bouc_wen")
 
 
 @dataclass(frozen=True)
@@ -56,6 +58,16 @@ class EnvConfig:
         Standard deviation of the Gaussian noise on observation entries 0-7, in units of the
         passive car's stationary RMS of each entry on the standard road, in [0, 1e6].
         Default 0.
+    damper : str
+        ``"bingham"`` (default): the seed's Bingham damper, viscous ``c2`` plus the yield
+        force. ``"bouc_wen"``: the modified Bouc-Wen damper ``bouc_wen`` in its place, viscous
+        part included (the car's ``c2`` is not added to it); see ``docs/bouc_wen.md``.
+    bouc_wen : BoucWen or None
+        The Bouc-Wen damper (SI, the car's scale), only with ``damper="bouc_wen"``. Default
+        (None): :meth:`BoucWen.for_car` of ``params``. The action (a yield force, N) is
+        mapped to its voltage through the inverse of its quasi-static yield-force curve,
+        clipped to ``[0, max_voltage]``. Its own voltage filter (``eta``) is its lag, so
+        ``params.mr_time_constant`` must be 0 with it.
     """
 
     params: QuarterCarParams = field(default_factory=QuarterCarParams)
@@ -66,6 +78,8 @@ class EnvConfig:
     episode_seconds: float = 10.0
     reward_weights: Mapping[str, float] | None = None
     observation_noise: float = 0.0
+    damper: str = "bingham"
+    bouc_wen: BoucWen | None = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -121,6 +135,24 @@ class EnvConfig:
             "observation_noise",
             real("observation_noise", self.observation_noise, low=0.0, high=MAX_NOISE),
         )
+        choice("damper", self.damper, DAMPERS)
+        if self.bouc_wen is not None and not isinstance(self.bouc_wen, BoucWen):
+            raise TypeError(
+                f"bouc_wen must be a BoucWen or None, got {type(self.bouc_wen).__name__}"
+            )
+        if self.damper == "bouc_wen":
+            if self.params.mr_time_constant != 0.0:
+                raise ValueError(
+                    "params.mr_time_constant must be 0 with damper='bouc_wen' (the Bouc-Wen "
+                    "damper's voltage filter eta is its lag), got "
+                    f"{self.params.mr_time_constant!r} s"
+                )
+            if self.bouc_wen is None:
+                set_(self, "bouc_wen", BoucWen.for_car(self.params))
+        elif self.bouc_wen is not None:
+            raise ValueError(
+                f"bouc_wen is used only with damper='bouc_wen', got damper={self.damper!r}"
+            )
 
     @classmethod
     def from_kwargs(cls, config: EnvConfig | None, kwargs: dict) -> EnvConfig:
@@ -167,8 +199,21 @@ class Simulator:
         self.n = int(n)
         self.config = config
         self.params = config.params
-        self.disc = model.discretize(config.params, config.physics_dt)
-        self.coef = self.disc.period(config.n_sub)
+        if config.damper == "bouc_wen":
+            # The damper carries the passive damping (its off state is a dashpot c2): the
+            # linear car it drives has none of its own.
+            car = replace(config.params, c2=0.0)
+            self.disc = model.discretize(car, config.physics_dt)
+            coef = self.disc.period(config.n_sub).copy()
+            bw = config.bouc_wen
+            coef[COEF.damper] = 1.0
+            coef[COEF.bw_sub] = bw.substeps(config.physics_dt)
+            coef[COEF.bw_c2] = config.params.c2
+            coef[COEF.bw : COEF.bw + BW.size] = bw.as_array()
+            self.coef = coef
+        else:
+            self.disc = model.discretize(config.params, config.physics_dt)
+            self.coef = self.disc.period(config.n_sub)
         self.n_steps = config.n_steps
         self.ahead = int(ahead)
         self.buf = np.zeros((CAR.size, self.n))
