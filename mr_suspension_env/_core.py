@@ -117,6 +117,7 @@ CAR = layout(
     "bw_z",  # evolutionary variable z, m
     "bw_u",  # filtered coil voltage u, V
     "bw_force",  # damper force held over the last physics substep, N
+    "bw_slope",  # the last substep's slope of its force equation (a start for the next)
 )
 OUT = layout("body_acc", "wheel_acc", "susp_defl", "tire_defl")  # rows of C x + D [F, y]
 
@@ -862,7 +863,7 @@ def _bw_substep(c, p, nb, x, ya, yb, volt, st):  # pragma: no cover - compiled
     ``Fbar`` the damper's force averaged over the substep for a piston moving linearly to that
     deflection. ``Fbar`` increases with the end deflection, so ``G' >= 1``: from the last
     substep's force ``F0``, ``F0 - G(F0)`` is on the other side of the root, and the Illinois
-    method refines that bracket. ``x`` (6,) and ``st`` (y, z, u, F) are updated.
+    method refines that bracket. ``x`` (6,) and ``st`` (y, z, u, F, slope) are updated.
     """
     h = c[COEF.dt]
     gf = COEF.slip_gf
@@ -878,13 +879,23 @@ def _bw_substep(c, p, nb, x, ya, yb, volt, st):  # pragma: no cover - compiled
     ga = fa - mean
     fb, gb = fa, ga
     if abs(ga) > tol:
-        fb = fa - ga
+        # First a secant step with the last substep's slope of G (>= 1; the pre-yield dashpot
+        # makes it ~6, post-yield it is ~1); if that falls short of the root, F - G(F) from
+        # there is beyond it (G' >= 1): a bracket either way.
+        fb = fa - ga / st[4]
         y1, z1, u1, _, mean = bouc_wen_step(y0, z0, u0, p0, pf + b * fb, h, volt, p, nb)
         gb = fb - mean
+        if (gb > 0.0) == (ga > 0.0) and abs(gb) > tol:
+            fa, ga = fb, gb
+            fb = fa - ga
+            y1, z1, u1, _, mean = bouc_wen_step(y0, z0, u0, p0, pf + b * fb, h, volt, p, nb)
+            gb = fb - mean
+        fp, gp = fa, ga  # the evaluation before the last one (for the slope)
         for _ in range(100):
             if abs(gb) <= tol or abs(fb - fa) <= tol or gb == ga:
                 break
             fn = fb - gb * (fb - fa) / (gb - ga)
+            fp, gp = fb, gb
             y1, z1, u1, _, mean = bouc_wen_step(y0, z0, u0, p0, pf + b * fn, h, volt, p, nb)
             gn = fn - mean
             if (gn > 0.0) != (gb > 0.0):
@@ -892,6 +903,8 @@ def _bw_substep(c, p, nb, x, ya, yb, volt, st):  # pragma: no cover - compiled
             else:
                 ga *= 0.5
             fb, gb = fn, gn
+        if fb != fp:
+            st[4] = max((gb - gp) / (fb - fp), 1.0)
     for j in range(6):
         x[j] = fr[j] + c[gf + j] * fb
     st[0], st[1], st[2], st[3] = y1, z1, u1, fb
@@ -911,20 +924,20 @@ def _advance_bw(c, n_sub, buf, cars, m, wy):  # pragma: no cover - compiled
     p = c[COEF.bw : COEF.bw + _N_BW]
     nb = int(c[COEF.bw_sub])
     c2 = c[COEF.bw_c2]
-    x, st = np.empty(6), np.empty(4)
+    x, st = np.empty(6), np.empty(5)
     for k in range(m):
         i = cars[k]
         for j in range(6):
             x[j] = buf[j, i]
         st[0], st[1], st[2] = buf[CAR.bw_y, i], buf[CAR.bw_z, i], buf[CAR.bw_u, i]
-        st[3] = buf[CAR.bw_force, i]
+        st[3], st[4] = buf[CAR.bw_force, i], buf[CAR.bw_slope, i]
         volt = bouc_wen_voltage(buf[CAR.command, i], p)
         for s in range(n_sub):
             _bw_substep(c, p, nb, x, wy[s, k], wy[s + 1, k], volt, st)
         for j in range(6):
             buf[j, i] = x[j]
         buf[CAR.bw_y, i], buf[CAR.bw_z, i], buf[CAR.bw_u, i] = st[0], st[1], st[2]
-        buf[CAR.bw_force, i] = st[3]
+        buf[CAR.bw_force, i], buf[CAR.bw_slope, i] = st[3], st[4]
         _bw_outputs(c, p, c2, x, wy[n_sub, k], st[0], st[1], st[2], buf, i)
 
 
@@ -1083,6 +1096,7 @@ def reset_cars(c, ahead, cars, rk, buf, step_index, rng, ring, replay):  # pragm
             d, dv = tmp[4] - tmp[3], tmp[1] - tmp[0]
             buf[CAR.bw_y, i], buf[CAR.bw_z, i], buf[CAR.bw_u, i] = d, 0.0, 0.0
             buf[CAR.bw_force, i] = bouc_wen_force(d, 0.0, 0.0, d, dv, p)
+            buf[CAR.bw_slope, i] = 1.0
             _bw_outputs(c, p, c[COEF.bw_c2], tmp, y, d, 0.0, 0.0, buf, i)
         else:
             _outputs(c, tmp, y, 0.0, buf, i)
