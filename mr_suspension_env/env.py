@@ -156,16 +156,25 @@ class MRQuarterCarEnv(_Shared, gym.Env):
     ``params`` (QuarterCarParams), ``road_class`` ("A"-"H", default "C"), ``speed`` (m/s,
     20), ``control_dt`` (s, 0.005), ``physics_dt`` (s, 0.001; must divide ``control_dt``),
     ``episode_seconds`` (s, 10), ``reward_weights`` (dict, keys ``comfort``,
-    ``road_holding``, ``travel``), ``observation_noise`` (0), ``render_mode``
-    (``"rgb_array"`` or ``"human"``).
+    ``road_holding``, ``travel``), ``observation_noise`` (0), ``damper`` (``"bingham"``,
+    default, or ``"bouc_wen"``: the modified Bouc-Wen damper of Spencer et al. 1997 in place of
+    the Bingham damper and its ``c2``), ``bouc_wen`` (a ``dampers.BoucWen``; default
+    ``BoucWen.for_car(params)``), ``render_mode`` (``"rgb_array"`` or ``"human"``).
+
+    With ``damper="bouc_wen"`` the action is still the commanded yield force: it sets the coil
+    voltage through the inverse of the damper's quasi-static yield-force curve, held over the
+    period (the damper's own voltage filter is its lag). ``mr_force`` (observation and info)
+    is then the damper force at the sample instant less ``c2 (x2' - x1')``, the part beyond
+    the passive car's damping (0 at zero command), and ``yield_force`` the quasi-static yield
+    force of the filtered voltage. See ``docs/bouc_wen.md``.
 
     ``reset(options=...)`` keys, for that episode only: ``road_class``, ``speed``,
     ``road_profile`` (1-D elevations, m) with ``road_spacing`` (m between samples).
 
     ## Info
     Every step, SI units: ``body_acc, wheel_acc, susp_defl, susp_vel, tire_defl, tire_load``
-    (dynamic, N), ``yield_force`` (commanded after clipping, N), ``applied_yield_force`` (after
-    the MR lag, N), ``mr_force`` (applied controllable force F on the wheel, N), ``road`` (m),
+    (dynamic, N), ``commanded_yield_force`` (after clipping, N), ``yield_force`` (after the
+    MR lag, N), ``mr_force`` (applied controllable force F on the wheel, N), ``road`` (m),
     ``reward_components``.
 
     ## Version History
