@@ -147,8 +147,6 @@ class EnvConfig:
                     "damper's voltage filter eta is its lag), got "
                     f"{self.params.mr_time_constant!r} s"
                 )
-            if self.bouc_wen is None:
-                set_(self, "bouc_wen", BoucWen.for_car(self.params))
         elif self.bouc_wen is not None:
             raise ValueError(
                 f"bouc_wen is used only with damper='bouc_wen', got damper={self.damper!r}"
@@ -170,6 +168,15 @@ class EnvConfig:
     @property
     def road_params(self) -> RoadParams:
         return RoadParams(road_class=self.road_class, speed=self.speed)
+
+    @property
+    def bouc_wen_damper(self) -> BoucWen | None:
+        """The Bouc-Wen damper the car uses: ``bouc_wen``, or (None) :meth:`BoucWen.for_car` of
+        ``params``; None for the Bingham damper. (Derived, not stored, so that a config
+        rebuilt with other ``params`` gets the damper of those.)"""
+        if self.damper != "bouc_wen":
+            return None
+        return BoucWen.for_car(self.params) if self.bouc_wen is None else self.bouc_wen
 
     @property
     def n_sub(self) -> int:
@@ -205,7 +212,7 @@ class Simulator:
             car = replace(config.params, c2=0.0)
             self.disc = model.discretize(car, config.physics_dt)
             coef = self.disc.period(config.n_sub).copy()
-            bw = config.bouc_wen
+            bw = config.bouc_wen_damper
             coef[COEF.damper] = 1.0
             coef[COEF.bw_sub] = bw.substeps(config.physics_dt)
             coef[COEF.bw_c2] = config.params.c2

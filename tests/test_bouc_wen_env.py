@@ -60,9 +60,14 @@ def test_car_scaling_matches_the_bingham_car():
 
 def test_config_defaults_and_refusals():
     assert EnvConfig().damper == "bingham" and EnvConfig().bouc_wen is None
-    assert EnvConfig(damper="bouc_wen").bouc_wen == BoucWen.for_car(P)
+    assert EnvConfig().bouc_wen_damper is None
+    assert EnvConfig(damper="bouc_wen").bouc_wen_damper == BoucWen.for_car(P)
     custom = BoucWen().scaled(2.0)
-    assert EnvConfig(damper="bouc_wen", bouc_wen=custom).bouc_wen is custom
+    assert EnvConfig(damper="bouc_wen", bouc_wen=custom).bouc_wen_damper is custom
+    # rebuilt with other params, a config gets the damper of those
+    heavy = QuarterCarParams(yield_stress=2 * P.yield_stress)
+    rebuilt = EnvConfig.from_kwargs(EnvConfig(damper="bouc_wen"), {"params": heavy})
+    assert rebuilt.bouc_wen_damper.yield_force(2.25) == pytest.approx(heavy.max_yield_force)
     with pytest.raises(ValueError, match="damper"):
         EnvConfig(damper="spencer")
     with pytest.raises(ValueError, match="bouc_wen is used only"):
@@ -113,7 +118,7 @@ def test_info_is_the_damper_at_the_sample_instant():
     env = MRQuarterCarEnv(**SHORT)
     env.reset(seed=3)
     sim = env.sim
-    bw = sim.config.bouc_wen
+    bw = sim.config.bouc_wen_damper
     assert sim.buf[CAR.bw_y, 0] == sim.buf[4, 0] - sim.buf[3, 0]  # unstrained start
     assert sim.buf[CAR.bw_z, 0] == 0.0 and sim.buf[CAR.bw_u, 0] == 0.0
     for cmd in (-50.0, 2500.0, 2500.0, 1e9, 0.0, 8000.0):
@@ -177,7 +182,7 @@ def test_mechanical_energy_on_a_flat_road_does_not_rise():
     for commands in (np.full(n, 4000.0), np.random.default_rng(1).uniform(0, FY_MAX, n)):
         env = MRQuarterCarEnv(damper="bouc_wen", speed=speed, episode_seconds=3.0)
         env.reset(seed=0, options={"road_profile": profile, "road_spacing": speed * dt})
-        sim, bw = env.sim, env.sim.config.bouc_wen
+        sim, bw = env.sim, env.sim.config.bouc_wen_damper
         e_mech, e_store = [], []
         for t in range(600):
             env.step([commands[t]])
@@ -225,7 +230,7 @@ def test_converges_with_the_physics_step_sample_by_sample():
 def test_no_nan_under_extreme_commands():
     venv = MRQuarterCarVectorEnv(4, damper="bouc_wen", road_class="H", speed=60.0)
     venv.reset(seed=11)
-    bw = venv.sim.config.bouc_wen
+    bw = venv.sim.config.bouc_wen_damper
     rng = np.random.default_rng(0)
     for _ in range(300):
         a = rng.choice([0.0, FY_MAX, 1e12, -1e12, 1e-300], size=(4, 1))
