@@ -885,6 +885,13 @@ def _bw_substep(c, p, nb, x, ya, yb, volt, st):  # pragma: no cover - compiled
         fb = fa - ga / st[4]
         y1, z1, u1, _, mean = bouc_wen_step(y0, z0, u0, p0, pf + b * fb, h, volt, p, nb)
         gb = fb - mean
+        if (gb > 0.0) == (ga > 0.0) and abs(gb) > tol and gb != ga:
+            # short: the secant through both points (G is flatter here than it was)
+            fn = fb - gb * (fb - fa) / (gb - ga)
+            fa, ga = fb, gb
+            fb = fn
+            y1, z1, u1, _, mean = bouc_wen_step(y0, z0, u0, p0, pf + b * fb, h, volt, p, nb)
+            gb = fb - mean
         if (gb > 0.0) == (ga > 0.0) and abs(gb) > tol:
             fa, ga = fb, gb
             fb = fa - ga
