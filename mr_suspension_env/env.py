@@ -171,9 +171,19 @@ class MRQuarterCarEnv(_Shared, gym.Env):
     divide ``control_dt`` into at most 10 000 substeps and be at most 1/8 of the car's
     fastest mode's period), ``episode_seconds`` (s, in (0, 1e9], a whole number of control
     periods, 10), ``reward_weights`` (dict, keys ``comfort``, ``road_holding``, ``travel``,
-    each in [0, 1e12]), ``observation_noise`` (in [0, 1e6], 0); and ``render_mode`` (None,
-    ``"rgb_array"`` or ``"human"``; frames at ``metadata["render_fps"] = 1 / control_dt``, the
-    control rate). Bad values raise ``ValueError``/``TypeError`` naming the argument.
+    each in [0, 1e12]), ``observation_noise`` (in [0, 1e6], 0), ``damper`` (``"bingham"``,
+    default, or ``"bouc_wen"``: the modified Bouc-Wen damper of Spencer et al. 1997 in place of
+    the Bingham damper and its ``c2``), ``bouc_wen`` (a ``dampers.BoucWen``; default
+    ``BoucWen.for_car(params)``); and ``render_mode`` (None, ``"rgb_array"`` or ``"human"``;
+    frames at ``metadata["render_fps"] = 1 / control_dt``, the control rate). Bad values raise
+    ``ValueError``/``TypeError`` naming the argument.
+
+    With ``damper="bouc_wen"`` the action is still the commanded yield force: it sets the coil
+    voltage through the inverse of the damper's quasi-static yield-force curve, held over the
+    period (the damper's own voltage filter is its lag). ``mr_force`` (observation and info)
+    is then the damper force at the sample instant less ``c2 (x2' - x1')``, the part beyond
+    the passive car's damping (0 at zero command), and ``yield_force`` the quasi-static yield
+    force of the filtered voltage. See ``docs/bouc_wen.md``.
 
     ``reset(options=...)`` keys, for that episode only: ``road_class``, ``speed``,
     ``road_profile`` (1-D finite elevations, m, covering the episode) with ``road_spacing``
