@@ -189,6 +189,18 @@ class EnvConfig:
         return round(self.episode_seconds / self.control_dt)
 
 
+def _rows(n_rows: int, n: int) -> np.ndarray:
+    """A zeroed (n_rows, n) float64 array whose rows do not start 4 KiB apart.
+
+    Its rows are read and written side by side, one column per car; with a row length of a
+    multiple of 1 KiB (n = 1024 cars) they all map to the same L1 cache sets and evict each
+    other (measured: observe took 51 instead of 8 ns per car at n = 1024). A few spare columns
+    break the stride; the array is a view without them.
+    """
+    pad = 8 if (n * 8) % 1024 == 0 else 0
+    return np.zeros((n_rows, n + pad))[:, :n]
+
+
 class Simulator:
     """``n`` independent cars, each with its own road and random streams.
 
@@ -223,7 +235,7 @@ class Simulator:
             self.coef = self.disc.period(config.n_sub)
         self.n_steps = config.n_steps
         self.ahead = int(ahead)
-        self.buf = np.zeros((CAR.size, self.n))
+        self.buf = _rows(CAR.size, self.n)
         self.rng = np.zeros((STREAM.size, self.n), dtype=np.uint64)
         self.ring = np.zeros((self.ahead + int(behind) + config.n_sub + 1, self.n))
         self.replay = np.zeros((1, self.n))  # grows to hold replayed profiles
@@ -231,7 +243,7 @@ class Simulator:
         self.step_index = np.full(self.n, self.n_steps, dtype=np.int64)
         self.flags = np.ones((2, self.n), dtype=bool)  # [active, truncated] of _core.step
         self.obs = np.zeros((self.n, OBS.size), dtype=np.float32)
-        self.info = np.zeros((INFO.size, self.n))
+        self.info = _rows(INFO.size, self.n)
         self.seeded = False
         # Reward references: the passive car on the standard road (class C, 20 m/s), so
         # rewards stay comparable across roads and speeds.
