@@ -734,6 +734,7 @@ def test_long_campaign(capsys):
         lambda: reset_and_steps(src, True, counts),
         lambda: params_and_steps(src, counts),
     ]
+    next_report = 100_000
     while counts["steps"] < LONG_STEPS:
         try:
             src.choice(cases)()
@@ -742,6 +743,10 @@ def test_long_campaign(capsys):
             counts[f.outcome] += 1
             if len(failures[f.outcome]) < 3:
                 failures[f.outcome].append(str(f)[:400])
+        if counts["steps"] >= next_report:  # progress, for runs of an hour
+            with capsys.disabled():
+                print(f"fuzz campaign: {counts['steps']} steps, {dict(counts)}", flush=True)
+            next_report += 100_000
     with capsys.disabled():
         print("\nfuzz campaign counts:")
         for key, value in sorted(counts.items()):
