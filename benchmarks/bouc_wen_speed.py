@@ -11,36 +11,12 @@ the expensive case for the Bouc-Wen damper (yield transitions, voltage steps).
 from __future__ import annotations
 
 import argparse
-import time
-
-import gymnasium as gym
 
 import mr_suspension_env  # noqa: F401  (registers MRQuarterCar-v0)
 
-from .env_speed import _alternate, _summary, _vector_run
+from .env_speed import _alternate, _scalar_run, _summary, _vector_run
 
 ENV = "MRQuarterCar-v0"
-
-
-def _scalar_run(n_steps: int, seed: int, **kwargs):
-    env = gym.make(ENV, **kwargs)
-    env.action_space.seed(seed)
-    actions = [env.action_space.sample() for _ in range(n_steps)]
-    env.reset(seed=seed)
-    for a in actions[:100]:  # warm-up: compiled code, the env checker's first-step checks
-        env.step(a)
-
-    def run() -> float:
-        env.reset()
-        step, reset = env.step, env.reset
-        t = time.perf_counter()
-        for a in actions:
-            _, _, terminated, truncated, _ = step(a)
-            if terminated or truncated:
-                reset()
-        return n_steps / (time.perf_counter() - t)
-
-    return run
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -49,7 +25,7 @@ def main(argv: list[str] | None = None) -> dict:
     args = ap.parse_args(argv)
     reps, scalar_steps, vector_steps = (3, 2000, 40) if args.quick else (5, 10000, 200)
     res = {}
-    runs = {d: _scalar_run(scalar_steps, 0, damper=d) for d in ("bingham", "bouc_wen")}
+    runs = {d: _scalar_run(ENV, scalar_steps, 0, damper=d) for d in ("bingham", "bouc_wen")}
     res["scalar"] = _summary(_alternate(runs, reps), "bouc_wen", "bingham")
     runs = {d: _vector_run(ENV, 1024, vector_steps, 0, damper=d) for d in ("bingham", "bouc_wen")}
     res["vector_1024"] = _summary(_alternate(runs, reps), "bouc_wen", "bingham")

@@ -100,8 +100,8 @@ def _summary(samples: dict[str, list[float]], ours: str, ref: str) -> dict:
 
 
 # -- 1. scalar env ----------------------------------------------------------------------------
-def _scalar_run(env_id: str, n_steps: int, seed: int):
-    env = gym.make(env_id)
+def _scalar_run(env_id: str, n_steps: int, seed: int, **kwargs):
+    env = gym.make(env_id, **kwargs)
     env.action_space.seed(seed)
     actions = [env.action_space.sample() for _ in range(n_steps)]
     env.reset(seed=seed)

@@ -19,7 +19,6 @@ import argparse
 import copy
 import json
 import os
-import pickle
 import time
 from pathlib import Path
 from typing import Any
@@ -27,9 +26,9 @@ from typing import Any
 import yaml
 
 from agents.evaluate import EVAL_SEED, all_baselines, evaluate
-from agents.sb3 import LearnedPolicy, YieldForceMap
 from agents.training import REPO_ROOT, load_hyperparams, load_policy, resolve_config, train
 from agents.tuning import VALIDATION_SEED
+from benchmarks.validation import checkpoint_policies
 
 KEYS = ("rms_body_acc", "rms_tire_load", "rms_susp_defl")
 LABELS = ("body", "tire", "travel")
@@ -92,24 +91,6 @@ class Scorer:
         )
 
 
-def _checkpoints(run_dir: Path, force_map: YieldForceMap):
-    from stable_baselines3 import PPO
-
-    ckpts = sorted(
-        (run_dir / "checkpoints").glob("model_*_steps.zip"),
-        key=lambda p: int(p.stem.split("_")[-2]),
-    )
-    for ckpt in ckpts:
-        steps = ckpt.stem.split("_")[-2]
-        stats = run_dir / "checkpoints" / f"model_vecnormalize_{steps}_steps.pkl"
-        with open(stats, "rb") as f:
-            vn = pickle.load(f)
-        yield (
-            int(steps),
-            LearnedPolicy.from_vec_normalize(PPO.load(str(ckpt), device="cpu"), vn, force_map),
-        )
-
-
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--conf", type=Path, default=DEFAULT_CONF)
@@ -145,7 +126,7 @@ def main(argv: list[str] | None = None) -> None:
     val = Scorer(args.val_roads, VALIDATION_SEED)
     print(f"validation seeds {VALIDATION_SEED}-{VALIDATION_SEED + args.val_roads - 1}:")
     if args.checkpoints:
-        for steps, p in _checkpoints(args.run_dir, YieldForceMap(**config["force_map"])):
+        for steps, p in checkpoint_policies(args.run_dir):
             print(f"  {steps:>9} steps: {val.row(val(p))}")
     print(f"  final          : {val.row(val(policy))}")
     if args.final_eval:

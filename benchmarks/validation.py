@@ -48,8 +48,9 @@ def lqr_sweep() -> None:
     print(f"sky-hook return {sky['mean_return']:.1f}; chosen teacher {choice[0]}")
 
 
-def checkpoints(run_dir: Path) -> None:
-    """Every checkpoint of a run (model_*_steps.zip + its VecNormalize statistics)."""
+def checkpoint_policies(run_dir: Path):
+    """``(steps, policy)`` for every checkpoint of a run (model_*_steps.zip + its
+    VecNormalize statistics), oldest first."""
     config = yaml.safe_load((run_dir / "config.yml").read_text())
     algo = _algo_class(config["algo"])
     force_map = YieldForceMap(**config["force_map"])
@@ -64,6 +65,12 @@ def checkpoints(run_dir: Path) -> None:
             policy = LearnedPolicy.from_vec_normalize(
                 algo.load(str(ckpt), device="cpu"), pickle.load(f), force_map
             )
+        yield int(steps), policy
+
+
+def checkpoints(run_dir: Path) -> None:
+    """Score every checkpoint of a run on the validation roads."""
+    for steps, policy in checkpoint_policies(run_dir):
         res = _score(policy)
         print(f"{steps} steps: return {res['mean_return']:.1f}, "
               + ", ".join(f"{k} {res[k]:.5g}" for k in KEYS))  # fmt: skip
