@@ -32,7 +32,6 @@ __all__ = [
 ]
 
 OBSERVATION_NAMES = _core.OBS._fields
-_N_COMPONENTS = len(_core.COMPONENTS)
 # info keys: every INFO row but the reward and its components (those go in reward_components)
 INFO_KEYS = _core.INFO._fields[: _core.INFO.comfort]
 _RESET_OPTIONS = ("road_class", "speed", "road_profile", "road_spacing")
