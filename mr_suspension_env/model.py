@@ -51,7 +51,7 @@ __all__ = [
 ]
 
 STATE_NAMES = _core.STATE_NAMES
-OUTPUT_NAMES = ("body_acc", "wheel_acc", "susp_defl", "tire_defl")
+OUTPUT_NAMES = _core.OUT._fields  # rows of C x + D [F, y]
 
 
 def state_space(params: QuarterCarParams) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
