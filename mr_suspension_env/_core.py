@@ -105,6 +105,7 @@ CAR = layout(
     "road_rho",  # OU road: z+ = rho z + innov xi per physics step
     "road_innov",
     "replay",  # 1: the road comes from the stored profile, 0: the OU generator
+    "samples_per_metre",  # road samples per metre driven, 1 / (V physics_dt) (road preview)
     # outputs at the end of the period
     "body_acc",  # m/s^2
     "wheel_acc",  # m/s^2
@@ -215,6 +216,9 @@ ENVK = layout(
     ("scale", 3),
     ("weight", 3),
     ("noise", OBS.size),
+    "n_sub",  # physics substeps per control period
+    "preview_points",  # road elevations ahead in the observation (0: no preview)
+    "preview_distance",  # m, the farthest of them, evenly spaced
 )
 
 NOT_FINITE, EPISODE_OVER = -1, -2  # error status of step
@@ -1040,7 +1044,7 @@ def step(c, n_steps, ahead, actions, buf, step_index, rng, ring, replay, flags, 
         ended = active[i] and step_index[i] >= n_steps
         flags[1, i] = ended
         n_ended += ended
-    observe(buf, rng, envk, active, obs, info)
+    observe(buf, rng, envk, active, obs, info, ring, step_index)
     return n_ended
 
 
@@ -1110,12 +1114,32 @@ def reset_cars(c, ahead, cars, rk, buf, step_index, rng, ring, replay):  # pragm
 
 
 @numba.njit(cache=True, nogil=True)
-def observe(buf, rng, envk, cars, obs, info):  # pragma: no cover - compiled
+def observe(buf, rng, envk, cars, obs, info, ring, step_index):  # pragma: no cover - compiled
     """The observation (row ``i`` of ``obs``, with its noise) and info, reward components
     and reward (column ``i`` of ``info``) of every car ``i`` where ``cars[i]``; the other
-    cars' rows and columns are left as they are."""
+    cars' rows and columns are left as they are.
+
+    With a road preview, ``obs[i, OBS.size + p]`` is the road elevation
+    ``(p + 1) / P * preview_distance`` ahead of the tire relative to the road under it, read
+    from the car's ring (linear between samples)."""
     n = buf.shape[1]
     k1 = envk[ENVK.tire_stiffness]
+    n_preview = int(envk[ENVK.preview_points])
+    if n_preview > 0:
+        r = ring.shape[0]
+        n_sub = int(envk[ENVK.n_sub])
+        spacing = envk[ENVK.preview_distance] / n_preview
+        for i in range(n):
+            if not cars[i]:
+                continue
+            g = step_index[i] * n_sub
+            y_now = ring[g % r, i]
+            for p in range(n_preview):
+                pos = (p + 1) * spacing * buf[CAR.samples_per_metre, i]
+                j = int(math.floor(pos))
+                frac = pos - j
+                y0, y1 = ring[(g + j) % r, i], ring[(g + j + 1) % r, i]
+                obs[i, _N_OBS + p] = (1.0 - frac) * y0 + frac * y1 - y_now
     for i in range(n):
         if not cars[i]:
             continue

@@ -83,7 +83,10 @@ class _Shared:
         self.sim = Simulator(num_cars, cfg, **sim)
         self.reference_rms = self.sim.reference_rms
         self.max_yield_force = cfg.params.max_yield_force
-        self._single_obs_space = spaces.Box(-np.inf, np.inf, (len(OBSERVATION_NAMES),), np.float32)
+        preview = [f"road_ahead_{p + 1}" for p in range(cfg.n_preview)]
+        self.observation_names = (*OBSERVATION_NAMES, *preview)
+        n_obs = len(self.observation_names)
+        self._single_obs_space = spaces.Box(-np.inf, np.inf, (n_obs,), np.float32)
         self._single_act_space = spaces.Box(0.0, self.max_yield_force, (1,), np.float32)
 
     def _episode_road(self, options: dict | None):
@@ -144,6 +147,12 @@ class MRQuarterCarEnv(_Shared, gym.Env):
     With ``observation_noise = s > 0``, Gaussian noise of standard deviation ``s`` times the
     passive car's stationary RMS on the standard road is added to entries 0-7.
 
+    With a road preview (``preview_distance = d > 0``, ``preview_points = P``), entries
+    ``9 ... 8 + P`` (``road_ahead_1 ... road_ahead_P``, m) are the road elevation
+    ``d/P, 2d/P, ..., d`` ahead of the tire relative to the road under it, from the same road
+    the car drives (generated ahead of it; a replayed profile is held at its last elevation
+    beyond its end). They carry no noise. The names are in ``env.observation_names``.
+
     ## Rewards
     ``r = -(w_c a^2 / a_ref^2 + w_r F_t^2 / F_ref^2 + w_t d^2 / d_ref^2)`` with body acceleration
     ``a``, dynamic tire load ``F_t = k1 (x1 - y)`` and suspension deflection ``d`` at the end of
@@ -173,7 +182,8 @@ class MRQuarterCarEnv(_Shared, gym.Env):
     each in [0, 1e12]), ``observation_noise`` (in [0, 1e6], 0), ``damper`` (``"bingham"``,
     default, or ``"bouc_wen"``: the modified Bouc-Wen damper of Spencer et al. 1997 in place of
     the Bingham damper and its ``c2``), ``bouc_wen`` (a ``dampers.BoucWen``; default
-    ``BoucWen.for_car(params)``); and ``render_mode`` (None, ``"rgb_array"`` or ``"human"``;
+    ``BoucWen.for_car(params)``), ``preview_distance`` (m, in [0, 50], 0 = no preview) and
+    ``preview_points`` (1 to 64, 4); and ``render_mode`` (None, ``"rgb_array"`` or ``"human"``;
     frames at ``metadata["render_fps"] = 1 / control_dt``, the control rate). Bad values raise
     ``ValueError``/``TypeError`` naming the argument.
 

@@ -33,6 +33,9 @@ GRAVITY = 9.81  # m/s^2
 # any automotive MR damper, small enough that forces, powers and Gymnasium's Box bounds
 # (float32) stay finite.
 MAX_YIELD_FORCE_LIMIT = 1e7
+# Smallest positive max_yield_force, N: the action space Box(0, Fy_max) is float32, and a
+# yield force far below a micronewton is no damper; 0 (no controllable force) stays valid.
+MIN_YIELD_FORCE = 1e-6
 
 # Largest physics substep as a fraction of the fastest passive mode's period: the core locates
 # stick/slip events inside a substep from its end states and a cubic bound of the relative
@@ -187,6 +190,12 @@ class QuarterCarParams:
                 f"max_yield_force = (3 L Ap / h + pi L D) yield_stress = {self.max_yield_force:.4g}"
                 f" N exceeds {MAX_YIELD_FORCE_LIMIT:g} N: yield_stress ({self.yield_stress!r} Pa) "
                 "or the damper geometry is too large"
+            )
+        if 0.0 < self.max_yield_force < MIN_YIELD_FORCE:
+            raise ValueError(
+                f"max_yield_force = {self.max_yield_force:.4g} N is below {MIN_YIELD_FORCE:g} N "
+                f"(yield_stress {self.yield_stress!r} Pa): use yield_stress = 0 for a damper "
+                "without a controllable force (the action space is float32)"
             )
         object.__setattr__(self, "_passive", _passive_analysis(self))
 

@@ -18,7 +18,7 @@ from gymnasium.error import ResetNeeded
 
 from . import _core, model, road
 from ._core import BW, CAR, COEF, COMPONENTS, ENVK, INFO, OBS, RESET, STREAM
-from ._validation import choice, real
+from ._validation import choice, integer, real
 from .dampers import BoucWen
 from .params import QuarterCarParams, RoadParams, check_physics_dt
 
@@ -28,6 +28,7 @@ DEFAULT_REWARD_WEIGHTS = {"comfort": 1.0, "road_holding": 1.0, "travel": 1.0}
 MAX_SUBSTEPS = 10_000  # per control period: the packed period map grows with it
 MAX_WEIGHT = 1e12  # reward weights beyond this overflow the reward of a rough road
 MAX_NOISE = 1e6  # observation noise in units of the passive RMS
+PREVIEW_MIN_SPEED = 5.0  # m/s: the preview's ring holds the road ahead down to this speed
 DAMPERS = ("bingham", "bouc_wen")
 
 
@@ -58,6 +59,12 @@ class EnvConfig:
         Standard deviation of the Gaussian noise on observation entries 0-7, in units of the
         passive car's stationary RMS of each entry on the standard road, in [0, 1e6].
         Default 0.
+    preview_distance : float
+        Road preview (a look-ahead sensor), m, in [0, 50]: the observation gains
+        ``preview_points`` road elevations ahead of the tire, evenly spaced up to this
+        distance, relative to the road under the tire. Default 0: no preview.
+    preview_points : int
+        Number of preview points, 1 to 64 (used when ``preview_distance > 0``). Default 4.
     damper : str
         ``"bingham"`` (default): the seed's Bingham damper, viscous ``c2`` plus the yield
         force. ``"bouc_wen"``: the modified Bouc-Wen damper ``bouc_wen`` in its place, viscous
@@ -78,6 +85,8 @@ class EnvConfig:
     episode_seconds: float = 10.0
     reward_weights: Mapping[str, float] | None = None
     observation_noise: float = 0.0
+    preview_distance: float = 0.0
+    preview_points: int = 4
     damper: str = "bingham"
     bouc_wen: BoucWen | None = None
 
@@ -130,6 +139,12 @@ class EnvConfig:
                 )
             weights[key] = real(f"reward_weights[{key!r}]", w, low=0.0, high=MAX_WEIGHT)
         set_(self, "reward_weights", weights)
+        set_(
+            self,
+            "preview_distance",
+            real("preview_distance", self.preview_distance, low=0.0, high=50.0, unit="m"),
+        )
+        set_(self, "preview_points", integer("preview_points", self.preview_points, low=1, high=64))
         set_(
             self,
             "observation_noise",
@@ -188,6 +203,17 @@ class EnvConfig:
         """Control periods per episode."""
         return round(self.episode_seconds / self.control_dt)
 
+    @property
+    def n_preview(self) -> int:
+        """Road elevations ahead in the observation (0 without a preview)."""
+        return self.preview_points if self.preview_distance > 0 else 0
+
+    def preview_samples(self, speed: float) -> int:
+        """Road samples the preview needs generated ahead of the tire at ``speed``."""
+        if self.n_preview == 0:
+            return 0
+        return math.ceil(self.preview_distance / (speed * self.physics_dt)) + 1
+
 
 def _rows(n_rows: int, n: int) -> np.ndarray:
     """A zeroed (n_rows, n) float64 array whose rows do not start 4 KiB apart.
@@ -234,7 +260,9 @@ class Simulator:
             self.disc = model.discretize(config.params, config.physics_dt)
             self.coef = self.disc.period(config.n_sub)
         self.n_steps = config.n_steps
-        self.ahead = int(ahead)
+        # the preview reads the road ahead from the ring: room for it down to a slow speed
+        self.preview_speed = min(config.speed, PREVIEW_MIN_SPEED)
+        self.ahead = max(int(ahead), config.preview_samples(self.preview_speed))
         self.buf = _rows(CAR.size, self.n)
         self.rng = np.zeros((STREAM.size, self.n), dtype=np.uint64)
         self.ring = np.zeros((self.ahead + int(behind) + config.n_sub + 1, self.n))
@@ -242,7 +270,7 @@ class Simulator:
         # no episode yet: stepping raises ResetNeeded until a reset
         self.step_index = np.full(self.n, self.n_steps, dtype=np.int64)
         self.flags = np.ones((2, self.n), dtype=bool)  # [active, truncated] of _core.step
-        self.obs = np.zeros((self.n, OBS.size), dtype=np.float32)
+        self.obs = np.zeros((self.n, OBS.size + config.n_preview), dtype=np.float32)
         self.info = _rows(INFO.size, self.n)
         self.seeded = False
         # Reward references: the passive car on the standard road (class C, 20 m/s), so
@@ -258,6 +286,9 @@ class Simulator:
         envk[ENVK.weight : ENVK.weight + 3] = [config.reward_weights[c] for c in COMPONENTS]
         for name in OBS._fields[: OBS.mr_force]:  # no noise on the damper's own force
             envk[ENVK.noise + getattr(OBS, name)] = config.observation_noise * ref[name]
+        envk[ENVK.n_sub] = config.n_sub
+        envk[ENVK.preview_points] = config.n_preview
+        envk[ENVK.preview_distance] = config.preview_distance
         self.envk = envk
         self._reset_constants: dict[tuple[float, float], np.ndarray] = {}
 
@@ -294,15 +325,27 @@ class Simulator:
         cfg = self.config
         if (profile is None) != (spacing is None):
             raise ValueError("road_profile and road_spacing must be given together")
+        if cfg.n_preview and rp.speed < self.preview_speed:
+            raise ValueError(
+                f"speed must be >= {self.preview_speed} m/s with a road preview (the road "
+                f"ahead is kept for speeds down to the env's speed or {PREVIEW_MIN_SPEED} m/s), "
+                f"got {rp.speed}"
+            )
+        self.buf[CAR.samples_per_metre, cars] = 1.0 / (rp.speed * cfg.physics_dt)
         if profile is None:
             self.buf[CAR.replay, cars] = 0.0
         elif len(cars):
             samples = self.n_steps * cfg.n_sub + 1
             y = road.replay(profile, spacing, rp.speed, cfg.physics_dt, samples)
-            if self.replay.shape[0] < samples:
-                self.replay = np.zeros((samples, self.n))
-            self.replay[:samples, cars] = y[:, None]
-            self.replay[samples:, cars] = y[-1]
+            if self.ahead:  # the road ahead also sees what the profile holds past the episode
+                metres = (np.asarray(profile).size - 1) * spacing
+                covered = int(metres / (rp.speed * cfg.physics_dt)) + 1
+                extra = min(self.ahead, max(0, covered - samples))
+                y = road.replay(profile, spacing, rp.speed, cfg.physics_dt, samples + extra)
+            if self.replay.shape[0] < y.size:
+                self.replay = np.zeros((y.size, self.n))
+            self.replay[: y.size, cars] = y[:, None]
+            self.replay[y.size :, cars] = y[-1]  # held beyond the profile's end
             self.buf[CAR.replay, cars] = 1.0
         _core.reset_cars(
             self.coef,
@@ -317,7 +360,9 @@ class Simulator:
         )
         mask = np.zeros(self.n, dtype=bool)
         mask[cars] = True
-        _core.observe(self.buf, self.rng, self.envk, mask, self.obs, self.info)
+        _core.observe(
+            self.buf, self.rng, self.envk, mask, self.obs, self.info, self.ring, self.step_index
+        )
 
     def _reset_constants_for(self, rp: RoadParams) -> np.ndarray:
         """The RESET array of a road filter (a Lyapunov solve each, so cached)."""
