@@ -22,6 +22,7 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks.env_speed
+	$(BIN)/python -m benchmarks.bouc_wen_speed
 
 report: $(STAMP)
 	$(BIN)/python train.py report
