@@ -25,6 +25,7 @@ from typing import Any
 
 import yaml
 
+from agents.cli import _parse_set
 from agents.evaluate import EVAL_SEED, all_baselines, evaluate
 from agents.training import REPO_ROOT, load_hyperparams, load_policy, resolve_config, train
 from agents.tuning import VALIDATION_SEED
@@ -39,15 +40,8 @@ def load_entry(path: Path, sets: list[str]) -> dict[str, Any]:
     """The ``MRQuarterCar-v0`` entry of ``path`` with ``--set a.b=value`` overrides merged in
     (values parsed as JSON when they parse)."""
     entry = load_hyperparams("ppo", path=path)
-    for item in sets:
-        if "=" not in item:
-            raise SystemExit(f"--set: expected KEY=VALUE, got {item!r}")
-        key, raw = item.split("=", 1)
-        try:
-            value = json.loads(raw)
-        except json.JSONDecodeError:
-            value = raw
-        *parents, leaf = key.strip().split(".")
+    for keys, value in _parse_set(sets):  # the command line's own --set syntax
+        *parents, leaf = keys
         node = entry
         for part in parents:
             node = node.setdefault(part, {})
