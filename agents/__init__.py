@@ -23,12 +23,14 @@ warnings.filterwarnings(
 )
 
 
-def load_pretrained():
-    """The shipped trained policy (``agents/pretrained``) behind the ``predict`` protocol:
-    raw env observations in, yield forces in newtons out (normalisation inside)."""
+def load_pretrained(name: str = "generalist"):
+    """A shipped trained policy (``agents/pretrained/<name>``: ``"generalist"``, the
+    default, or ``"specialist"``) behind the ``predict`` protocol: raw env observations in,
+    yield forces in newtons out (normalisation inside); ``policy.env_kwargs`` holds the env
+    settings it needs. See :func:`agents.training.load_pretrained`."""
     from .training import load_pretrained as _load
 
-    return _load()
+    return _load(name)
 
 
 __all__ = [

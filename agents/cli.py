@@ -251,7 +251,7 @@ def _teacher_of(run_dir: Path | None) -> dict[str, Any]:
 
     from .training import PRETRAINED_DIR, _teacher
 
-    cfg_path = (run_dir or PRETRAINED_DIR) / "config.yml"
+    cfg_path = (run_dir or PRETRAINED_DIR / "generalist") / "config.yml"
     if not cfg_path.exists():
         return {}
     pre = (yaml.safe_load(cfg_path.read_text()) or {}).get("pretrain") or {}
@@ -469,9 +469,12 @@ def _train(args) -> int:
 
 
 def _load(model: str | None):
-    from .training import load_policy, load_pretrained
+    """``--model``: a run folder, a shipped policy's name, or (``None``) the generalist."""
+    from .training import SHIPPED, load_policy, load_pretrained
 
-    return load_pretrained() if model is None else load_policy(model)
+    if model is None or model in SHIPPED:
+        return load_pretrained(model or "generalist")
+    return load_policy(model)
 
 
 def _evaluate(args) -> int:
@@ -497,7 +500,7 @@ def _report(args) -> int:
 
     _positive("--n-roads", args.n_roads)
     policy = _load(args.model)
-    source = args.model or "shipped policy (agents/pretrained)"
+    source = args.model or "shipped generalist (agents/pretrained/generalist)"
     path = make_report(policy, args.out, n_roads=args.n_roads, source=source)
     print(f"report written to {path}")
     return 0

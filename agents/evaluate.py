@@ -354,7 +354,7 @@ ROBUSTNESS_METRICS = ("rms_body_acc", "rms_tire_load", "rms_susp_defl")
 
 
 def robustness_scenarios(
-    road_classes: Sequence[str] = ("B", "C", "D"),
+    road_classes: Sequence[str] = ("A", "B", "C", "D", "E"),
     speeds: Sequence[float] = (10.0, 20.0, 30.0),
     scales: Sequence[float] = (0.8, 1.2),
 ) -> dict[str, dict]:

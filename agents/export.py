@@ -1,6 +1,7 @@
 """Export a trained policy for a control unit: one ONNX graph from raw observations
 (batch x 9, float32, SI units, ``mr_suspension_env.env.OBSERVATION_NAMES``) to the commanded
-yield force in N, with the observation normalisation, the network and the action map inside.
+yield force in N, with the observation transform (scale-free form where the policy was trained
+on it, then the normalisation), the network and the action map inside.
 
     python train.py export [--model RUN_DIR] --out policy.onnx
 
@@ -24,7 +25,12 @@ from typing import Any
 
 import numpy as np
 
-from mr_suspension_env.wrappers import SUSP_VEL_INDEX, YieldForceMap
+from mr_suspension_env.wrappers import (
+    SUSP_VEL_INDEX,
+    YieldForceMap,
+    observation_scales,
+    scale_free,
+)
 
 from .sb3 import LearnedPolicy
 
@@ -84,10 +90,13 @@ def _graph_module(policy: LearnedPolicy):
     layers, squash = _actor(policy)
     mean, std, clip = _normalisation(policy)
     fm: YieldForceMap = policy.force_map
+    free = getattr(policy, "observation", "raw") == "scale_free"
 
     class Graph(nn.Module):
         def __init__(self) -> None:
             super().__init__()
+            scales = observation_scales(N_OBS)
+            self.register_buffer("scales", torch.tensor(scales, dtype=torch.float32))
             self.register_buffer("mean", torch.tensor(mean, dtype=torch.float32))
             self.register_buffer("std", torch.tensor(std, dtype=torch.float32))
             self.net = nn.Sequential(
@@ -98,7 +107,12 @@ def _graph_module(policy: LearnedPolicy):
             )
 
         def forward(self, obs: torch.Tensor) -> torch.Tensor:
-            z = (obs - self.mean) / self.std
+            z = obs
+            if free:  # mr_suspension_env.wrappers.scale_free
+                z = z / self.scales
+                size = torch.sqrt(torch.mean(z * z, dim=1, keepdim=True))
+                z = torch.where(size > 0, z / torch.clamp(size, min=1e-30), 0.0)
+            z = (z - self.mean) / self.std
             if np.isfinite(clip):
                 z = torch.clamp(z, -clip, clip)
             a = self.net(z)
@@ -161,10 +175,12 @@ class NumpyPolicy:
         ]  # fmt: skip
         self.mean, self.std, self.clip = _normalisation(policy)
         self.force_map = policy.force_map
+        self.scale_free = getattr(policy, "observation", "raw") == "scale_free"
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         obs = np.atleast_2d(np.asarray(obs, dtype=np.float64))
-        z = np.clip((obs - self.mean) / self.std, -self.clip, self.clip)
+        z = scale_free(obs, observation_scales(N_OBS), np.float64) if self.scale_free else obs
+        z = np.clip((z - self.mean) / self.std, -self.clip, self.clip)
         for kind, p in self.layers:
             if kind == "linear":
                 z = z @ p[0] + p[1]

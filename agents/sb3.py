@@ -10,6 +10,7 @@ while every car is still stepped in one batched call.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -22,7 +23,15 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
 from mr_suspension_env import QuarterCarParams
 from mr_suspension_env.env import MRQuarterCarVectorEnv
-from mr_suspension_env.wrappers import YieldForceMap, YieldForceVectorAction
+from mr_suspension_env.wrappers import (
+    YieldForceMap,
+    YieldForceVectorAction,
+    observation_scales,
+    scale_free,
+)
+
+# what the policy sees: the raw observation or its scale-free form
+OBSERVATIONS = ("raw", "scale_free")
 
 __all__ = [
     "LearnedPolicy",
@@ -36,16 +45,41 @@ __all__ = [
 @dataclass(frozen=True)
 class Randomization:
     """Domain randomisation for training: each group of cars draws, per episode, a road class,
-    a speed (uniform) and mass and stiffness scale factors (uniform, all three masses and all
-    three stiffnesses together, as in the robustness table)."""
+    a speed (uniform), mass and stiffness scale factors (uniform, all three masses and all
+    three stiffnesses together, as in the robustness table), and either, with probability
+    ``bouc_wen``, the Bouc-Wen damper, or the Bingham one with a response lag
+    ``mr_time_constant`` drawn uniformly from ``lag`` (s)."""
 
     road_classes: tuple[str, ...] = ("B", "C", "D")
     speed: tuple[float, float] = (10.0, 30.0)
     mass: tuple[float, float] = (0.8, 1.2)
     stiffness: tuple[float, float] = (0.8, 1.2)
+    lag: tuple[float, float] = (0.0, 0.0)
+    bouc_wen: float = 0.0
     group_size: int = 2
 
-    def sample(self, rng: np.random.Generator) -> tuple[QuarterCarParams, dict[str, Any]]:
+    def __post_init__(self) -> None:
+        for name in ("speed", "mass", "stiffness", "lag"):
+            lo, hi = (float(v) for v in getattr(self, name))
+            if not (np.isfinite(lo) and np.isfinite(hi) and 0.0 <= lo <= hi):
+                raise ValueError(f"randomize.{name} must be a range [lo, hi], 0 <= lo <= hi")
+            object.__setattr__(self, name, (lo, hi))
+        object.__setattr__(self, "road_classes", tuple(self.road_classes))
+        if not (0.0 <= float(self.bouc_wen) <= 1.0):
+            raise ValueError(f"randomize.bouc_wen must be in [0, 1], got {self.bouc_wen!r}")
+
+    @classmethod
+    def from_config(cls, value: bool | Mapping[str, Any] | None) -> Randomization | None:
+        """``None`` for ``False``/``None``/``{}``, the defaults for ``True``, else the fields
+        given (a mapping, e.g. from a hyperparameter file)."""
+        if not value:
+            return None
+        return cls() if value is True else cls(**dict(value))
+
+    def sample(
+        self, rng: np.random.Generator
+    ) -> tuple[QuarterCarParams, dict[str, Any], dict[str, Any]]:
+        """``(params, reset options, env kwargs)`` of one episode."""
         params = QuarterCarParams().scaled(
             mass=float(rng.uniform(*self.mass)), stiffness=float(rng.uniform(*self.stiffness))
         )
@@ -53,7 +87,10 @@ class Randomization:
             "road_class": str(rng.choice(self.road_classes)),
             "speed": float(rng.uniform(*self.speed)),
         }
-        return params, options
+        lag = float(rng.uniform(*self.lag))
+        if rng.uniform() < self.bouc_wen:  # its voltage filter is its lag
+            return params, options, {"damper": "bouc_wen"}
+        return dataclasses.replace(params, mr_time_constant=lag), options, {}
 
 
 class MRQuarterCarSB3VecEnv(VecEnv):
@@ -64,7 +101,8 @@ class MRQuarterCarSB3VecEnv(VecEnv):
     ``terminal_observation`` and ``TimeLimit.truncated = True`` (what SB3 needs to bootstrap
     the value of a truncated episode correctly). With ``randomize``, the cars are split into
     groups of ``randomize.group_size`` (one batched env each) whose car parameters and road
-    are redrawn at every episode.
+    are redrawn at every episode. With ``observation="scale_free"`` the observations are
+    :func:`mr_suspension_env.wrappers.scale_free` (the action map still reads the raw ones).
     """
 
     def __init__(
@@ -74,7 +112,11 @@ class MRQuarterCarSB3VecEnv(VecEnv):
         force_map: YieldForceMap | None = None,
         seed: int | None = None,
         randomize: Randomization | None = None,
+        observation: str = "raw",
     ) -> None:
+        if observation not in OBSERVATIONS:
+            raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
+        self.observation = observation
         self.env_kwargs = dict(env_kwargs or {})
         self.randomize = randomize
         sizes = [num_envs]
@@ -93,11 +135,16 @@ class MRQuarterCarSB3VecEnv(VecEnv):
         self._first_seed = seed
         self._domain_rng = np.random.default_rng(seed)
         self._actions: np.ndarray | None = None
+        self._scales = observation_scales(obs_space.shape[-1])
 
-    def _make_group(self, n: int, params: QuarterCarParams | None = None):
+    def _out(self, obs: np.ndarray) -> np.ndarray:
+        return scale_free(obs, self._scales) if self.observation == "scale_free" else obs
+
+    def _make_group(self, n: int, params: QuarterCarParams | None = None, extra=None):
         kw = dict(self.env_kwargs)
         if params is not None:
             kw["params"] = params
+        kw.update(extra or {})
         return MRQuarterCarVectorEnv(num_envs=n, autoreset_mode=AutoresetMode.SAME_STEP, **kw)
 
     def _wrap(self, group: MRQuarterCarVectorEnv) -> YieldForceVectorAction:
@@ -111,9 +158,9 @@ class MRQuarterCarSB3VecEnv(VecEnv):
 
     def _redraw(self, k: int) -> None:
         """New car and road for group ``k``; its generators carry over."""
-        params, options = self.randomize.sample(self._domain_rng)
+        params, options, extra = self.randomize.sample(self._domain_rng)
         old = self.groups[k]
-        new = self._make_group(old.num_envs, params)
+        new = self._make_group(old.num_envs, params, extra)
         new.sim.take_streams(old.sim)
         self.groups[k] = new
         self._mapped[k] = self._wrap(new)
@@ -135,7 +182,7 @@ class MRQuarterCarSB3VecEnv(VecEnv):
                 obs[sl] = self._redraw(k)
         self._reset_seeds()
         self._reset_options()
-        return obs
+        return self._out(obs)
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = np.asarray(actions).reshape(self.num_envs)
@@ -152,11 +199,11 @@ class MRQuarterCarSB3VecEnv(VecEnv):
             done = terminated | truncated
             dones[lo:hi] = done
             for i in np.flatnonzero(done):
-                infos[lo + i]["terminal_observation"] = info["final_obs"][i]
+                infos[lo + i]["terminal_observation"] = self._out(info["final_obs"][i])
                 infos[lo + i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
             if self.randomize is not None and done.all():
                 obs[lo:hi] = self._redraw(k)
-        return obs, rewards, dones, infos
+        return self._out(obs), rewards, dones, infos
 
     def close(self) -> None:
         for group in self.groups:
@@ -194,10 +241,11 @@ def make_sb3_vec_env(
     normalize: bool = True,
     gamma: float = 0.99,
     randomize: Randomization | None = None,
+    observation: str = "raw",
 ) -> VecEnv:
     """``VecNormalize(VecMonitor(MRQuarterCarSB3VecEnv))``: the training stack."""
     venv: VecEnv = VecMonitor(
-        MRQuarterCarSB3VecEnv(num_envs, env_kwargs, force_map, seed, randomize)
+        MRQuarterCarSB3VecEnv(num_envs, env_kwargs, force_map, seed, randomize, observation)
     )
     if normalize:
         venv = VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=gamma)
@@ -210,7 +258,9 @@ class LearnedPolicy:
     Takes raw env observations (shape (9,) or (N, 9)) and returns yield forces in newtons
     (shape (1,) or (N, 1), float32): the observation normalisation and the force map of
     training are applied inside, so it plugs into :func:`agents.evaluate.evaluate` like any
-    hand-written controller.
+    hand-written controller. ``observation`` is what the network was trained on (``"raw"``
+    or ``"scale_free"``, see :class:`MRQuarterCarSB3VecEnv`); the force map always reads the
+    raw observation.
     """
 
     def __init__(
@@ -221,7 +271,13 @@ class LearnedPolicy:
         force_map: YieldForceMap,
         clip_obs: float = 10.0,
         epsilon: float = 1e-8,
+        observation: str = "raw",
     ) -> None:
+        if observation not in OBSERVATIONS:
+            raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
+        self.observation = observation
+        # env settings the policy must be run with (set by agents.training.load_policy)
+        self.env_kwargs: dict[str, Any] = {}
         self.model = model
         self.obs_mean = None if obs_mean is None else np.asarray(obs_mean, dtype=np.float64)
         self.obs_var = None if obs_var is None else np.asarray(obs_var, dtype=np.float64)
@@ -230,14 +286,29 @@ class LearnedPolicy:
         self.epsilon = float(epsilon)
 
     @classmethod
-    def from_vec_normalize(cls, model, venv: VecNormalize | None, force_map: YieldForceMap):
+    def from_vec_normalize(
+        cls,
+        model,
+        venv: VecNormalize | None,
+        force_map: YieldForceMap,
+        observation: str = "raw",
+    ):
         if venv is None:
-            return cls(model, None, None, force_map)
+            return cls(model, None, None, force_map, observation=observation)
         return cls(
-            model, venv.obs_rms.mean, venv.obs_rms.var, force_map, venv.clip_obs, venv.epsilon
+            model,
+            venv.obs_rms.mean,
+            venv.obs_rms.var,
+            force_map,
+            venv.clip_obs,
+            venv.epsilon,
+            observation,
         )
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
+        """Raw observations -> what the network reads (scale-free form, then VecNormalize)."""
+        if self.observation == "scale_free":
+            obs = scale_free(obs, observation_scales(np.shape(obs)[-1]))
         if self.obs_mean is None:
             return np.asarray(obs, dtype=np.float32)
         z = (np.asarray(obs, dtype=np.float64) - self.obs_mean) / np.sqrt(

@@ -26,11 +26,12 @@ import yaml
 
 from mr_suspension_env import ENV_ID
 
-from .sb3 import LearnedPolicy, Randomization, YieldForceMap, make_sb3_vec_env
+from .sb3 import OBSERVATIONS, LearnedPolicy, Randomization, YieldForceMap, make_sb3_vec_env
 
 __all__ = [
     "HYPERPARAMS_DIR",
     "PRETRAINED_DIR",
+    "SHIPPED",
     "TRAINING_SEED_LIMIT",
     "UserError",
     "check_env_kwargs",
@@ -54,6 +55,7 @@ _WRAPPER_MODES = {
     "mr_suspension_env.wrappers.DampingMapAction": "damping",
     "mr_suspension_env.wrappers.YieldForceAction": None,
 }
+_OBS_WRAPPERS = {"mr_suspension_env.wrappers.ScaleFreeObservation": "scale_free"}
 # Keys of a hyperparameter entry that are not the algorithm's constructor arguments.
 _PIPELINE_KEYS = (
     "policy",
@@ -64,6 +66,7 @@ _PIPELINE_KEYS = (
     "checkpoint_freq",
     "checkpoint_seconds",
     "randomize",
+    "observation",
     "pretrain",
     "env_kwargs",
 )
@@ -90,25 +93,40 @@ def _suggest(name: str, choices) -> str:
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
-def _force_map_from_wrappers(spec: Any, source: str) -> dict[str, Any]:
-    """The action map of a zoo ``env_wrapper:`` entry (one of the package's wrappers)."""
+def _from_wrappers(spec: Any, source: str) -> tuple[dict[str, Any], str]:
+    """``(force_map, observation)`` of a zoo ``env_wrapper:`` entry: one of the package's
+    action maps, optionally followed by its observation wrapper."""
     items = spec if isinstance(spec, list) else [spec]
-    if len(items) != 1:
-        raise UserError(f"{source}: env_wrapper must hold exactly one action-map wrapper")
-    item = items[0]
-    name, kwargs = next(iter(item.items())) if isinstance(item, dict) else (item, {})
-    if name not in _WRAPPER_MODES:
+    named = []
+    for item in items:
+        name, kwargs = next(iter(item.items())) if isinstance(item, dict) else (item, {})
+        named.append((name, dict(kwargs or {})))
+    actions = [(n, k) for n, k in named if n in _WRAPPER_MODES]
+    observations = [n for n, _ in named if n in _OBS_WRAPPERS]
+    unknown = [n for n, _ in named if n not in _WRAPPER_MODES and n not in _OBS_WRAPPERS]
+    if unknown:
         raise UserError(
-            f"{source}: env_wrapper {name!r} is not an action map train.py knows; "
-            f"accepted: {sorted(_WRAPPER_MODES)}"
+            f"{source}: env_wrapper {unknown[0]!r} is not a wrapper train.py knows; "
+            f"accepted: {sorted(_WRAPPER_MODES)} and then {sorted(_OBS_WRAPPERS)}"
         )
-    fm = dict(kwargs or {})
+    if len(actions) != 1 or len(observations) > 1:
+        raise UserError(
+            f"{source}: env_wrapper must hold exactly one action-map wrapper and at most one "
+            "observation wrapper"
+        )
+    if observations and named[0][0] in _OBS_WRAPPERS:
+        raise UserError(
+            f"{source}: env_wrapper: the observation wrapper must come after the action map "
+            "(the map reads the raw relative velocity)"
+        )
+    name, fm = actions[0]
     if _WRAPPER_MODES[name] is not None:
         fm["mode"] = _WRAPPER_MODES[name]
     try:
-        return YieldForceMap(**fm).as_dict()
+        force_map = YieldForceMap(**fm).as_dict()
     except TypeError as e:
         raise UserError(f"{source}: env_wrapper {name}: {e}") from e
+    return force_map, _OBS_WRAPPERS[observations[0]] if observations else "raw"
 
 
 def load_hyperparams(
@@ -133,7 +151,7 @@ def load_hyperparams(
         raise UserError(f"no hyperparameters for {env_id!r} in {path}")
     hp = copy.deepcopy(table[env_id])
     if "env_wrapper" in hp:
-        hp["force_map"] = _force_map_from_wrappers(hp.pop("env_wrapper"), str(path))
+        hp["force_map"], hp["observation"] = _from_wrappers(hp.pop("env_wrapper"), str(path))
     hp.update(copy.deepcopy(((table.get("project") or {}).get(env_id)) or {}))
     return hp
 
@@ -167,9 +185,12 @@ def check_hyperparams(algo: str, hp: dict[str, Any]) -> None:
         "pretrain": set(inspect.signature(behaviour_clone).parameters)
         - {"model", "venv", "force_map"},
         "force_map": {"cap", "exponent", "mode"},
+        "randomize": {f.name for f in dataclasses.fields(Randomization)},
     }
     for top, keys in nested.items():
         value = hp.get(top) or {}
+        if top == "randomize" and value is True:
+            continue
         if not isinstance(value, dict):
             raise UserError(f"hyperparameter {top!r} must be a mapping, got {value!r}")
         for key in value:
@@ -232,6 +253,14 @@ def resolve_config(
         YieldForceMap(**force_map)
     except (TypeError, ValueError) as e:
         raise UserError(f"force_map {force_map}: {e}") from e
+    observation = hp.pop("observation", "raw")
+    if observation not in OBSERVATIONS:
+        raise UserError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
+    randomize = hp.pop("randomize", False)
+    try:
+        Randomization.from_config(randomize)
+    except (TypeError, ValueError) as e:
+        raise UserError(f"randomize {randomize}: {e}") from e
     return {
         "env_id": ENV_ID,
         "algo": algo,
@@ -242,7 +271,8 @@ def resolve_config(
         "force_map": force_map,
         "checkpoint_freq": int(hp.pop("checkpoint_freq", 100_000)),
         "checkpoint_seconds": float(hp.pop("checkpoint_seconds", DEFAULT_CHECKPOINT_SECONDS)),
-        "randomize": bool(hp.pop("randomize", False)),
+        "randomize": randomize if isinstance(randomize, dict) else bool(randomize),
+        "observation": observation,
         "pretrain": dict(hp.pop("pretrain", {}) or {}),
         "env_kwargs": env_kw,
         "algo_kwargs": hp,
@@ -283,7 +313,8 @@ def _make_env(config: dict[str, Any]):
         force_map=YieldForceMap(**config["force_map"]),
         normalize=config["normalize"],
         gamma=gamma,
-        randomize=Randomization() if config.get("randomize") else None,
+        randomize=Randomization.from_config(config.get("randomize")),
+        observation=config.get("observation", "raw"),
     )
 
 
@@ -663,9 +694,14 @@ def load_policy(run_dir: str | Path) -> LearnedPolicy:
         force_map = YieldForceMap(**config["force_map"])
     except (TypeError, ValueError) as e:
         raise UserError(f"{run_dir / 'config.yml'}: force_map: {e}") from e
+    observation = config.get("observation", "raw")
+    if observation not in OBSERVATIONS:
+        raise UserError(f"{run_dir / 'config.yml'}: observation must be one of {OBSERVATIONS}")
     stats = run_dir / "vecnormalize.pkl"
     if not stats.exists():
-        return LearnedPolicy.from_vec_normalize(model, None, force_map)
+        policy = LearnedPolicy.from_vec_normalize(model, None, force_map, observation)
+        policy.env_kwargs = _run_kwargs(config)
+        return policy
     # VecNormalize.load needs a live env; the statistics are all the policy needs.
     try:
         with open(stats, "rb") as f:
@@ -676,14 +712,39 @@ def load_policy(run_dir: str | Path) -> LearnedPolicy:
         raise UserError(
             f"{stats} is corrupt or truncated: {type(e).__name__}: {_one_line(e)}"
         ) from e
-    return LearnedPolicy.from_vec_normalize(model, venv, force_map)
+    policy = LearnedPolicy.from_vec_normalize(model, venv, force_map, observation)
+    policy.env_kwargs = _run_kwargs(config)
+    return policy
 
 
-def load_pretrained() -> LearnedPolicy:
-    """The shipped policy (``agents/pretrained``): raw observations in, yield forces (N) out."""
-    if not (PRETRAINED_DIR / "model.zip").exists():
+# env settings that change what a policy observes or how often it acts: a policy trained with
+# them must be run with them (reward weights and domain randomisation are training-only)
+_RUN_KWARGS = ("preview_distance", "preview_points", "control_dt")
+
+
+def _run_kwargs(config: dict[str, Any]) -> dict[str, Any]:
+    env_kwargs = config.get("env_kwargs") or {}
+    return {k: env_kwargs[k] for k in _RUN_KWARGS if k in env_kwargs}
+
+
+SHIPPED = ("generalist", "specialist", "preview")
+
+
+def load_pretrained(name: str = "generalist") -> LearnedPolicy:
+    """A shipped policy (``agents/pretrained/<name>``): raw observations in, yield forces (N)
+    out. ``policy.env_kwargs`` holds the env settings it must be run with (``{}`` unless it
+    reads a road preview).
+
+    ``"generalist"`` (the default): trained with domain randomisation, for any road class,
+    speed, car and damper of the robustness and sim-to-real tables. ``"specialist"``: the
+    earlier SAC policy, trained on class C at 20 m/s only.
+    """
+    if name not in SHIPPED:
+        raise ValueError(f"name must be one of {SHIPPED}, got {name!r}")
+    run_dir = PRETRAINED_DIR / name
+    if not (run_dir / "model.zip").exists():
         raise FileNotFoundError(
-            f"no shipped policy in {PRETRAINED_DIR}; train one with `python train.py` and "
+            f"no shipped {name} policy in {run_dir}; train one with `python train.py` and "
             "copy its run directory there (see README)"
         )
-    return load_policy(PRETRAINED_DIR)
+    return load_policy(run_dir)

@@ -16,29 +16,40 @@ In rl-baselines3-zoo hyperparameters::
 
     env_wrapper:
       - mr_suspension_env.wrappers.ForceMapAction: {cap: 3000.0, exponent: 2.0}
+
+:class:`ScaleFreeObservation` (and its vector twin) divides the observation by its own size,
+so that a policy reading it and acting through the damping map is positively homogeneous of
+degree one: see :func:`scale_free`.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from gymnasium.vector import VectorActionWrapper, VectorEnv
+from gymnasium.vector import VectorActionWrapper, VectorEnv, VectorObservationWrapper
 from gymnasium.vector.utils import batch_space
 
 from .env import OBSERVATION_NAMES
+from .model import passive_stationary_rms
+from .params import QuarterCarParams, RoadParams
 
 __all__ = [
     "DampingMapAction",
     "DampingMapVectorAction",
     "ForceMapAction",
     "ForceMapVectorAction",
+    "ScaleFreeObservation",
+    "ScaleFreeVectorObservation",
     "YieldForceAction",
     "YieldForceMap",
     "YieldForceVectorAction",
+    "observation_scales",
+    "scale_free",
 ]
 
 SUSP_VEL_INDEX = OBSERVATION_NAMES.index("susp_vel")
@@ -225,3 +236,82 @@ class DampingMapVectorAction(YieldForceVectorAction):
     def __init__(self, env: VectorEnv, cap: float = 4000.0, exponent: float = 1.0) -> None:
         gym.utils.RecordConstructorArgs.__init__(self, cap=cap, exponent=exponent)
         super().__init__(env, cap, exponent, "damping")
+
+
+# --- scale-free observations ----------------------------------------------------------------
+
+
+def observation_scales(n_obs: int = len(OBSERVATION_NAMES)) -> np.ndarray:
+    """Fixed per-entry scales of :func:`scale_free`: the nominal passive car's exact stationary
+    RMS of each observation on the standard road (class C, 20 m/s; Lyapunov), with
+    ``c2 * RMS(x2' - x1')`` for the MR force and the suspension deflection's RMS for road
+    preview entries (``n_obs > 9``). They are constants, not fitted to any env: what makes
+    the map homogeneous is that they do not depend on the road."""
+    return _observation_scales(int(n_obs)).copy()
+
+
+@functools.lru_cache(maxsize=8)
+def _observation_scales(n_obs: int) -> np.ndarray:
+    car = QuarterCarParams()
+    rms = passive_stationary_rms(car, RoadParams())
+    rms["mr_force"] = car.c2 * rms["susp_vel"]
+    base = [rms[name] for name in OBSERVATION_NAMES]
+    return np.array(base + [rms["susp_defl"]] * (n_obs - len(base)), dtype=np.float64)
+
+
+def scale_free(obs: np.ndarray, scales: np.ndarray, dtype=np.float32) -> np.ndarray:
+    """``z = (obs / scales) / rms(obs[:9] / scales[:9])`` per row: the direction of the
+    observation, its size divided out (rows that are exactly zero stay zero).
+
+    Why: the car is linear plus a Coulomb-type damper, so scaling the road by ``alpha`` and
+    every yield force by ``alpha`` scales the whole response by ``alpha``. A policy ``pi`` that
+    reads ``z`` and sets a damping coefficient ``c = c(pi(z))`` with ``Fy = c |x2' - x1'|``
+    (the damping map) then gives exactly ``alpha`` times the forces on an ``alpha``-times
+    rougher road: it behaves identically on every ISO 8608 class (up to the damper's
+    ``max_yield_force``), just as sky-hook and LQR do. Its percentages against sky-hook are
+    the same on classes A-E. The size of the motion is not lost to the damping map, which
+    multiplies by the measured relative velocity.
+    """
+    o = np.asarray(obs, dtype=np.float64)
+    z = o / scales
+    n_base = min(len(OBSERVATION_NAMES), o.shape[-1])
+    size = np.sqrt(np.mean(z[..., :n_base] ** 2, axis=-1, keepdims=True))
+    return np.divide(z, size, out=np.zeros_like(z), where=size > 0).astype(dtype)
+
+
+def _scale_free_space(space: spaces.Box) -> spaces.Box:
+    # every entry is bounded by sqrt(9) times the rms, the preview entries are not bounded
+    return spaces.Box(-np.inf, np.inf, space.shape, np.float32)
+
+
+class ScaleFreeObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
+    """Scalar env wrapper: observations -> :func:`scale_free` observations (float32).
+
+    Put it outside the action map (``DampingMapAction(env)`` first, then this), so that the
+    map reads the raw relative velocity::
+
+        env = ScaleFreeObservation(DampingMapAction(gym.make("MRQuarterCar-v0")))
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)
+        gym.ObservationWrapper.__init__(self, env)
+        self.observation_space = _scale_free_space(env.observation_space)
+        self.scales = observation_scales(env.observation_space.shape[-1])
+
+    def observation(self, observation):
+        return scale_free(observation, self.scales)
+
+
+class ScaleFreeVectorObservation(VectorObservationWrapper, gym.utils.RecordConstructorArgs):
+    """:class:`ScaleFreeObservation` for a vector env (rows of the batch independently)."""
+
+    def __init__(self, env: VectorEnv) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)
+        VectorObservationWrapper.__init__(self, env)
+        self.single_observation_space = _scale_free_space(env.single_observation_space)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.scales = observation_scales(env.single_observation_space.shape[-1])
+
+    def observations(self, observations):
+        return scale_free(observations, self.scales)

@@ -39,8 +39,9 @@ def damping_ppo(tmp_path_factory):
 
 def _policies(damping_ppo):
     out = [("ppo_damping", damping_ppo[1])]
-    if (PRETRAINED_DIR / "model.zip").exists():
-        out.append(("shipped", load_policy(PRETRAINED_DIR)))
+    for name in ("generalist", "specialist"):
+        if (PRETRAINED_DIR / name / "model.zip").exists():
+            out.append((name, load_policy(PRETRAINED_DIR / name)))
     return out
 
 

@@ -97,9 +97,11 @@ def test_training_seeds_exclude_evaluation_seeds():
         resolve_config("ppo", seed=10_000)
 
 
-@pytest.mark.skipif(not (PRETRAINED_DIR / "model.zip").exists(), reason="no shipped policy")
-def test_load_pretrained_contract():
-    pol = load_pretrained()
+@pytest.mark.parametrize("name", ["generalist", "specialist"])
+def test_load_pretrained_contract(name):
+    if not (PRETRAINED_DIR / name / "model.zip").exists():
+        pytest.fail(f"the shipped {name} policy is missing from {PRETRAINED_DIR / name}")
+    pol = load_pretrained(name)
     fmax = QuarterCarParams().max_yield_force
     rng = np.random.default_rng(0)
     obs = (rng.normal(size=(5, 9)) * [0.2, 0.4, 0.3, 0.01, 0.3, 0.01, 0.003, 3, 100]).astype(

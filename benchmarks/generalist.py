@@ -1,0 +1,89 @@
+"""The generalist's test: a policy against sky-hook in every robustness cell and on the
+dampers it may meet.
+
+Cells (each one change from the standard scenario, class C at 20 m/s, nominal car): road
+classes A, B, D, E; 10 and 30 m/s; all masses x0.8 and x1.2; all stiffnesses x0.8 and x1.2;
+plus the nominal scenario with a 15 ms response lag (``mr_time_constant``) and with the
+Bouc-Wen damper. In each cell the policy and ``Skyhook()`` (its default gains: a model
+mismatch in the scaled cars) drive the same roads; the table shows body acceleration, dynamic
+tire load and suspension travel RMS relative to sky-hook (negative: better) and the smallest
+margin over all cells and metrics.
+
+    python -m benchmarks.generalist RUN_DIR [RUN_DIR ...]          # validation roads 2000+
+    python -m benchmarks.generalist shipped --seed 10000           # the reported numbers
+
+``RUN_DIR`` is a ``train.py`` run folder, or ``shipped`` / ``specialist`` for the shipped
+policies. Settings are chosen with the default seed (validation roads); ``--seed 10000`` is
+for the README's numbers only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from agents import load_pretrained
+from agents.baselines import Skyhook
+from agents.evaluate import compare, robustness_scenarios
+from agents.training import load_policy
+from agents.tuning import VALIDATION_SEED
+from mr_suspension_env import QuarterCarParams
+
+KEYS = ("rms_body_acc", "rms_tire_load", "rms_susp_defl")
+LABELS = ("body acc", "tire load", "travel")
+
+
+def cells() -> dict[str, dict]:
+    """The 11 robustness cells, then the two damper cells."""
+    out = robustness_scenarios(road_classes=("A", "B", "C", "D", "E"))
+    out["15 ms lag"] = {"params": QuarterCarParams(mr_time_constant=0.015)}
+    out["Bouc-Wen"] = {"damper": "bouc_wen"}
+    return out
+
+
+def versus_skyhook(policy, n_roads: int, seed: int) -> dict[str, list[float]]:
+    """Cell label -> [body, tire, travel] RMS in % vs sky-hook on the same roads, plus the
+    policy's return vs sky-hook's (``return`` entry: cost ratio in %)."""
+    table = {}
+    for label, kw in cells().items():
+        rows = compare({"policy": policy, "skyhook": Skyhook()}, n_roads=n_roads, seed=seed, **kw)
+        mine, sky = rows
+        pct = [100.0 * (mine[k] / sky[k] - 1.0) for k in KEYS]
+        pct.append(100.0 * (mine["mean_return"] / sky["mean_return"] - 1.0))
+        table[label] = pct
+    return table
+
+
+def _policy(name: str):
+    if name in ("shipped", "generalist", "specialist", "preview"):
+        return load_pretrained() if name in ("shipped", "generalist") else load_pretrained(name)
+    return load_policy(Path(name))
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("runs", nargs="+", help="run folders, or shipped / specialist")
+    ap.add_argument("--seed", type=int, default=VALIDATION_SEED, help="first road seed")
+    ap.add_argument("--n-roads", type=int, default=20)
+    args = ap.parse_args(argv)
+    for name in args.runs:
+        start = time.perf_counter()
+        table = versus_skyhook(_policy(name), args.n_roads, args.seed)
+        print(f"\n{name} (seeds {args.seed}-{args.seed + args.n_roads - 1}), % vs sky-hook")
+        print("| cell | " + " | ".join(LABELS) + " | cost |")
+        print("|---|---:|---:|---:|---:|")
+        for label, pct in table.items():
+            print(f"| {label} | " + " | ".join(f"{p:+.2f}" for p in pct) + " |")
+        worst = {
+            lab: max((pct[j], cell) for cell, pct in table.items()) for j, lab in enumerate(LABELS)
+        }
+        text = ", ".join(f"{lab} {v:+.2f} % ({cell})" for lab, (v, cell) in worst.items())
+        print(f"worst cell per metric: {text}")
+        n_ok = sum(all(p <= 0 for p in pct[:3]) for pct in table.values())
+        seconds = time.perf_counter() - start
+        print(f"cells no worse than sky-hook: {n_ok}/{len(table)} ({seconds:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,139 @@
+"""Scale-free observations, domain randomisation over cars and dampers, and the shipped
+policies by name.
+
+The homogeneity test is the physics behind the generalist: the car is linear plus a
+Coulomb-type damper, so a policy that reads the scale-free observation and acts through the
+damping map gives exactly ``alpha`` times the response on an ``alpha``-times rougher road.
+ISO 8608 classes B and D differ by a factor 16 in ``G0`` (4 in amplitude); for one seed the
+same normals draw both roads, so every RMS must scale by exactly 4 from B to D.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from stable_baselines3 import PPO
+
+from agents.baselines import Skyhook
+from agents.evaluate import evaluate
+from agents.sb3 import LearnedPolicy, MRQuarterCarSB3VecEnv, Randomization, make_sb3_vec_env
+from agents.training import PRETRAINED_DIR, SHIPPED, load_pretrained, resolve_config
+from mr_suspension_env.wrappers import (
+    DampingMapAction,
+    DampingMapVectorAction,
+    ScaleFreeObservation,
+    ScaleFreeVectorObservation,
+    YieldForceMap,
+    observation_scales,
+    scale_free,
+)
+
+SHORT = {"episode_seconds": 0.1}
+RMS_KEYS = ("rms_body_acc", "rms_tire_load", "rms_susp_defl", "rms_wheel_acc")
+
+
+def test_scale_free_divides_out_the_size_and_keeps_zero():
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(6, 13)) * observation_scales(13)
+    z = scale_free(obs, observation_scales(13))
+    np.testing.assert_allclose(np.sqrt(np.mean(z[:, :9] ** 2, axis=1)), 1.0, rtol=1e-6)
+    for alpha in (1e-6, 0.25, 7.0, 3e4):
+        np.testing.assert_allclose(scale_free(alpha * obs, observation_scales(13)), z, rtol=1e-5)
+    # the sign is kept: the map is odd, not a magnitude
+    np.testing.assert_allclose(scale_free(-obs, observation_scales(13)), -z, rtol=1e-6)
+    assert np.array_equal(scale_free(np.zeros((2, 9)), observation_scales()), np.zeros((2, 9)))
+
+
+def test_scale_free_wrappers_keep_the_raw_velocity_for_the_damping_map():
+    env = ScaleFreeObservation(DampingMapAction(gym.make("MRQuarterCar-v0", **SHORT)))
+    raw = DampingMapAction(gym.make("MRQuarterCar-v0", **SHORT))
+    venv = ScaleFreeVectorObservation(
+        DampingMapVectorAction(gym.make_vec("MRQuarterCar-v0", num_envs=2, **SHORT))
+    )
+    z, _ = env.reset(seed=5)
+    o, _ = raw.reset(seed=5)
+    zv, _ = venv.reset(seed=5)
+    np.testing.assert_allclose(zv[0], z)
+    for a in (0.3, -0.5, 1.0):
+        z, *_ = env.step(np.array([a], np.float32))
+        o, *_ = raw.step(np.array([a], np.float32))  # same forces: the map read raw obs
+        np.testing.assert_allclose(z, scale_free(o, observation_scales()), rtol=1e-6)
+        zv, *_ = venv.step(np.full((2, 1), a, np.float32))
+        np.testing.assert_allclose(zv[0], z, rtol=1e-6)
+    assert env.observation_space.shape == (9,)
+
+
+@pytest.fixture(scope="module")
+def scale_free_policy():
+    """An untrained (random-weight) PPO on scale-free observations: homogeneity must hold
+    for any network, not only for a trained one."""
+    torch.set_num_threads(1)
+    venv = make_sb3_vec_env(2, seed=0, env_kwargs=SHORT, observation="scale_free")
+    model = PPO("MlpPolicy", venv, n_steps=16, batch_size=32, seed=1, device="cpu")
+    return LearnedPolicy.from_vec_normalize(model, None, YieldForceMap(), "scale_free")
+
+
+def test_a_scale_free_damping_policy_scales_exactly_with_the_road(scale_free_policy):
+    for policy in (scale_free_policy, Skyhook()):
+        b = evaluate(policy, n_roads=3, seed=2000, road_class="B", episode_seconds=2.0)
+        d = evaluate(policy, n_roads=3, seed=2000, road_class="D", episode_seconds=2.0)
+        for k in RMS_KEYS:
+            assert d[k] == pytest.approx(4.0 * b[k], rel=1e-6), k
+        assert d["mean_return"] == pytest.approx(16.0 * b["mean_return"], rel=1e-6)
+
+
+def test_the_homogeneity_check_can_fail(scale_free_policy):
+    """The check above is not automatic: the same network setting a force instead of a
+    damping coefficient (forces that do not grow with the road) breaks it."""
+    force = LearnedPolicy(
+        scale_free_policy.model,
+        None,
+        None,
+        YieldForceMap(3000.0, 2.0, "force"),
+        observation="scale_free",
+    )
+    b = evaluate(force, n_roads=3, seed=2000, road_class="B", episode_seconds=2.0)
+    d = evaluate(force, n_roads=3, seed=2000, road_class="D", episode_seconds=2.0)
+    assert abs(d["rms_body_acc"] / b["rms_body_acc"] - 4.0) > 0.1
+
+
+def test_randomization_draws_dampers_and_lags():
+    r = Randomization(lag=(0.005, 0.02), bouc_wen=0.5)
+    rng = np.random.default_rng(0)
+    draws = [r.sample(rng) for _ in range(400)]
+    bw = [kw.get("damper") == "bouc_wen" for _, _, kw in draws]
+    assert 0.4 < np.mean(bw) < 0.6
+    lags = [p.mr_time_constant for (p, _, kw), b in zip(draws, bw, strict=True) if not b]
+    assert min(lags) >= 0.005 and max(lags) <= 0.02 and np.std(lags) > 0.003
+    assert all(p.mr_time_constant == 0 for (p, _, _), b in zip(draws, bw, strict=True) if b)
+    venv = MRQuarterCarSB3VecEnv(4, SHORT, seed=1, randomize=r, observation="scale_free")
+    venv.reset()
+    for _ in range(21):  # past the first episode end: groups are rebuilt with their damper
+        venv.step(np.zeros((4, 1), np.float32))
+    dampers = {g.config.damper for g in venv.groups}
+    assert dampers <= {"bingham", "bouc_wen"}
+    with pytest.raises(ValueError, match="bouc_wen"):
+        Randomization(bouc_wen=1.5)
+    with pytest.raises(ValueError, match="lag"):
+        Randomization(lag=(0.02, 0.01))
+
+
+def test_hyperparameter_file_sets_observation_and_randomization():
+    cfg = resolve_config("ppo", conf="hyperparams/ppo_generalist.yml")
+    assert cfg["observation"] == "scale_free" and cfg["force_map"]["mode"] == "damping"
+    assert Randomization.from_config(cfg["randomize"]).bouc_wen > 0
+    assert cfg["pretrain"] == {}
+    assert resolve_config("ppo")["observation"] == "raw"
+
+
+def test_shipped_policies_by_name():
+    with pytest.raises(ValueError, match="name must be one of"):
+        load_pretrained("nonsense")
+    for name in SHIPPED:
+        if (PRETRAINED_DIR / name / "model.zip").exists():
+            pol = load_pretrained(name)
+            assert isinstance(pol.env_kwargs, dict)
+            if name != "preview":
+                assert pol.env_kwargs == {}
