@@ -11,6 +11,10 @@ The graph needs only an ONNX runtime (no SB3, no torch)::
     sess = ort.InferenceSession("policy.onnx")
     force = sess.run(None, {"obs": obs.astype(np.float32)})[0]   # (batch, 1), N
 
+A policy that reads its own previous command (``observation: scale_free_command``, e.g. the
+shipped generalist) has a second input, ``previous_yield_force`` (batch x 1, N: the force it
+commanded one period earlier, 0 at the start), fed back by the caller.
+
 :class:`NumpyPolicy` is the same computation in a few lines of numpy, the reference for a
 hand-written fixed-size implementation on an ECU.
 """
@@ -25,16 +29,11 @@ from typing import Any
 
 import numpy as np
 
-from mr_suspension_env.wrappers import (
-    SUSP_VEL_INDEX,
-    YieldForceMap,
-    observation_scales,
-    scale_free,
-)
+from mr_suspension_env.wrappers import SUSP_VEL_INDEX, YieldForceMap, scale_free
 
-from .sb3 import LearnedPolicy
+from .sb3 import LearnedPolicy, _input_scales
 
-__all__ = ["NumpyPolicy", "check_export", "export_onnx"]
+__all__ = ["NumpyPolicy", "check_export", "export_onnx", "onnx_inputs"]
 
 N_OBS = 9
 
@@ -90,12 +89,15 @@ def _graph_module(policy: LearnedPolicy):
     layers, squash = _actor(policy)
     mean, std, clip = _normalisation(policy)
     fm: YieldForceMap = policy.force_map
-    free = getattr(policy, "observation", "raw") == "scale_free"
+    observation = getattr(policy, "observation", "raw")
+    free = observation.startswith("scale_free")
+    command = observation == "scale_free_command"
+    n_in = N_OBS + command
 
     class Graph(nn.Module):
         def __init__(self) -> None:
             super().__init__()
-            scales = observation_scales(N_OBS)
+            scales = _input_scales(n_in, observation) if free else np.ones(n_in)
             self.register_buffer("scales", torch.tensor(scales, dtype=torch.float32))
             self.register_buffer("mean", torch.tensor(mean, dtype=torch.float32))
             self.register_buffer("std", torch.tensor(std, dtype=torch.float32))
@@ -106,11 +108,12 @@ def _graph_module(policy: LearnedPolicy):
                 )
             )
 
-        def forward(self, obs: torch.Tensor) -> torch.Tensor:
-            z = obs
+        def forward(self, obs: torch.Tensor, previous: torch.Tensor | None = None):
+            z = torch.cat([obs, previous], dim=1) if command else obs
             if free:  # mr_suspension_env.wrappers.scale_free
                 z = z / self.scales
-                size = torch.sqrt(torch.mean(z * z, dim=1, keepdim=True))
+                base = z[:, :N_OBS]
+                size = torch.sqrt(torch.mean(base * base, dim=1, keepdim=True))
                 z = torch.where(size > 0, z / torch.clamp(size, min=1e-30), 0.0)
             z = (z - self.mean) / self.std
             if np.isfinite(clip):
@@ -127,16 +130,28 @@ def _graph_module(policy: LearnedPolicy):
     return Graph().eval()
 
 
+def _reads_command(policy) -> bool:
+    return getattr(policy, "observation", "raw") == "scale_free_command"
+
+
 def export_onnx(policy: LearnedPolicy, path: str | Path, opset: int = 18) -> Path:
     """Write ``policy`` as one ONNX file: input ``obs`` (batch x 9, float32, raw SI
-    observations), output ``yield_force`` (batch x 1, float32, N)."""
+    observations) and, for a policy that reads its previous command,
+    ``previous_yield_force`` (batch x 1, float32, N); output ``yield_force`` (batch x 1,
+    float32, N)."""
     import torch
 
     torch.set_num_threads(1)
     path = Path(path)
     module = _graph_module(policy)
-    example = torch.zeros((1, N_OBS), dtype=torch.float32)
+    example = (torch.zeros((1, N_OBS), dtype=torch.float32),)
+    names = ["obs"]
     batch = torch.export.Dim("batch", min=1)
+    shapes = {"obs": {0: batch}}
+    if _reads_command(policy):
+        example += (torch.zeros((1, 1), dtype=torch.float32),)
+        names.append("previous_yield_force")
+        shapes["previous"] = {0: batch}
     # the exporter logs one line per torchvision op it cannot register and warns about its
     # own pytree internals; neither concerns this graph
     registration = logging.getLogger("torch.onnx._internal.exporter._registration")
@@ -145,13 +160,15 @@ def export_onnx(policy: LearnedPolicy, path: str | Path, opset: int = 18) -> Pat
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", FutureWarning)
+            # two inputs share the batch axis; the exporter says it keeps one name for both
+            warnings.filterwarnings("ignore", message="# The axis name", category=UserWarning)
             torch.onnx.export(
                 module,
-                (example,),
+                example,
                 str(path),
-                input_names=["obs"],
+                input_names=names,
                 output_names=["yield_force"],
-                dynamic_shapes={"obs": {0: batch}},
+                dynamic_shapes=shapes,
                 opset_version=opset,
                 external_data=False,  # one self-contained file for the control unit
                 dynamo=True,
@@ -163,8 +180,9 @@ def export_onnx(policy: LearnedPolicy, path: str | Path, opset: int = 18) -> Pat
 
 
 class NumpyPolicy:
-    """The exported computation in numpy only: raw observations (N, 9) -> yield force (N, 1)
-    in N, float64 throughout."""
+    """The exported computation in numpy only: raw observations (N, 9) (and the previous
+    commands (N,), for a policy that reads them) -> yield force (N, 1) in N, float64
+    throughout."""
 
     def __init__(self, policy: LearnedPolicy) -> None:
         layers, self.squash = _actor(policy)
@@ -175,11 +193,15 @@ class NumpyPolicy:
         ]  # fmt: skip
         self.mean, self.std, self.clip = _normalisation(policy)
         self.force_map = policy.force_map
-        self.scale_free = getattr(policy, "observation", "raw") == "scale_free"
+        self.observation = getattr(policy, "observation", "raw")
 
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
+    def __call__(self, obs: np.ndarray, previous: np.ndarray | None = None) -> np.ndarray:
         obs = np.atleast_2d(np.asarray(obs, dtype=np.float64))
-        z = scale_free(obs, observation_scales(N_OBS), np.float64) if self.scale_free else obs
+        z = obs
+        if self.observation == "scale_free_command":
+            z = np.column_stack([obs, np.reshape(previous, len(obs))])
+        if self.observation != "raw":
+            z = scale_free(z, _input_scales(z.shape[-1], self.observation), np.float64)
         z = np.clip((z - self.mean) / self.std, -self.clip, self.clip)
         for kind, p in self.layers:
             if kind == "linear":
@@ -203,15 +225,27 @@ def _observations(policy: LearnedPolicy, n_envs: int = 8, steps: int = 250) -> n
 
     env = gym.make_vec(ENV_ID, num_envs=n_envs)
     obs, _ = env.reset(seed=VALIDATION_SEED)
-    seen = []
+    seen, previous, state = [], [], None
     for _ in range(steps):
         seen.append(obs.copy())
-        obs = env.step(policy.predict(obs)[0])[0]
+        previous.append(np.zeros(n_envs) if state is None else np.asarray(state))
+        force, state = policy.predict(obs, state=state)
+        obs = env.step(force)[0]
     env.close()
-    return np.concatenate(seen).astype(np.float32)
+    return np.concatenate(seen).astype(np.float32), np.concatenate(previous)
 
 
-def _median_us(fn, x: np.ndarray, repeats: int = 2000) -> float:
+def onnx_inputs(policy, obs: np.ndarray, previous: np.ndarray | None = None) -> dict:
+    """The ONNX graph's inputs for raw observations (N, 9) and, for a policy that reads its
+    previous command, those commands (N,) in N (zeros when ``None``)."""
+    feeds = {"obs": np.asarray(obs, np.float32)}
+    if _reads_command(policy):
+        prev = np.zeros(len(obs)) if previous is None else previous
+        feeds["previous_yield_force"] = np.asarray(prev, np.float32).reshape(-1, 1)
+    return feeds
+
+
+def _median_us(fn, x, repeats: int = 2000) -> float:
     for _ in range(50):
         fn(x)
     times = np.empty(repeats)
@@ -232,18 +266,22 @@ def check_export(policy: LearnedPolicy, path: str | Path, repeats: int = 2000) -
     opts.intra_op_num_threads = 1  # one decision at a time, as on a control unit
     opts.inter_op_num_threads = 1
     sess = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
-    obs = _observations(policy)
-    expected = policy.predict(obs)[0].astype(np.float64)
-    got = sess.run(None, {"obs": obs})[0].astype(np.float64)
+    obs, previous = _observations(policy)
+    feeds = onnx_inputs(policy, obs, previous)
+    state = previous if _reads_command(policy) else None
+    expected = policy.predict(obs, state=state)[0].astype(np.float64)
+    got = sess.run(None, feeds)[0].astype(np.float64)
     numpy_policy = NumpyPolicy(policy)
     diff = np.abs(got - expected)
-    one = obs[:1]
+    one = {k: v[:1] for k, v in feeds.items()}
     return {
         "n_obs": len(obs),
         "max_abs_diff_n": float(diff.max()),
         "max_rel_excess": float(np.max(diff / np.maximum(0.5, 1e-3 * np.abs(expected)))),
-        "numpy_max_abs_diff_n": float(np.abs(numpy_policy(obs) - expected).max()),
-        "onnxruntime_us": _median_us(lambda x: sess.run(None, {"obs": x}), one, repeats),
-        "numpy_us": _median_us(numpy_policy, one, repeats),
-        "sb3_predict_us": _median_us(lambda x: policy.predict(x), one, repeats),
+        "numpy_max_abs_diff_n": float(np.abs(numpy_policy(obs, previous) - expected).max()),
+        "onnxruntime_us": _median_us(lambda x: sess.run(None, x), one, repeats),
+        "numpy_us": _median_us(lambda x: numpy_policy(*x.values()), one, repeats),
+        "sb3_predict_us": _median_us(
+            lambda x: policy.predict(x["obs"], state=x.get("previous_yield_force")), one, repeats
+        ),
     }

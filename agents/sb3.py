@@ -30,8 +30,29 @@ from mr_suspension_env.wrappers import (
     scale_free,
 )
 
-# what the policy sees: the raw observation or its scale-free form
-OBSERVATIONS = ("raw", "scale_free")
+# what the policy's network reads: the raw observation, its scale-free form, or the scale-free
+# form of the observation with the yield force the policy commanded one period earlier
+OBSERVATIONS = ("raw", "scale_free", "scale_free_command")
+
+
+def _input_scales(n: int, observation: str) -> np.ndarray:
+    if observation == "scale_free_command":  # the command is a force: the MR force's scale
+        return np.append(observation_scales(n - 1), observation_scales()[-1])
+    return observation_scales(n)
+
+
+def network_input(
+    obs: np.ndarray, observation: str, command: np.ndarray | None = None
+) -> np.ndarray:
+    """What the network reads, from raw observations (N, n) and, for
+    ``"scale_free_command"``, the yield forces (N,) commanded one period earlier (N; 0 at an
+    episode's first step)."""
+    if observation == "raw":
+        return obs
+    if observation == "scale_free_command":
+        obs = np.concatenate([obs, np.reshape(command, (-1, 1))], axis=1)
+    return scale_free(obs, _input_scales(obs.shape[-1], observation))
+
 
 __all__ = [
     "LearnedPolicy",
@@ -102,7 +123,9 @@ class MRQuarterCarSB3VecEnv(VecEnv):
     the value of a truncated episode correctly). With ``randomize``, the cars are split into
     groups of ``randomize.group_size`` (one batched env each) whose car parameters and road
     are redrawn at every episode. With ``observation="scale_free"`` the observations are
-    :func:`mr_suspension_env.wrappers.scale_free` (the action map still reads the raw ones).
+    :func:`mr_suspension_env.wrappers.scale_free` (the action map still reads the raw ones);
+    ``"scale_free_command"`` appends the yield force commanded one period earlier before
+    that (see :func:`network_input`).
     """
 
     def __init__(
@@ -130,15 +153,19 @@ class MRQuarterCarSB3VecEnv(VecEnv):
         self._mapped = [self._wrap(g) for g in self.groups]
         self.slices = np.cumsum([0] + sizes)
         action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
-        obs_space = self.groups[0].single_observation_space
+        raw_space = self.groups[0].single_observation_space
+        self._n_raw = raw_space.shape[-1]
+        n_obs = self._n_raw + (observation == "scale_free_command")
+        obs_space = spaces.Box(-np.inf, np.inf, (n_obs,), np.float32)
         super().__init__(num_envs, obs_space, action_space)
         self._first_seed = seed
         self._domain_rng = np.random.default_rng(seed)
         self._actions: np.ndarray | None = None
-        self._scales = observation_scales(obs_space.shape[-1])
+        self._command = np.zeros(num_envs)  # the force commanded one period earlier, N
 
-    def _out(self, obs: np.ndarray) -> np.ndarray:
-        return scale_free(obs, self._scales) if self.observation == "scale_free" else obs
+    def _out(self, obs: np.ndarray, command: np.ndarray | None = None) -> np.ndarray:
+        command = self._command if command is None else command
+        return network_input(obs, self.observation, command).astype(np.float32)
 
     def _make_group(self, n: int, params: QuarterCarParams | None = None, extra=None):
         kw = dict(self.env_kwargs)
@@ -173,7 +200,8 @@ class MRQuarterCarSB3VecEnv(VecEnv):
         if seed is not None:
             self._domain_rng = np.random.default_rng(seed)
         options = self._options[0] if self._options else None
-        obs = np.empty((self.num_envs, *self.observation_space.shape), np.float32)
+        obs = np.empty((self.num_envs, self._n_raw), np.float32)
+        self._command[:] = 0.0
         for k, mapped in enumerate(self._mapped):
             sl = slice(self.slices[k], self.slices[k + 1])
             group_seed = None if seed is None else seed + int(self.slices[k])
@@ -188,7 +216,7 @@ class MRQuarterCarSB3VecEnv(VecEnv):
         self._actions = np.asarray(actions).reshape(self.num_envs)
 
     def step_wait(self):
-        obs = np.empty((self.num_envs, *self.observation_space.shape), np.float32)
+        obs = np.empty((self.num_envs, self._n_raw), np.float32)
         rewards = np.empty(self.num_envs, np.float32)
         dones = np.zeros(self.num_envs, dtype=bool)
         infos: list[dict] = [{} for _ in range(self.num_envs)]
@@ -196,11 +224,14 @@ class MRQuarterCarSB3VecEnv(VecEnv):
             lo, hi = self.slices[k], self.slices[k + 1]
             o, r, terminated, truncated, info = mapped.step(self._actions[lo:hi, None])
             obs[lo:hi], rewards[lo:hi] = o, r
+            self._command[lo:hi] = mapped.last_force
             done = terminated | truncated
             dones[lo:hi] = done
             for i in np.flatnonzero(done):
-                infos[lo + i]["terminal_observation"] = self._out(info["final_obs"][i])
+                final = info["final_obs"][i][None]
+                infos[lo + i]["terminal_observation"] = self._out(final, mapped.last_force[i])[0]
                 infos[lo + i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+            self._command[lo + np.flatnonzero(done)] = 0.0  # a new episode starts
             if self.randomize is not None and done.all():
                 obs[lo:hi] = self._redraw(k)
         return self._out(obs), rewards, dones, infos
@@ -305,10 +336,10 @@ class LearnedPolicy:
             observation,
         )
 
-    def normalize(self, obs: np.ndarray) -> np.ndarray:
-        """Raw observations -> what the network reads (scale-free form, then VecNormalize)."""
-        if self.observation == "scale_free":
-            obs = scale_free(obs, observation_scales(np.shape(obs)[-1]))
+    def normalize(self, obs: np.ndarray, command: np.ndarray | None = None) -> np.ndarray:
+        """Raw observations (and, for ``"scale_free_command"``, the previous commands) ->
+        what the network reads (:func:`network_input`, then VecNormalize)."""
+        obs = network_input(np.asarray(obs), self.observation, command)
         if self.obs_mean is None:
             return np.asarray(obs, dtype=np.float32)
         z = (np.asarray(obs, dtype=np.float64) - self.obs_mean) / np.sqrt(
@@ -317,9 +348,20 @@ class LearnedPolicy:
         return np.clip(z, -self.clip_obs, self.clip_obs).astype(np.float32)
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        """SB3's protocol. With ``"scale_free_command"`` the policy is stateful: ``state``
+        is the yield force (N) it commanded at the previous call, per car, reset to zero where
+        ``episode_start`` is true (pass back the ``state`` it returns, as SB3 does)."""
         obs = np.asarray(observation)
         single = obs.ndim == 1
         raw = obs.reshape(-1, obs.shape[-1])
-        action, _ = self.model.predict(self.normalize(raw), deterministic=deterministic)
-        force = self.force_map.to_force(action, raw).astype(np.float32)[:, None]
+        command = None
+        if self.observation == "scale_free_command":
+            command = np.zeros(len(raw)) if state is None else np.reshape(state, len(raw))
+            if episode_start is not None:
+                command = np.where(np.reshape(episode_start, len(raw)), 0.0, command)
+        action, _ = self.model.predict(self.normalize(raw, command), deterministic=deterministic)
+        force64 = self.force_map.to_force(action, raw)
+        if self.observation == "scale_free_command":
+            state = force64
+        force = force64.astype(np.float32)[:, None]
         return (force[0] if single else force), state

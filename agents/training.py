@@ -102,7 +102,7 @@ def _from_wrappers(spec: Any, source: str) -> tuple[dict[str, Any], str]:
         name, kwargs = next(iter(item.items())) if isinstance(item, dict) else (item, {})
         named.append((name, dict(kwargs or {})))
     actions = [(n, k) for n, k in named if n in _WRAPPER_MODES]
-    observations = [n for n, _ in named if n in _OBS_WRAPPERS]
+    observations = [(n, k) for n, k in named if n in _OBS_WRAPPERS]
     unknown = [n for n, _ in named if n not in _WRAPPER_MODES and n not in _OBS_WRAPPERS]
     if unknown:
         raise UserError(
@@ -126,7 +126,14 @@ def _from_wrappers(spec: Any, source: str) -> tuple[dict[str, Any], str]:
         force_map = YieldForceMap(**fm).as_dict()
     except TypeError as e:
         raise UserError(f"{source}: env_wrapper {name}: {e}") from e
-    return force_map, _OBS_WRAPPERS[observations[0]] if observations else "raw"
+    if not observations:
+        return force_map, "raw"
+    name, kwargs = observations[0]
+    unknown = sorted(set(kwargs) - {"command"})
+    if unknown:
+        raise UserError(f"{source}: env_wrapper {name}: unknown argument(s) {unknown}")
+    observation = _OBS_WRAPPERS[name]
+    return force_map, observation + "_command" if kwargs.get("command") else observation
 
 
 def load_hyperparams(

@@ -31,7 +31,12 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from gymnasium.vector import VectorActionWrapper, VectorEnv, VectorObservationWrapper
+from gymnasium.vector import (
+    AutoresetMode,
+    VectorActionWrapper,
+    VectorEnv,
+    VectorObservationWrapper,
+)
 from gymnasium.vector.utils import batch_space
 
 from .env import OBSERVATION_NAMES
@@ -153,6 +158,7 @@ class YieldForceAction(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         self.force_map = YieldForceMap(cap, exponent, mode)
         self.action_space = _POLICY_SPACE
         self._last_obs: np.ndarray | None = None
+        self.last_force = 0.0  # the force of the last step(), N
 
     def reset(self, *, seed=None, options=None):
         obs, info = self.env.reset(seed=seed, options=options)
@@ -168,7 +174,9 @@ class YieldForceAction(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         if self.force_map.needs_observation and self._last_obs is None:
             raise gym.error.ResetNeeded("call reset() before step(): the damping map needs obs")
         # float64: rounding the force to the float32 action space would change the dynamics
-        return self.force_map.to_force(action, self._last_obs).reshape(1)
+        force = self.force_map.to_force(action, self._last_obs).reshape(1)
+        self.last_force = float(force[0])
+        return force
 
 
 class ForceMapAction(YieldForceAction):
@@ -205,6 +213,7 @@ class YieldForceVectorAction(VectorActionWrapper, gym.utils.RecordConstructorArg
         self.single_action_space = _POLICY_SPACE
         self.action_space = batch_space(_POLICY_SPACE, self.num_envs)
         self._last_obs: np.ndarray | None = None
+        self.last_force = np.zeros(self.num_envs)  # the forces of the last step(), N
 
     def reset(self, *, seed=None, options=None):
         obs, info = self.env.reset(seed=seed, options=options)
@@ -219,7 +228,8 @@ class YieldForceVectorAction(VectorActionWrapper, gym.utils.RecordConstructorArg
     def actions(self, actions) -> np.ndarray:
         if self.force_map.needs_observation and self._last_obs is None:
             raise gym.error.ResetNeeded("call reset() before step(): the damping map needs obs")
-        return self.force_map.to_force(actions, self._last_obs).reshape(self.num_envs, 1)
+        self.last_force = self.force_map.to_force(actions, self._last_obs)
+        return self.last_force.reshape(self.num_envs, 1)
 
 
 class ForceMapVectorAction(YieldForceVectorAction):
@@ -279,9 +289,28 @@ def scale_free(obs: np.ndarray, scales: np.ndarray, dtype=np.float32) -> np.ndar
     return np.divide(z, size, out=np.zeros_like(z), where=size > 0).astype(dtype)
 
 
-def _scale_free_space(space: spaces.Box) -> spaces.Box:
-    # every entry is bounded by sqrt(9) times the rms, the preview entries are not bounded
-    return spaces.Box(-np.inf, np.inf, space.shape, np.float32)
+def _scale_free_space(n: int) -> spaces.Box:
+    # the first nine entries are bounded by 3 (their rms is 1); preview entries are not
+    return spaces.Box(-np.inf, np.inf, (n,), np.float32)
+
+
+def _command_scales(n_obs: int, command: bool) -> np.ndarray:
+    scales = observation_scales(n_obs)
+    # the previous command is a force: the MR force's scale
+    return np.append(scales, scales[OBSERVATION_NAMES.index("mr_force")]) if command else scales
+
+
+def _action_map(env):
+    """The package's action-map wrapper inside ``env`` (it knows the commanded forces)."""
+    inner = env
+    while not isinstance(inner, (YieldForceAction, YieldForceVectorAction)):
+        if not hasattr(inner, "env"):
+            raise TypeError(
+                "ScaleFreeObservation(command=True) must wrap one of the package's action maps "
+                "(e.g. DampingMapAction): it appends the force that map commanded"
+            )
+        inner = inner.env
+    return inner
 
 
 class ScaleFreeObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
@@ -291,27 +320,69 @@ class ScaleFreeObservation(gym.ObservationWrapper, gym.utils.RecordConstructorAr
     map reads the raw relative velocity::
 
         env = ScaleFreeObservation(DampingMapAction(gym.make("MRQuarterCar-v0")))
+
+    With ``command=True`` the yield force (N) the action map commanded one period earlier
+    (0 after a reset) is appended before the transform, divided by the same size: the policy
+    then knows what it asked of a damper that may lag.
     """
 
-    def __init__(self, env: gym.Env) -> None:
-        gym.utils.RecordConstructorArgs.__init__(self)
+    def __init__(self, env: gym.Env, command: bool = False) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, command=command)
         gym.ObservationWrapper.__init__(self, env)
-        self.observation_space = _scale_free_space(env.observation_space)
-        self.scales = observation_scales(env.observation_space.shape[-1])
+        self.command = bool(command)
+        self._map = _action_map(env) if self.command else None
+        n = env.observation_space.shape[-1]
+        self.observation_space = _scale_free_space(n + self.command)
+        self.scales = _command_scales(n, self.command)
+
+    def reset(self, *, seed=None, options=None):
+        if self._map is not None:
+            self._map.last_force = 0.0
+        return super().reset(seed=seed, options=options)
 
     def observation(self, observation):
+        if self.command:
+            observation = np.append(np.asarray(observation, np.float64), self._map.last_force)
         return scale_free(observation, self.scales)
 
 
 class ScaleFreeVectorObservation(VectorObservationWrapper, gym.utils.RecordConstructorArgs):
-    """:class:`ScaleFreeObservation` for a vector env (rows of the batch independently)."""
+    """:class:`ScaleFreeObservation` for a vector env (rows of the batch independently).
+    With ``command=True`` the first observation of every episode pairs with a zero command,
+    in either autoreset mode."""
 
-    def __init__(self, env: VectorEnv) -> None:
-        gym.utils.RecordConstructorArgs.__init__(self)
+    def __init__(self, env: VectorEnv, command: bool = False) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, command=command)
         VectorObservationWrapper.__init__(self, env)
-        self.single_observation_space = _scale_free_space(env.single_observation_space)
+        self.command = bool(command)
+        self._map = _action_map(env) if self.command else None
+        n = env.single_observation_space.shape[-1]
+        self.single_observation_space = _scale_free_space(n + self.command)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self.scales = observation_scales(env.single_observation_space.shape[-1])
+        self.scales = _command_scales(n, self.command)
+        self._done = np.zeros(self.num_envs, dtype=bool)
+
+    def reset(self, *, seed=None, options=None):
+        if self._map is not None:
+            self._map.last_force = np.zeros(self.num_envs)
+        self._done = np.zeros(self.num_envs, dtype=bool)
+        return super().reset(seed=seed, options=options)
+
+    def step(self, actions):
+        obs, reward, terminated, truncated, info = self.env.step(actions)
+        done = np.asarray(terminated) | np.asarray(truncated)
+        if self.command:
+            # the observation that opens an episode: this step's with same-step autoreset,
+            # the step after the end with next-step autoreset (whose action was ignored)
+            same = self.env.metadata.get("autoreset_mode") == AutoresetMode.SAME_STEP
+            fresh = done if same else self._done
+            self._map.last_force = np.where(fresh, 0.0, self._map.last_force)
+        self._done = done
+        return self.observations(obs), reward, terminated, truncated, info
 
     def observations(self, observations):
+        if self.command:
+            observations = np.column_stack(
+                [np.asarray(observations, np.float64), self._map.last_force]
+            )
         return scale_free(observations, self.scales)

@@ -12,7 +12,7 @@ import pytest
 
 pytest.importorskip("onnxruntime", reason="the export extra is not installed")
 
-from agents.export import NumpyPolicy, check_export, export_onnx  # noqa: E402
+from agents.export import NumpyPolicy, check_export, export_onnx, onnx_inputs  # noqa: E402
 from agents.training import PRETRAINED_DIR, load_policy, resolve_config, train  # noqa: E402
 from mr_suspension_env.env import OBSERVATION_NAMES  # noqa: E402
 
@@ -58,12 +58,15 @@ def test_onnx_equals_predict_on_real_episodes(tmp_path, damping_ppo):
         obs = (rng.normal(size=(33, 9)) * [0.5, 1, 1, 0.05, 1, 0.02, 0.01, 10, 2000]).astype(
             np.float32
         )
+        previous = rng.uniform(0.0, 3000.0, 33)  # used by a policy that reads its command
         sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-        (got,) = sess.run(None, {"obs": obs})
+        feeds = onnx_inputs(policy, obs, previous)
+        (got,) = sess.run(None, feeds)
         assert got.shape == (33, 1) and got.dtype == np.float32
-        expected = policy.predict(obs)[0]
+        state = feeds["previous_yield_force"][:, 0] if len(feeds) == 2 else None
+        expected = policy.predict(obs, state=state)[0]
         assert _within_tolerance(got, expected), name
-        assert _within_tolerance(NumpyPolicy(policy)(obs), expected), name
+        assert _within_tolerance(NumpyPolicy(policy)(obs, state), expected), name
 
 
 def test_damping_graph_scales_with_relative_velocity(tmp_path, damping_ppo):

@@ -18,7 +18,13 @@ from stable_baselines3 import PPO
 
 from agents.baselines import Skyhook
 from agents.evaluate import evaluate
-from agents.sb3 import LearnedPolicy, MRQuarterCarSB3VecEnv, Randomization, make_sb3_vec_env
+from agents.sb3 import (
+    LearnedPolicy,
+    MRQuarterCarSB3VecEnv,
+    Randomization,
+    make_sb3_vec_env,
+    network_input,
+)
 from agents.training import PRETRAINED_DIR, SHIPPED, load_pretrained, resolve_config
 from mr_suspension_env.wrappers import (
     DampingMapAction,
@@ -137,3 +143,65 @@ def test_shipped_policies_by_name():
             assert isinstance(pol.env_kwargs, dict)
             if name != "preview":
                 assert pol.env_kwargs == {}
+
+
+def test_the_previous_command_is_the_force_commanded_one_period_earlier():
+    fm = YieldForceMap()
+    kw = {"episode_seconds": 0.03}  # 6 steps: an autoreset inside the loop
+    mine = MRQuarterCarSB3VecEnv(3, kw, fm, seed=4, observation="scale_free_command")
+    raw = MRQuarterCarSB3VecEnv(3, kw, fm, seed=4)
+    z, o = mine.reset(), raw.reset()
+    assert z.shape == (3, 10) and mine.observation_space.shape == (10,)
+    np.testing.assert_allclose(z, network_input(o, "scale_free_command", np.zeros(3)))
+    rng = np.random.default_rng(0)
+    for _ in range(9):
+        a = rng.uniform(-1, 1, (3, 1)).astype(np.float32)
+        force = fm.to_force(a, o)
+        z, _, done, info = mine.step(a)
+        o, _, done_raw, info_raw = raw.step(a)
+        assert np.array_equal(done, done_raw)
+        previous = np.where(done, 0.0, force)  # a new episode starts with no command
+        np.testing.assert_allclose(z, network_input(o, "scale_free_command", previous), rtol=1e-6)
+        for i in np.flatnonzero(done):  # the final observation keeps the last command
+            final = info_raw[i]["terminal_observation"][None]
+            expected = network_input(final, "scale_free_command", force[i : i + 1])[0]
+            np.testing.assert_allclose(info[i]["terminal_observation"], expected, rtol=1e-6)
+    assert mine.groups[0].config.n_steps == 6
+
+
+def test_scalar_and_vector_command_wrappers_agree_with_the_sb3_glue():
+    env = ScaleFreeObservation(DampingMapAction(gym.make("MRQuarterCar-v0", **SHORT)), True)
+    venv = ScaleFreeVectorObservation(
+        DampingMapVectorAction(gym.make_vec("MRQuarterCar-v0", num_envs=1, **SHORT)), True
+    )
+    glue = MRQuarterCarSB3VecEnv(
+        1, SHORT, YieldForceMap(), seed=8, observation="scale_free_command"
+    )
+    z, _ = env.reset(seed=8)
+    np.testing.assert_allclose(venv.reset(seed=8)[0][0], z)
+    np.testing.assert_allclose(glue.reset()[0], z)
+    assert z[-1] == 0.0
+    for a in (0.4, 0.9, -0.2):
+        act = np.array([[a]], np.float32)
+        z, *_ = env.step(act[0])
+        np.testing.assert_allclose(venv.step(act)[0][0], z, rtol=1e-6)
+        np.testing.assert_allclose(glue.step(act)[0][0], z, rtol=1e-6)
+    with pytest.raises(TypeError, match="action map"):
+        ScaleFreeObservation(gym.make("MRQuarterCar-v0"), command=True)
+
+
+def test_a_command_reading_policy_carries_its_command_as_state():
+    torch.set_num_threads(1)
+    venv = make_sb3_vec_env(2, seed=0, env_kwargs=SHORT, observation="scale_free_command")
+    model = PPO("MlpPolicy", venv, n_steps=16, batch_size=32, seed=1, device="cpu")
+    pol = LearnedPolicy.from_vec_normalize(model, None, YieldForceMap(), "scale_free_command")
+    obs = np.random.default_rng(1).normal(size=(2, 9)) * observation_scales()
+    f0, s0 = pol.predict(obs, state=None, episode_start=np.ones(2, bool))
+    np.testing.assert_allclose(s0, f0[:, 0], rtol=1e-6)
+    f1, s1 = pol.predict(obs, state=s0, episode_start=np.zeros(2, bool))
+    f1b, _ = pol.predict(obs, state=s0, episode_start=np.array([True, False]))
+    np.testing.assert_allclose(f1b[0], f0[0])  # a new episode forgets the old command
+    np.testing.assert_allclose(f1b[1], f1[1])
+    # homogeneous in (observation, previous command) jointly
+    f2, _ = pol.predict(3.0 * obs, state=3.0 * s0, episode_start=np.zeros(2, bool))
+    np.testing.assert_allclose(f2, 3.0 * f1, rtol=1e-5)
