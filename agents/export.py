@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from mr_suspension_env.wrappers import SUSP_VEL_INDEX, YieldForceMap, scale_free
+from mr_suspension_env.wrappers import BODY_VEL_INDEX, SUSP_VEL_INDEX, YieldForceMap, scale_free
 
 from .sb3 import LearnedPolicy, _input_scales
 
@@ -122,9 +122,14 @@ def _graph_module(policy: LearnedPolicy):
             if squash:
                 a = torch.tanh(a)
             a = torch.clamp(a, -1.0, 1.0)  # what SB3's predict does to a Gaussian's mean
+            dv = obs[:, SUSP_VEL_INDEX : SUSP_VEL_INDEX + 1]
+            if fm.mode == "skyhook":
+                v2 = obs[:, BODY_VEL_INDEX : BODY_VEL_INDEX + 1]
+                gain = fm.cap * torch.exp2(fm.exponent * a)
+                return torch.where(v2 * dv >= 0.0, gain * torch.abs(v2), 0.0)
             level = fm.cap * ((a + 1.0) * 0.5) ** fm.exponent
             if fm.mode == "damping":
-                level = level * torch.abs(obs[:, SUSP_VEL_INDEX : SUSP_VEL_INDEX + 1])
+                level = level * torch.abs(dv)
             return level
 
     return Graph().eval()

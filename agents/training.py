@@ -53,6 +53,7 @@ ALGOS = ("ppo", "sac")
 _WRAPPER_MODES = {
     "mr_suspension_env.wrappers.ForceMapAction": "force",
     "mr_suspension_env.wrappers.DampingMapAction": "damping",
+    "mr_suspension_env.wrappers.SkyhookMapAction": "skyhook",
     "mr_suspension_env.wrappers.YieldForceAction": None,
 }
 _OBS_WRAPPERS = {"mr_suspension_env.wrappers.ScaleFreeObservation": "scale_free"}

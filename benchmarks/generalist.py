@@ -12,8 +12,8 @@ margin over all cells and metrics.
     python -m benchmarks.generalist RUN_DIR [RUN_DIR ...]          # validation roads 2000+
     python -m benchmarks.generalist shipped --seed 10000           # the reported numbers
 
-``RUN_DIR`` is a ``train.py`` run folder, or ``shipped`` / ``specialist`` for the shipped
-policies. Settings are chosen with the default seed (validation roads); ``--seed 10000`` is
+``RUN_DIR`` is a ``train.py`` run folder (``RUN_DIR@1000000`` one of its checkpoints,
+``RUN_DIR@all`` every one), or ``shipped`` / ``specialist`` for the shipped policies. Settings are chosen with the default seed (validation roads); ``--seed 10000`` is
 for the README's numbers only.
 """
 
@@ -55,10 +55,19 @@ def versus_skyhook(policy, n_roads: int, seed: int) -> dict[str, list[float]]:
     return table
 
 
-def _policy(name: str):
+def _policies(name: str):
+    """``(label, policy)``: a shipped policy by name, a run folder, or ``RUN_DIR@steps`` for
+    one of its checkpoints."""
     if name in ("shipped", "generalist", "specialist", "preview"):
-        return load_pretrained() if name in ("shipped", "generalist") else load_pretrained(name)
-    return load_policy(Path(name))
+        pol = load_pretrained() if name in ("shipped", "generalist") else load_pretrained(name)
+        return [(name, pol)]
+    if "@" in name:
+        run, steps = name.split("@")
+        from .validation import checkpoint_policies
+
+        return [(f"{run} at {s} steps", p) for s, p in checkpoint_policies(Path(run))
+                if steps == "all" or s == int(steps)]  # fmt: skip
+    return [(name, load_policy(Path(name)))]
 
 
 def main(argv=None) -> None:
@@ -67,9 +76,9 @@ def main(argv=None) -> None:
     ap.add_argument("--seed", type=int, default=VALIDATION_SEED, help="first road seed")
     ap.add_argument("--n-roads", type=int, default=20)
     args = ap.parse_args(argv)
-    for name in args.runs:
+    for name, policy in (item for run in args.runs for item in _policies(run)):
         start = time.perf_counter()
-        table = versus_skyhook(_policy(name), args.n_roads, args.seed)
+        table = versus_skyhook(policy, args.n_roads, args.seed)
         print(f"\n{name} (seeds {args.seed}-{args.seed + args.n_roads - 1}), % vs sky-hook")
         print("| cell | " + " | ".join(LABELS) + " | cost |")
         print("|---|---:|---:|---:|---:|")

@@ -63,7 +63,10 @@ def checkpoint_policies(run_dir: Path):
         stats = run_dir / "checkpoints" / f"model_vecnormalize_{steps}_steps.pkl"
         with open(stats, "rb") as f:
             policy = LearnedPolicy.from_vec_normalize(
-                algo.load(str(ckpt), device="cpu"), pickle.load(f), force_map
+                algo.load(str(ckpt), device="cpu"),
+                pickle.load(f),
+                force_map,
+                config.get("observation", "raw"),
             )
         yield int(steps), policy
 

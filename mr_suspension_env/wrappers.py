@@ -49,6 +49,8 @@ __all__ = [
     "ForceMapAction",
     "ForceMapVectorAction",
     "ScaleFreeObservation",
+    "SkyhookMapAction",
+    "SkyhookMapVectorAction",
     "ScaleFreeVectorObservation",
     "YieldForceAction",
     "YieldForceMap",
@@ -58,7 +60,8 @@ __all__ = [
 ]
 
 SUSP_VEL_INDEX = OBSERVATION_NAMES.index("susp_vel")
-_MODES = ("force", "damping")
+BODY_VEL_INDEX = OBSERVATION_NAMES.index("body_vel")
+_MODES = ("force", "damping", "skyhook")
 
 
 def _positive(name: str, value: Any) -> float:
@@ -79,6 +82,9 @@ class YieldForceMap:
     relative velocity observed at the start of the control period: the classic
     variable-damping view of a semi-active damper, in which exploration noise scales with the
     motion instead of kicking the body with random forces.
+    ``mode="skyhook"``: the policy scales the sky-hook law (paper eq. 17),
+    ``Fy = cap 2^(p a) |x2'|`` where ``x2' (x2' - x1') >= 0`` and 0 elsewhere (``cap`` is the
+    sky-hook gain in N s/m, ``p`` the range in octaves): ``a = 0`` is sky-hook itself.
 
     ``a`` outside [-1, 1] is clipped (SAC squashes, PPO's Gaussian does not). Forces beyond
     ``Fy_max`` are clipped by the env.
@@ -86,10 +92,11 @@ class YieldForceMap:
     Parameters
     ----------
     cap : float
-        Force (N) or damping coefficient (N s/m) at ``a = 1``; finite, > 0.
+        Force (N) or damping coefficient (N s/m) at ``a = 1``, or the sky-hook gain (N s/m)
+        at ``a = 0``; finite, > 0.
     exponent : float
         ``p`` above; finite, > 0 (``p > 1`` gives finer resolution near zero force).
-    mode : {"force", "damping"}
+    mode : {"force", "damping", "skyhook"}
         What the policy output sets.
     """
 
@@ -105,13 +112,18 @@ class YieldForceMap:
 
     @property
     def needs_observation(self) -> bool:
-        """Whether :meth:`to_force` reads the observation (the damping map does)."""
-        return self.mode == "damping"
+        """Whether :meth:`to_force` reads the observation (the damping and sky-hook maps)."""
+        return self.mode != "force"
 
     def to_force(self, action: np.ndarray, obs: np.ndarray | None) -> np.ndarray:
         """Yield forces (N,) for policy outputs (N,) or (N, 1) and raw observations (N, 9)
         (``obs`` may be ``None`` for the force map)."""
         a = np.clip(np.asarray(action, dtype=np.float64).reshape(-1), -1.0, 1.0)
+        if self.mode == "skyhook":
+            o = np.asarray(obs, dtype=np.float64).reshape(a.size, -1)
+            v2, dv = o[:, BODY_VEL_INDEX], o[:, SUSP_VEL_INDEX]
+            gain = self.cap * np.exp2(self.exponent * a)
+            return np.where(v2 * dv >= 0.0, gain * np.abs(v2), 0.0)
         level = self.cap * ((a + 1.0) / 2.0) ** self.exponent
         if self.mode == "force":
             return level
@@ -122,6 +134,10 @@ class YieldForceMap:
         """The policy output that :meth:`to_force` maps to ``force`` (clipped to what the map
         can reach), e.g. to imitate a hand-written controller."""
         f = np.asarray(force, dtype=np.float64).reshape(-1)
+        if self.mode == "skyhook":
+            v2 = np.abs(np.asarray(obs, dtype=np.float64).reshape(f.size, -1)[:, BODY_VEL_INDEX])
+            ratio = np.divide(f, self.cap * v2, out=np.ones_like(f), where=(v2 > 0) & (f > 0))
+            return np.clip(np.log2(np.maximum(ratio, 1e-300)) / self.exponent, -1.0, 1.0)
         if self.mode == "damping":
             v = np.abs(np.asarray(obs, dtype=np.float64).reshape(f.size, -1)[:, SUSP_VEL_INDEX])
             f = np.divide(f, v, out=np.zeros_like(f), where=v > 0)
@@ -196,6 +212,15 @@ class DampingMapAction(YieldForceAction):
         super().__init__(env, cap, exponent, "damping")
 
 
+class SkyhookMapAction(YieldForceAction):
+    """:class:`YieldForceAction` with the sky-hook map, ``Fy = cap 2^(exponent a) |x2'|``
+    where sky-hook would act (``cap``: the sky-hook gain in N s/m; ``a = 0`` is sky-hook)."""
+
+    def __init__(self, env: gym.Env, cap: float = 2000.0, exponent: float = 2.0) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, cap=cap, exponent=exponent)
+        super().__init__(env, cap, exponent, "skyhook")
+
+
 class YieldForceVectorAction(VectorActionWrapper, gym.utils.RecordConstructorArgs):
     """The same map for a vector env (``gym.make_vec("MRQuarterCar-v0", ...)``, a
     ``SyncVectorEnv``/``AsyncVectorEnv`` of scalar envs): actions ``(num_envs, 1)`` in
@@ -246,6 +271,14 @@ class DampingMapVectorAction(YieldForceVectorAction):
     def __init__(self, env: VectorEnv, cap: float = 4000.0, exponent: float = 1.0) -> None:
         gym.utils.RecordConstructorArgs.__init__(self, cap=cap, exponent=exponent)
         super().__init__(env, cap, exponent, "damping")
+
+
+class SkyhookMapVectorAction(YieldForceVectorAction):
+    """:class:`YieldForceVectorAction` with the sky-hook map (see :class:`SkyhookMapAction`)."""
+
+    def __init__(self, env: VectorEnv, cap: float = 2000.0, exponent: float = 2.0) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, cap=cap, exponent=exponent)
+        super().__init__(env, cap, exponent, "skyhook")
 
 
 # --- scale-free observations ----------------------------------------------------------------

@@ -205,3 +205,26 @@ def test_a_command_reading_policy_carries_its_command_as_state():
     # homogeneous in (observation, previous command) jointly
     f2, _ = pol.predict(3.0 * obs, state=3.0 * s0, episode_start=np.zeros(2, bool))
     np.testing.assert_allclose(f2, 3.0 * f1, rtol=1e-5)
+
+
+def test_the_skyhook_map_at_zero_is_the_papers_skyhook_and_scales_its_gain():
+    from agents.baselines import Skyhook
+    from mr_suspension_env.wrappers import SkyhookMapAction
+
+    fm = YieldForceMap(2000.0, 2.0, "skyhook")
+    obs = np.random.default_rng(3).normal(size=(64, 9)) * observation_scales()
+    np.testing.assert_array_equal(fm.to_force(np.zeros(64), obs), Skyhook().yield_force(obs))
+    np.testing.assert_allclose(fm.to_force(np.ones(64), obs), 4.0 * Skyhook().yield_force(obs))
+    a = np.random.default_rng(4).uniform(-1, 1, 64)
+    f = fm.to_force(a, obs)
+    np.testing.assert_allclose(fm.to_force(fm.to_action(f, obs), obs), f, rtol=1e-12)
+    # the same episode through the scalar wrapper at a = 0 and through Skyhook()
+    env = SkyhookMapAction(gym.make("MRQuarterCar-v0", **SHORT))
+    ref = gym.make("MRQuarterCar-v0", **SHORT)
+    o, _ = env.reset(seed=2)
+    r, _ = ref.reset(seed=2)
+    for _ in range(20):
+        o, *_ = env.step(np.zeros(1, np.float32))
+        # float64 force, as the wrapper passes it (predict() rounds to float32)
+        r, *_ = ref.step(Skyhook().yield_force(r[None].astype(np.float64)))
+        np.testing.assert_array_equal(o, r)
