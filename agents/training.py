@@ -3,7 +3,8 @@ resume, saving and loading runs. ``train.py`` is the thin command line over this
 
 Hyperparameters live in ``hyperparams/<algo>.yml`` in rl-baselines3-zoo's format (the zoo loads
 the same file); the project's own settings, which the zoo does not know (checkpointing, the
-behaviour-cloning warm start), sit under the file's ``project:`` key.
+validation learning curve, the behaviour-cloning warm start), sit under the file's
+``project:`` key.
 """
 
 from __future__ import annotations
@@ -63,6 +64,8 @@ _PIPELINE_KEYS = (
     "force_map",
     "checkpoint_freq",
     "checkpoint_seconds",
+    "eval_freq",
+    "eval_roads",
     "randomize",
     "pretrain",
     "env_kwargs",
@@ -70,6 +73,9 @@ _PIPELINE_KEYS = (
 # Wall-clock interval between checkpoints whatever checkpoint_freq says, so that a killed run
 # loses at most this much work.
 DEFAULT_CHECKPOINT_SECONDS = 120.0
+# Validation roads of each learning-curve evaluation: few, so that an evaluation costs about a
+# second (4 roads x 10 s) against minutes of training between two of them.
+DEFAULT_EVAL_ROADS = 4
 _RUN_FILES = ("config.yml", "model.zip", "vecnormalize.pkl", "checkpoints", "tb")
 
 
@@ -165,7 +171,7 @@ def check_hyperparams(algo: str, hp: dict[str, Any]) -> None:
             )
     nested = {
         "pretrain": set(inspect.signature(behaviour_clone).parameters)
-        - {"model", "venv", "force_map"},
+        - {"model", "venv", "force_map", "progress"},
         "force_map": {"cap", "exponent", "mode"},
     }
     for top, keys in nested.items():
@@ -232,6 +238,12 @@ def resolve_config(
         YieldForceMap(**force_map)
     except (TypeError, ValueError) as e:
         raise UserError(f"force_map {force_map}: {e}") from e
+    checkpoint_freq = int(hp.pop("checkpoint_freq", 100_000))
+    eval_freq = hp.pop("eval_freq", checkpoint_freq)
+    eval_roads = hp.pop("eval_roads", DEFAULT_EVAL_ROADS)
+    for key, value, low in (("eval_freq", eval_freq, 0), ("eval_roads", eval_roads, 1)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            raise UserError(f"{key} must be an integer >= {low}, got {value!r}")
     return {
         "env_id": ENV_ID,
         "algo": algo,
@@ -240,8 +252,10 @@ def resolve_config(
         "n_envs": int(hp.pop("n_envs")),
         "normalize": bool(hp.pop("normalize", True)),
         "force_map": force_map,
-        "checkpoint_freq": int(hp.pop("checkpoint_freq", 100_000)),
+        "checkpoint_freq": checkpoint_freq,
         "checkpoint_seconds": float(hp.pop("checkpoint_seconds", DEFAULT_CHECKPOINT_SECONDS)),
+        "eval_freq": eval_freq,
+        "eval_roads": eval_roads,
         "randomize": bool(hp.pop("randomize", False)),
         "pretrain": dict(hp.pop("pretrain", {}) or {}),
         "env_kwargs": env_kw,
@@ -464,7 +478,13 @@ def train(
     log: Callable[[str], None] = print,
 ):
     """Train ``config`` into ``run_dir`` (model.zip, vecnormalize.pkl, config.yml, TensorBoard
-    logs, checkpoints).
+    logs, checkpoints, learning_curve.csv).
+
+    ``progress_bar`` shows one bar over the whole run, the behaviour-cloning phases included
+    (:class:`agents.callbacks.RunProgress`). Unless ``config["eval_freq"]`` is 0, the policy
+    is scored on ``config["eval_roads"]`` validation roads at the start, every ``eval_freq``
+    steps and at the end, against sky-hook (:class:`agents.callbacks.BenchmarkCallback`):
+    TensorBoard ``benchmark/*`` and ``run_dir/learning_curve.csv``.
 
     A run folder that exists and is not empty is refused unless ``resume`` (continue from its
     newest *valid* checkpoint, falling back past corrupt ones) or ``overwrite`` (replace it;
@@ -528,30 +548,83 @@ def train(
     run_dir.mkdir(parents=True, exist_ok=True)
     _write_config(config, run_dir)
     fresh = model.num_timesteps == 0
-    if fresh and config.get("pretrain"):
-        behaviour_clone(model, venv, YieldForceMap(**config["force_map"]), **config["pretrain"])
-    remaining = config["n_timesteps"] - model.num_timesteps
-    callback = _checkpoint_callback(
-        run_dir,
-        max(int(config["checkpoint_freq"]), 1),
-        float(config.get("checkpoint_seconds", DEFAULT_CHECKPOINT_SECONDS)),
-        buffer=config["algo"] == "sac",
-    )
-    start = time.perf_counter()
-    if remaining > 0:
-        model.learn(
-            remaining,
-            callback=callback,
-            progress_bar=progress_bar,
-            reset_num_timesteps=fresh and not config.get("pretrain"),
-            tb_log_name=config["algo"],
-        )
-    seconds = time.perf_counter() - start
+    force_map = YieldForceMap(**config["force_map"])
+    progress = _run_progress(model, config, fresh) if progress_bar else None
+    try:
+        if fresh and config.get("pretrain"):
+            behaviour_clone(model, venv, force_map, **config["pretrain"], progress=progress)
+        remaining = config["n_timesteps"] - model.num_timesteps
+        start = time.perf_counter()
+        if remaining > 0:
+            model.learn(
+                remaining,
+                callback=_learn_callbacks(config, run_dir, force_map, progress),
+                reset_num_timesteps=fresh and not config.get("pretrain"),
+                tb_log_name=config["algo"],
+            )
+        seconds = time.perf_counter() - start
+    finally:
+        if progress is not None:
+            progress.close()
     if isinstance(venv, VecNormalize):
         _save_pickle(venv, run_dir / "vecnormalize.pkl")
     _save_model(model, run_dir / "model.zip")
     venv.close()
     return load_policy(run_dir), seconds
+
+
+def _learn_callbacks(config: dict[str, Any], run_dir: Path, force_map: YieldForceMap, progress):
+    """Checkpoints, the validation learning curve (unless ``eval_freq`` is 0) and the
+    progress bar, in that order: a checkpoint and an evaluation at the same step see the same
+    model."""
+    from stable_baselines3.common.callbacks import CallbackList
+
+    from .callbacks import BenchmarkCallback, ProgressCallback
+
+    callbacks = [
+        _checkpoint_callback(
+            run_dir,
+            max(int(config["checkpoint_freq"]), 1),
+            float(config.get("checkpoint_seconds", DEFAULT_CHECKPOINT_SECONDS)),
+            buffer=config["algo"] == "sac",
+        )
+    ]
+    eval_freq = int(config.get("eval_freq", config["checkpoint_freq"]))
+    if eval_freq > 0:
+        # the env's default reward (the benchmark's yardstick) in the training scenario
+        scenario = {k: v for k, v in config["env_kwargs"].items() if k != "reward_weights"}
+        callbacks.append(
+            BenchmarkCallback(
+                eval_freq,
+                force_map,
+                n_roads=int(config.get("eval_roads", DEFAULT_EVAL_ROADS)),
+                env_kwargs=scenario,
+                csv_path=run_dir / "learning_curve.csv",
+            )
+        )
+    if progress is not None:
+        callbacks.append(ProgressCallback(progress, config["algo"]))
+    return CallbackList(callbacks)
+
+
+def _run_progress(model, config: dict[str, Any], fresh: bool):
+    """The run's one progress bar: its total counts every phase still to come and those a
+    resumed run has already done (its start)."""
+    from .callbacks import RunProgress, planned_timesteps
+
+    done = model.num_timesteps
+    bc_steps = 0
+    pretrain = config.get("pretrain") or {}
+    if pretrain:
+        defaults = {k: p.default for k, p in inspect.signature(behaviour_clone).parameters.items()}
+        opts = {**defaults, **pretrain}
+        rollout = max(1, int(opts["samples"]) // model.n_envs) * model.n_envs
+        bc_steps = rollout * (1 + int(opts["epochs"]))  # the teacher's rollout, then the fits
+        if fresh and int(opts["critic_warmup"]) > 0:
+            done = planned_timesteps(model, 0, int(opts["critic_warmup"]))
+    final = planned_timesteps(model, done, config["n_timesteps"])
+    initial = 0 if fresh else bc_steps + model.num_timesteps
+    return RunProgress(bc_steps + final, initial)
 
 
 def _teacher(name: str, kwargs: dict[str, Any]):
@@ -578,6 +651,7 @@ def behaviour_clone(
     epochs: int = 15,
     critic_warmup: int = 100_000,
     learning_rate: float = 1e-3,
+    progress=None,
 ) -> dict[str, float]:
     """Warm-start a PPO actor by imitating a hand-written controller, then fit the critic.
 
@@ -587,12 +661,19 @@ def behaviour_clone(
     space by ``force_map.to_action``, on ``samples`` transitions of the teacher driving the
     training envs. Then ``critic_warmup`` PPO steps train the value function with the actor
     frozen, so the first policy updates see a sensible advantage. Returns the final BC loss.
+    ``progress`` (an :class:`agents.callbacks.RunProgress`) follows all three phases.
     """
     import torch as th
     from stable_baselines3.common.vec_env import VecNormalize
 
     teacher_policy = _teacher(teacher, dict(teacher_kwargs or {}))
     normalized = isinstance(venv, VecNormalize)
+
+    def advance(phase: str, steps: int) -> None:
+        if progress is not None:
+            progress.phase(phase)
+            progress.advance(steps)
+
     obs = venv.reset()
     raw_obs, targets = [], []
     for _ in range(max(1, samples // venv.num_envs)):
@@ -602,6 +683,7 @@ def behaviour_clone(
         raw_obs.append(raw.copy())
         targets.append(action)
         obs = venv.step(action[:, None].astype(np.float32))[0]
+        advance(f"{teacher} rollouts", venv.num_envs)
     raw_obs = np.concatenate(raw_obs)
     x = np.asarray(venv.normalize_obs(raw_obs) if normalized else raw_obs)
     X = th.as_tensor(x, dtype=th.float32)
@@ -615,7 +697,7 @@ def behaviour_clone(
     opt = th.optim.Adam(actor, lr=learning_rate)
     gen = th.Generator().manual_seed(int(model.seed or 0))
     loss_value = float("nan")
-    for _ in range(epochs):
+    for epoch in range(epochs):
         perm = th.randperm(len(X), generator=gen)
         total = 0.0
         for i in range(0, len(X), 1024):
@@ -628,12 +710,20 @@ def behaviour_clone(
             loss.backward()
             opt.step()
             total += loss.item() * len(idx)
+            advance(f"behaviour cloning, epoch {epoch + 1}/{epochs}", len(idx))
         loss_value = total / len(X)
     frozen = [*actor, pol.log_std]
     for p in frozen:
         p.requires_grad_(False)
     if critic_warmup > 0:
-        model.learn(critic_warmup, reset_num_timesteps=True, tb_log_name="critic_warmup")
+        from .callbacks import ProgressCallback
+
+        model.learn(
+            critic_warmup,
+            callback=None if progress is None else ProgressCallback(progress, "critic warm-up"),
+            reset_num_timesteps=True,
+            tb_log_name="critic_warmup",
+        )
     for p in frozen:
         p.requires_grad_(True)
     return {"bc_loss": loss_value, "samples": len(X)}

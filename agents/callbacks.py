@@ -1,0 +1,290 @@
+"""Stable-Baselines3 callbacks that make a training run watchable.
+
+- :class:`RunProgress` and :class:`ProgressCallback`: one tqdm bar over every phase of a run
+  (the optional behaviour-cloning warm start and ``model.learn``), whose total is the number
+  of steps the run will really take, so a finished run ends at exactly 100 %. SB3's own
+  ``ProgressBarCallback`` covers one ``learn`` call and overshoots its total by the rest of the
+  last rollout.
+- :class:`BenchmarkCallback`: the current policy scored on validation roads every
+  ``eval_freq`` environment steps, against sky-hook and passive scored once on the same roads;
+  logged to TensorBoard (``benchmark/*``) and to a CSV learning curve.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+from stable_baselines3.common.type_aliases import TrainFrequencyUnit
+from tqdm.auto import tqdm
+
+from .evaluate import EVAL_SEED, evaluate
+from .sb3 import LearnedPolicy, YieldForceMap
+
+__all__ = [
+    "CURVE_COLUMNS",
+    "BenchmarkCallback",
+    "ProgressCallback",
+    "RunProgress",
+    "planned_timesteps",
+    "read_learning_curve",
+]
+
+# The benchmark metrics the curve tracks, and the short names of their "% vs sky-hook" columns.
+_TRACKED = {
+    "mean_return": "return",
+    "rms_body_acc": "body_acc",
+    "rms_tire_load": "tire_load",
+    "rms_susp_defl": "susp_defl",
+}
+# what goes to TensorBoard: the metrics and their % vs sky-hook
+_LOGGED = (*_TRACKED, *(f"{short}_vs_skyhook_pct" for short in _TRACKED.values()))
+CURVE_COLUMNS = (
+    "timesteps",
+    *_LOGGED,
+    "passive_return",
+    "skyhook_return",
+    "n_roads",
+    "seed",
+)
+"""Columns of ``learning_curve.csv``: environment steps; mean return (env's default reward)
+and RMS body acceleration (m/s²), dynamic tire load (N), suspension deflection (m) of the
+policy; each in % against sky-hook on the same roads (negative is better; for the return, the
+ratio of the costs ``-return``); the passive and sky-hook returns on those roads; the number
+of roads and the first road's seed."""
+
+
+def planned_timesteps(model, start: int, target: int) -> int:
+    """The ``num_timesteps`` at which ``model.learn`` stops when it runs from ``start`` to
+    ``target`` steps: SB3 only stops between rollouts (PPO: ``n_steps * n_envs`` steps each;
+    SAC with a step-unit ``train_freq``: ``train_freq * n_envs``), so it ends at the first
+    multiple of the rollout past ``target``."""
+    if target <= start:
+        return int(start)
+    if isinstance(model, OnPolicyAlgorithm):
+        grain = model.n_steps * model.n_envs
+    elif model.train_freq.unit == TrainFrequencyUnit.STEP:
+        grain = model.train_freq.frequency * model.n_envs
+    else:  # episode-unit train_freq: rollouts end with episodes, not on a step grid
+        grain = model.n_envs
+    return int(start + math.ceil((target - start) / grain) * grain)
+
+
+class RunProgress:
+    """One progress bar over all phases of a run.
+
+    Its unit is a step: one environment transition collected (the teacher's rollouts of the
+    behaviour-cloning warm start, the critic warm-up, learning) or one sample fitted once by
+    an epoch of behaviour cloning. The description names the phase under way.
+
+    Parameters
+    ----------
+    total : int
+        Steps of the whole run.
+    initial : int
+        Steps already done (a resumed run starts its bar there).
+    """
+
+    def __init__(self, total: int, initial: int = 0, **tqdm_kwargs) -> None:
+        if not 0 <= initial <= total:
+            raise ValueError(f"initial must be in [0, total={total}], got {initial!r}")
+        self.bar = tqdm(
+            total=int(total),
+            initial=int(initial),
+            unit="step",
+            unit_scale=True,
+            dynamic_ncols=True,
+            **tqdm_kwargs,
+        )
+
+    def phase(self, name: str) -> None:
+        self.bar.set_description(name, refresh=False)
+
+    def advance(self, steps: int) -> None:
+        self.bar.update(int(steps))
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+class ProgressCallback(BaseCallback):
+    """Advance a :class:`RunProgress` by the environment steps of one ``model.learn`` call."""
+
+    def __init__(self, progress: RunProgress, phase: str) -> None:
+        super().__init__(verbose=0)
+        self.progress = progress
+        self.phase_name = phase
+
+    def _on_training_start(self) -> None:
+        self.progress.phase(self.phase_name)
+        self._last = self.model.num_timesteps
+
+    def _on_step(self) -> bool:
+        n = self.model.num_timesteps
+        self.progress.advance(n - self._last)
+        self._last = n
+        return True
+
+
+class BenchmarkCallback(BaseCallback):
+    """Score the policy being trained on validation roads, at the start, every ``eval_freq``
+    environment steps and at the end of training.
+
+    Each evaluation drives the current model through :class:`agents.sb3.LearnedPolicy` (the
+    wrapper :func:`agents.training.load_policy` builds; with the current VecNormalize
+    statistics) in :func:`agents.evaluate.evaluate` on roads ``seed ... seed + n_roads - 1``;
+    sky-hook (2000 N s/m) and passive are scored once on the same roads. Every row is
+    recorded under ``benchmark/`` in the SB3 logger (TensorBoard) at the step it was taken
+    and appended to ``csv_path`` (columns :data:`CURVE_COLUMNS`), rewritten atomically after
+    each evaluation. A resumed run keeps the rows of its file up to the step it resumes from.
+
+    Evaluations happen where the checkpoints of :mod:`agents.training` happen (the start of a
+    rollout, right after an update), so a checkpoint at the same step holds the policy scored.
+
+    Parameters
+    ----------
+    eval_freq : int
+        Evaluate each time the step count passes a multiple of this (>= 1).
+    force_map : YieldForceMap
+        The training action map (policy output -> yield force).
+    n_roads : int
+        Validation roads per evaluation (>= 1).
+    seed : int
+        First road's seed; the roads must stay below the evaluation seeds
+        (``seed + n_roads <= EVAL_SEED``). Default: the validation seeds.
+    env_kwargs : mapping, optional
+        Scenario of the evaluations (``evaluate``'s ``env_kwargs``); default the standard one.
+        Leave out training-only reward weights: the curve is on the env's default reward.
+    csv_path : path, optional
+        Where to write the learning curve; None: TensorBoard only.
+    """
+
+    def __init__(
+        self,
+        eval_freq: int,
+        force_map: YieldForceMap,
+        n_roads: int = 4,
+        seed: int | None = None,
+        env_kwargs: Mapping[str, Any] | None = None,
+        csv_path: str | Path | None = None,
+    ) -> None:
+        from .tuning import VALIDATION_SEED
+
+        super().__init__(verbose=0)
+        seed = VALIDATION_SEED if seed is None else seed
+        if int(eval_freq) != eval_freq or eval_freq < 1:
+            raise ValueError(f"eval_freq must be an integer >= 1 step, got {eval_freq!r}")
+        if int(n_roads) != n_roads or n_roads < 1:
+            raise ValueError(f"n_roads must be an integer >= 1, got {n_roads!r}")
+        if int(seed) != seed or not 0 <= seed <= EVAL_SEED - n_roads:
+            raise ValueError(
+                f"seed must be an integer in [0, {EVAL_SEED - int(n_roads)}] so that the "
+                f"{n_roads} roads stay below the evaluation seeds ({EVAL_SEED}+), got {seed!r}"
+            )
+        self.eval_freq = int(eval_freq)
+        self.force_map = force_map
+        self.n_roads = int(n_roads)
+        self.seed = int(seed)
+        self.env_kwargs = dict(env_kwargs or {})
+        self.csv_path = None if csv_path is None else Path(csv_path)
+        self.references: dict[str, dict[str, float]] | None = None
+        self.rows: list[dict[str, float]] = []
+
+    def _score(self, policy) -> dict[str, float]:
+        return evaluate(policy, n_roads=self.n_roads, seed=self.seed, **self.env_kwargs)
+
+    def _on_training_start(self) -> None:
+        from .baselines import Passive, Skyhook
+
+        if self.references is None:
+            params = self.env_kwargs.get("params")
+            self.references = {
+                "passive": self._score(Passive(params=params)),
+                "skyhook": self._score(Skyhook(params=params)),
+            }
+        n = self.model.num_timesteps
+        if not self.rows and self.csv_path is not None and self.csv_path.exists():
+            # resumed: the rows a killed run wrote past its last checkpoint are dropped
+            self.rows = [r for r in read_learning_curve(self.csv_path) if r["timesteps"] <= n]
+        self._last = self.rows[-1]["timesteps"] if self.rows else None
+        if self._last != n:
+            self.evaluate()
+
+    def _on_rollout_start(self) -> None:
+        n = self.model.num_timesteps
+        if n // self.eval_freq > self._last // self.eval_freq:
+            self.evaluate()
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_training_end(self) -> None:
+        if self.model.num_timesteps != self._last:
+            self.evaluate()
+
+    def evaluate(self) -> dict[str, float]:
+        """Score the current policy now; returns (and records) its row."""
+        policy = LearnedPolicy.from_vec_normalize(
+            self.model, self.model.get_vec_normalize_env(), self.force_map
+        )
+        scores = self._score(policy)
+        sky = self.references["skyhook"]
+        n = int(self.model.num_timesteps)
+        row: dict[str, float] = {"timesteps": n}
+        row.update({key: scores[key] for key in _TRACKED})
+        for key, short in _TRACKED.items():
+            row[f"{short}_vs_skyhook_pct"] = 100.0 * (scores[key] / sky[key] - 1.0)
+        row["passive_return"] = self.references["passive"]["mean_return"]
+        row["skyhook_return"] = sky["mean_return"]
+        row["n_roads"] = self.n_roads
+        row["seed"] = self.seed
+        self.rows.append(row)
+        self._last = n
+        for key in _LOGGED:
+            self.logger.record(f"benchmark/{key}", row[key])
+        self.logger.dump(step=n)  # at the step of the policy scored, not of the next dump
+        if self.csv_path is not None:
+            _write_rows(self.csv_path, self.rows)
+        return row
+
+
+def _write_rows(path: Path, rows: list[Mapping[str, float]]) -> None:
+    # a kill while writing leaves the previous file: write aside, then rename over it
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=CURVE_COLUMNS)
+            writer.writeheader()
+            writer.writerows(rows)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def read_learning_curve(path: str | Path) -> list[dict[str, float]]:
+    """The rows of a ``learning_curve.csv`` (:data:`CURVE_COLUMNS`), numbers parsed.
+
+    Raises ``ValueError`` naming the file when a column is missing or a value is not a
+    number."""
+    path = Path(path)
+    with open(path, newline="") as f:
+        reader = csv.DictReader(f)
+        missing = [c for c in CURVE_COLUMNS if c not in (reader.fieldnames or ())]
+        if missing:
+            raise ValueError(f"{path} is not a learning curve: missing columns {missing}")
+        rows = []
+        for line, raw in enumerate(reader, start=2):
+            try:
+                row = {c: float(raw[c]) for c in CURVE_COLUMNS}
+            except (TypeError, ValueError) as e:
+                raise ValueError(f"{path}, line {line}: not a number ({e})") from e
+            for c in ("timesteps", "n_roads", "seed"):
+                row[c] = int(row[c])
+            rows.append(row)
+    return rows

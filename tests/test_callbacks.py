@@ -1,0 +1,155 @@
+"""Watching a training run: one progress bar over every phase that ends at exactly 100 %, and
+a learning curve whose rows are real validation-road evaluations of the policy trained."""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+import pytest
+
+import agents.callbacks as callbacks
+from agents.baselines import Passive, Skyhook
+from agents.callbacks import CURVE_COLUMNS, BenchmarkCallback, read_learning_curve
+from agents.evaluate import evaluate
+from agents.sb3 import YieldForceMap
+from agents.training import UserError, load_policy, resolve_config, train
+from agents.tuning import VALIDATION_SEED
+
+SHORT = {"episode_seconds": 0.5}
+TINY = {"n_envs": 4, "n_steps": 64, "batch_size": 128, "checkpoint_freq": 512}
+ROLLOUT = 4 * 64  # PPO steps per rollout of TINY
+PRETRAIN = {"teacher": "clipped_lqr", "samples": 2000, "epochs": 2, "critic_warmup": 256}
+
+
+@pytest.fixture
+def bars(monkeypatch):
+    """Every bar the training code opens, drawn into a string instead of the terminal."""
+    opened = []
+
+    class Recording(callbacks.tqdm):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, file=io.StringIO(), **kwargs)
+            opened.append(self)
+
+    monkeypatch.setattr(callbacks, "tqdm", Recording)
+    return opened
+
+
+def _config(timesteps, **overrides):
+    return resolve_config(
+        "ppo", seed=1, timesteps=timesteps, env_kwargs=SHORT, overrides={**TINY, **overrides}
+    )
+
+
+def _steps_of(run_dir) -> int:
+    from stable_baselines3 import PPO
+
+    return PPO.load(run_dir / "model.zip", device="cpu").num_timesteps
+
+
+@pytest.mark.parametrize("pretrain", [{}, PRETRAIN], ids=["from scratch", "behaviour cloning"])
+def test_one_bar_covers_every_phase_and_ends_at_100_percent(tmp_path, bars, pretrain):
+    # 1000 steps is not a whole number of rollouts: PPO runs on to the next one (1024)
+    train(_config(1000, pretrain=pretrain, eval_freq=0), tmp_path, tensorboard=False)
+    assert len(bars) == 1
+    bar = bars[0]
+    assert _steps_of(tmp_path) == 1024
+    # behaviour cloning: the teacher's 2000 transitions, then 2 epochs over those 2000 samples
+    bc = 2000 * (1 + 2) if pretrain else 0
+    assert bar.total == bc + 1024
+    assert bar.n == bar.total
+    assert "100%" in bar.fp.getvalue().rsplit("\r", 1)[-1]
+
+
+def test_resumed_bar_starts_at_the_steps_done_and_the_curve_continues(tmp_path, bars):
+    train(_config(1024, eval_freq=512), tmp_path, progress_bar=False, tensorboard=False)
+    assert bars == []  # no bar when none is asked for
+    (tmp_path / "model.zip").unlink()  # killed after its last checkpoint (1024 steps)
+    train(_config(2048, eval_freq=512), tmp_path, resume=True, tensorboard=False)
+    (bar,) = bars
+    assert bar.initial == 1024
+    assert bar.n == bar.total == 2048
+    rows = read_learning_curve(tmp_path / "learning_curve.csv")
+    assert [r["timesteps"] for r in rows] == [0, 512, 1024, 1536, 2048]
+
+
+def test_learning_curve_rows_are_validation_evaluations_of_the_policy(tmp_path):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    train(_config(1024, eval_freq=512), tmp_path, progress_bar=False)
+    rows = read_learning_curve(tmp_path / "learning_curve.csv")
+    # the start, each multiple of eval_freq passed, the end
+    assert [r["timesteps"] for r in rows] == [0, 512, 1024]
+    assert {r["n_roads"] for r in rows} == {4} and {r["seed"] for r in rows} == {VALIDATION_SEED}
+    # the last row is the saved policy, scored as a user would score it
+    final = evaluate(load_policy(tmp_path), n_roads=4, seed=VALIDATION_SEED, **SHORT)
+    for key in ("mean_return", "rms_body_acc", "rms_tire_load", "rms_susp_defl"):
+        assert rows[-1][key] == pytest.approx(final[key], rel=1e-12), key
+    sky = evaluate(Skyhook(2000.0), n_roads=4, seed=VALIDATION_SEED, **SHORT)
+    passive = evaluate(Passive(), n_roads=4, seed=VALIDATION_SEED, **SHORT)
+    for r in rows:
+        assert r["skyhook_return"] == sky["mean_return"]
+        assert r["passive_return"] == passive["mean_return"]
+        # cost ratio: both returns are negative
+        assert r["return_vs_skyhook_pct"] == pytest.approx(
+            100 * (-r["mean_return"] / -sky["mean_return"] - 1), rel=1e-12
+        )
+        assert r["susp_defl_vs_skyhook_pct"] == pytest.approx(
+            100 * (r["rms_susp_defl"] / sky["rms_susp_defl"] - 1), rel=1e-12
+        )
+    # training changed the policy, so the rows are not one evaluation repeated
+    assert len({r["mean_return"] for r in rows}) == 3
+    # TensorBoard holds the same numbers at the same steps
+    (events,) = (tmp_path / "tb").rglob("events.out.tfevents.*")
+    acc = EventAccumulator(str(events)).Reload()
+    logged = acc.Scalars("benchmark/body_acc_vs_skyhook_pct")
+    assert [e.step for e in logged] == [0, 512, 1024]
+    np.testing.assert_allclose(
+        [e.value for e in logged], [r["body_acc_vs_skyhook_pct"] for r in rows], rtol=1e-6
+    )
+
+
+def test_eval_freq_zero_writes_no_curve_and_bad_values_are_refused(tmp_path):
+    train(_config(256, eval_freq=0), tmp_path, progress_bar=False, tensorboard=False)
+    assert not (tmp_path / "learning_curve.csv").exists()
+    assert _config(256)["eval_freq"] == 512  # default: the checkpoint frequency
+    with pytest.raises(UserError, match="eval_freq"):
+        _config(256, eval_freq=-1)
+    with pytest.raises(UserError, match="eval_roads"):
+        _config(256, eval_roads=0)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"eval_freq": 0}, "eval_freq"),
+        ({"n_roads": 0}, "n_roads"),
+        ({"seed": 9_997}, "evaluation seeds"),  # roads 9997-10000 would reach them
+        ({"seed": -1}, "seed"),
+    ],
+)
+def test_benchmark_callback_refuses_bad_arguments(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        BenchmarkCallback(**{"eval_freq": 10, "force_map": YieldForceMap(), **kwargs})
+
+
+def test_read_learning_curve_names_a_file_that_is_not_one(tmp_path):
+    path = tmp_path / "learning_curve.csv"
+    path.write_text("timesteps,mean_return\n0,-1\n")
+    with pytest.raises(ValueError, match="missing columns"):
+        read_learning_curve(path)
+    path.write_text(",".join(CURVE_COLUMNS) + "\n" + ",".join(["x"] * len(CURVE_COLUMNS)) + "\n")
+    with pytest.raises(ValueError, match="line 2"):
+        read_learning_curve(path)
+
+
+def test_sac_bar_ends_at_100_percent(tmp_path, bars):
+    over = {"n_envs": 2, "learning_starts": 100, "buffer_size": 1000, "batch_size": 32}
+    cfg = resolve_config("sac", seed=2, timesteps=301, env_kwargs=SHORT, overrides=over)
+    train(cfg, tmp_path, tensorboard=False)
+    from stable_baselines3 import SAC
+
+    steps = SAC.load(tmp_path / "model.zip", device="cpu").num_timesteps
+    assert steps == 302  # 2 transitions per step: one past 301
+    assert bars[0].n == bars[0].total == steps
