@@ -182,6 +182,19 @@ def _parser() -> argparse.ArgumentParser:
         "--out", default="results/report", help="output folder (default: results/report)"
     )
     rp.add_argument("--n-roads", type=int, default=20, help="evaluation roads (default: 20)")
+    rp.add_argument(
+        "--no-bound",
+        action="store_true",
+        help="leave out the clairvoyant bound (row, gap column, Pareto point); computing it "
+        "takes minutes the first time, then it is read from results/oracle (default: off)",
+    )
+    rp.add_argument(
+        "--curves",
+        default="results/curves",
+        metavar="DIR",
+        help="folder of run folders whose learning_curve.csv the learning-curve figure plots "
+        "(python -m benchmarks.learning_curves writes them) (default: results/curves)",
+    )
 
     tu = sub.add_parser("tune", help="Optuna search over PPO hyperparameters and reward weights")
     tu.add_argument("--trials", type=int, default=20, help="trials this worker runs (default: 20)")
@@ -493,12 +506,22 @@ def _evaluate(args) -> int:
 
 
 def _report(args) -> int:
-    from .report import make_report
+    from .report import find_learning_curves, make_report
 
     _positive("--n-roads", args.n_roads)
     policy = _load(args.model)
     source = args.model or "shipped policy (agents/pretrained)"
-    path = make_report(policy, args.out, n_roads=args.n_roads, source=source)
+    curves = find_learning_curves(args.curves)
+    if not curves:
+        print(f"no learning_curve.csv under {args.curves}/: the report has no learning curve")
+    path = make_report(
+        policy,
+        args.out,
+        n_roads=args.n_roads,
+        source=source,
+        bound=not args.no_bound,
+        curves=curves,
+    )
     print(f"report written to {path}")
     return 0
 

@@ -14,8 +14,13 @@ of the physics:
   Figs. 5-8);
 - ``psd_body_acc.png`` and ``rms_bars.png``: body-acceleration PSD with the ISO 2631-1 Wk
   weighting, and RMS / Wk-RMS bars, on the standard benchmark roads;
-- ``pareto.png``: comfort against suspension travel for every baseline, the policy and a
-  sweep of the sky-hook gain;
+- ``pareto.png``: comfort against suspension travel for every baseline, the policy, a sweep
+  of the sky-hook gain and the clairvoyant bound of :mod:`agents.oracle` (the best yield-force
+  sequence of each road, the road known in advance), which is also a row of the benchmark
+  table with the share of the sky-hook → bound gap each controller closes;
+- ``learning_curves.png``: validation return against environment steps of training runs
+  (their ``learning_curve.csv``, :class:`agents.callbacks.BenchmarkCallback`), with sky-hook
+  and passive on the same roads as lines;
 - ``bump.png``: response to the 5 cm 1-cos bump of :func:`agents.evaluate.bump_test`;
 - ``bouc_wen_loops.png``: force-displacement and force-velocity loops of the modified Bouc-Wen
   MR damper (:class:`mr_suspension_env.dampers.BoucWen`) for the 2.5 Hz, 1.5 cm sine of
@@ -47,6 +52,7 @@ from mr_suspension_env.simulator import EnvConfig
 
 from .baselines import Passive, Skyhook
 from .evaluate import (
+    BENCHMARK_METRICS,
     BUMP_METRICS,
     EVAL_SEED,
     all_baselines,
@@ -57,7 +63,14 @@ from .evaluate import (
     run_episode,
 )
 
-__all__ = ["BUMP", "C_SKY_BODE", "C_SKY_SWEEP", "make_report"]
+__all__ = [
+    "BUMP",
+    "C_SKY_BODE",
+    "C_SKY_SWEEP",
+    "find_learning_curves",
+    "make_report",
+    "plot_learning_curves",
+]
 
 C_SKY_BODE = (0.0, 1000.0, 2000.0, 3000.0, 4000.0)
 """Sky-hook coefficients of the Fig. 3 curves, N s/m (the paper picks 2000 among them)."""
@@ -75,6 +88,7 @@ BUMP = {
 that the figure can mark the bump and the table and the curves come from the same runs."""
 
 _STANDARD_ROADS = 20  # the standard benchmark (README "Results")
+_BOUND = "bound"  # the clairvoyant bound's row (agents.oracle.bound_rows)
 _SKY_C = 2000.0  # the paper's compromise gain (Fig. 3), N s/m
 _FREQ_RANGE = (0.1, 50.0)  # Hz, the paper's Fig. 3 axis
 _PSD_RANGE = (0.5, 50.0)  # Hz: below 0.5 Hz a 10 s record holds too few cycles to resolve
@@ -129,6 +143,8 @@ def make_report(
     fast: bool = False,
     source: str | None = None,
     command: str | None = None,
+    bound: bool | Mapping[str, Any] | None = None,
+    curves: Mapping[str, str | Path] | None = None,
 ) -> Path:
     """Write ``out_dir/report.md`` with its figures, all computed in this run.
 
@@ -155,6 +171,17 @@ def make_report(
         Default: the policy's class (and its SB3 model's).
     command : str, optional
         The command that produced the report. Default: this process's ``sys.argv``.
+    bound : bool or mapping, optional
+        The clairvoyant bound (:func:`agents.oracle.bound`) as a benchmark row, a column of the
+        share of the sky-hook → bound gap each controller closes, and a point of the Pareto
+        figure. True: computed on the benchmark roads (minutes the first time for 20 roads,
+        then read from its cache in ``results/oracle``); a mapping: a :func:`bound` result on
+        exactly those roads (``n_roads`` roads of ``seconds`` from ``EVAL_SEED``); False: left
+        out. Default: True, False with ``fast``.
+    curves : mapping, optional
+        Label (e.g. ``"PPO"``) → a ``learning_curve.csv`` or the run folder holding one, for
+        the learning-curve figure (:func:`find_learning_curves` gathers them). Default: none;
+        the report then says that it has no learning curve.
 
     Returns
     -------
@@ -175,10 +202,16 @@ def make_report(
     params = QuarterCarParams()
     trio = {"passive": Passive(), "skyhook": Skyhook(_SKY_C), policy_name: policy}
     bench = {"n_roads": budget.n_roads, "episode_seconds": budget.seconds}
+    optimum = _bound(not fast if bound is None else bound, budget)
+    learning = {label: _curve_file(path) for label, path in (curves or {}).items()}
 
     bode = _fig_bode(out, params, budget.n_freqs)
     timeresp = _fig_time(out, trio, params, budget.window)
     rows = compare({**all_baselines(), policy_name: policy}, **bench)
+    if optimum is not None:
+        from .oracle import bound_rows
+
+        rows = bound_rows(rows, optimum)
     psd = _fig_psd(out, trio, bench)
     bars = _fig_rms_bars(out, rows, list(trio))
     sweep = compare({f"C_sky={c:g}": Skyhook(c) for c in budget.sweep}, **bench)
@@ -186,6 +219,7 @@ def make_report(
         row["c_sky"] = c
     pareto = _fig_pareto(out, rows, sweep, policy_name)
     bump_rows, bump = _fig_bump(out, trio, policy_name, policy)
+    curve_fig = _fig_learning_curves(out, learning)
     gif = _animation(out, policy, budget.gif_seconds)
     loops = _fig_bouc_wen(out)
 
@@ -195,7 +229,7 @@ def make_report(
         command=command or "python " + shlex.join(sys.argv),
         budget=budget,
         fast=fast,
-        figures=[bode, timeresp, psd, bars, pareto, bump, loops, gif],
+        figures=[bode, timeresp, psd, bars, pareto, bump, curve_fig, loops, gif],
         rows=rows,
         bump_rows=bump_rows,
         seed_paragraph=_seed_paragraph(bode, psd, rows, policy_name),
@@ -204,6 +238,55 @@ def make_report(
     path = out / "report.md"
     path.write_text(text)
     return path
+
+
+def _bound(bound: bool | Mapping[str, Any], budget: _Budget) -> Mapping[str, Any] | None:
+    """The bound on the benchmark roads of ``budget``, or None; a given result is checked to
+    be on those roads (a bound of other roads would be no bound of these)."""
+    if bound is False:
+        return None
+    steps = round(budget.seconds / EnvConfig().control_dt)
+    if bound is True:
+        from .oracle import bound as compute
+
+        return compute(budget.n_roads, EVAL_SEED, episode_seconds=budget.seconds)
+    if not isinstance(bound, Mapping):
+        raise TypeError(f"bound must be a bool or an agents.oracle.bound() result, got {bound!r}")
+    shape = np.shape(bound.get("forces"))
+    if bound.get("n_roads") != budget.n_roads or shape != (budget.n_roads, steps):
+        raise ValueError(
+            f"bound must be computed on the report's {budget.n_roads} road(s) of "
+            f"{budget.seconds:g} s ({steps} steps), got n_roads={bound.get('n_roads')!r} and "
+            f"forces of shape {shape}"
+        )
+    return bound
+
+
+def _curve_file(path: str | Path) -> Path:
+    path = Path(path)
+    if path.is_dir():
+        path = path / "learning_curve.csv"
+    if not path.is_file():
+        raise ValueError(f"curves: {path} is not a learning_curve.csv (train with eval_freq > 0)")
+    return path
+
+
+def find_learning_curves(folder: str | Path) -> dict[str, Path]:
+    """The ``learning_curve.csv`` of each run folder directly under ``folder`` (e.g.
+    ``results/curves``, written by ``benchmarks/learning_curves.py``), labelled by the run's
+    algorithm (``"PPO"``, ``"SAC"``; the folder name when two runs share one). Empty when
+    ``folder`` holds none."""
+    import yaml
+
+    found: dict[str, Path] = {}
+    for csv_path in sorted(Path(folder).glob("*/learning_curve.csv")):
+        label = csv_path.parent.name
+        config = csv_path.parent / "config.yml"
+        if config.is_file():
+            algo = (yaml.safe_load(config.read_text()) or {}).get("algo")
+            label = str(algo).upper() if algo else label
+        found[label if label not in found else csv_path.parent.name] = csv_path
+    return found
 
 
 def _describe(policy) -> str:
@@ -218,7 +301,7 @@ def _describe(policy) -> str:
 class _Figure:
     """One figure of the report: file name, heading, caption and the numbers measured for it."""
 
-    file: str
+    file: str | None  # None: nothing to draw, the caption says why
     title: str
     caption: str
     facts: dict[str, Any]
@@ -494,7 +577,7 @@ def _fig_pareto(out: Path, rows, sweep, policy_name: str) -> _Figure:
     )
     labels = []
     for r in rows:
-        mine = r["policy"] == policy_name
+        mine, oracle = r["policy"] == policy_name, r["policy"] == _BOUND
         x, y = r["rms_body_acc"], 1e3 * r["rms_susp_defl"]
         ax.scatter(
             x,
@@ -502,12 +585,13 @@ def _fig_pareto(out: Path, rows, sweep, policy_name: str) -> _Figure:
             c=[r["rms_tire_load"]],
             cmap=cmap,
             norm=norm,
-            s=160 if mine else 70,
-            marker="*" if mine else "o",
+            s=160 if mine else 120 if oracle else 70,
+            marker="*" if mine else "X" if oracle else "o",
             edgecolors="k",
             zorder=3,
+            label="clairvoyant bound (road known in advance)" if oracle else None,
         )
-        style = {"fontsize": 9, "weight": "bold"} if mine else {"fontsize": 8}
+        style = {"fontsize": 9, "weight": "bold"} if mine or oracle else {"fontsize": 8}
         labels.append((x, y, r["policy"], style))
     labels.sort(key=lambda label: label[2] != policy_name)  # the policy's label is placed first
     labels += [
@@ -531,10 +615,11 @@ def _fig_pareto(out: Path, rows, sweep, policy_name: str) -> _Figure:
     by = {r["policy"]: r for r in rows}
     me = by[policy_name]
     keys = ("rms_body_acc", "rms_tire_load", "rms_susp_defl")
+    # the bound is no controller (it knows the road): said apart, below
     dominated_by = [
         r["policy"]
         for r in every
-        if r["policy"] != policy_name
+        if r["policy"] not in (policy_name, _BOUND)
         and all(r[k] <= me[k] for k in keys)
         and any(r[k] < me[k] for k in keys)
     ]
@@ -553,6 +638,15 @@ def _fig_pareto(out: Path, rows, sweep, policy_name: str) -> _Figure:
             "and travel."
         )
     )
+    if _BOUND in by:
+        b = by[_BOUND]
+        caption += (
+            f" The cross is the clairvoyant bound: {b['rms_body_acc']:.3f} m/s², "
+            f"{1e3 * b['rms_susp_defl']:.2f} mm, {b['rms_tire_load']:.0f} N: the least cost "
+            "(−return, the env's equal weighting of the three) found with each road known in "
+            "advance. It minimises that weighted sum, so it need not beat every controller on "
+            "every metric."
+        )
     return _Figure("pareto.png", "Comfort vs suspension travel", caption, {})
 
 
@@ -676,6 +770,99 @@ def _fig_bump(out: Path, trio: Mapping[str, Any], policy_name: str, policy):
         + "The table below lists every controller."
     )
     return rows, _Figure("bump.png", "Bump response", caption, {})
+
+
+def plot_learning_curves(curves: Mapping[str, str | Path], path: str | Path) -> dict[str, dict]:
+    """Validation return against environment steps, one panel per run (shared return axis),
+    sky-hook and passive on the same roads as horizontal lines; saved to ``path``.
+
+    ``curves`` maps a label to a ``learning_curve.csv``. Returns, per label, the final and the
+    best row and the number of evaluations."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import EngFormatter
+
+    from .callbacks import read_learning_curve
+
+    if not curves:
+        raise ValueError("curves must name at least one learning_curve.csv")
+    data = {label: read_learning_curve(p) for label, p in curves.items()}
+    empty = [label for label, rows in data.items() if not rows]
+    if empty:
+        raise ValueError(f"curves {empty}: the learning_curve.csv holds no evaluation")
+    fig, axes = plt.subplots(
+        1, len(data), figsize=(4.8 * len(data) + 1.0, 4.4), sharey=True, squeeze=False
+    )
+    facts = {}
+    colours = plt.cm.tab10(np.arange(len(data)) % 10)
+    for ax, (label, rows), colour in zip(axes[0], data.items(), colours, strict=True):
+        steps = [r["timesteps"] for r in rows]
+        ax.plot(steps, [r["mean_return"] for r in rows], "o-", color=colour, ms=3.5, label=label)
+        # the references of each run's own roads (runs may differ in roads or scenario)
+        for key, name, style in (
+            ("skyhook_return", "sky-hook", "--"),
+            ("passive_return", "passive", ":"),
+        ):
+            ax.axhline(rows[0][key], color="0.3", ls=style, lw=1.2, label=name)
+        first = rows[0]
+        ax.set_title(
+            f"{label}: {first['n_roads']} validation roads (seeds {first['seed']}–"
+            f"{first['seed'] + first['n_roads'] - 1})",
+            fontsize=10,
+        )
+        ax.set_xlabel("environment steps")
+        ax.xaxis.set_major_formatter(EngFormatter(sep=""))
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+        facts[label] = {
+            "final": rows[-1],
+            "best": max(rows, key=lambda r: r["mean_return"]),
+            "n_evaluations": len(rows),
+        }
+    axes[0][0].set_ylabel("mean return, env's default reward (higher is better)")
+    fig.suptitle("Learning curves: validation return during training")
+    fig.tight_layout()
+    _save(fig, Path(path))
+    return facts
+
+
+def _fig_learning_curves(out: Path, curves: Mapping[str, Path]) -> _Figure:
+    title = "Learning curves"
+    if not curves:
+        caption = (
+            "No learning curve was given to this report, so there is no figure. Train with "
+            "`eval_freq` > 0 (the default) to get a run's `learning_curve.csv`, or run "
+            "`python -m benchmarks.learning_curves` (PPO and SAC into `results/curves/`, which "
+            "`python train.py report` reads)."
+        )
+        return _Figure(None, title, caption, {})
+    facts = plot_learning_curves(curves, out / "learning_curves.png")
+    parts = []
+    for label, f in facts.items():
+        last, best = f["final"], f["best"]
+        verdict = "above" if last["mean_return"] > last["skyhook_return"] else "not above"
+        parts.append(
+            f"{label}: {f['n_evaluations']} evaluations up to {last['timesteps']:,} steps; final "
+            f"return {last['mean_return']:.1f} ({verdict} sky-hook's "
+            f"{last['skyhook_return']:.1f}; passive {last['passive_return']:.1f}; cost "
+            f"{last['return_vs_skyhook_pct']:+.1f} % vs sky-hook, body acc "
+            f"{last['body_acc_vs_skyhook_pct']:+.1f} %, tire load "
+            f"{last['tire_load_vs_skyhook_pct']:+.1f} %, travel "
+            f"{last['susp_defl_vs_skyhook_pct']:+.1f} %), best {best['mean_return']:.1f} at "
+            f"{best['timesteps']:,} steps"
+        )
+    caption = (
+        "Each point scores the policy being trained on validation roads (never the evaluation "
+        "roads of the tables), as `agents.callbacks.BenchmarkCallback` logged it; lines: "
+        "sky-hook (2000 N·s/m) and passive on the same roads. "
+        + "; ".join(parts)
+        + ". Sources: "
+        + ", ".join(f"`{p}`" for p in curves.values())
+        + "."
+    )
+    return _Figure("learning_curves.png", title, caption, facts)
 
 
 def _fig_bouc_wen(out: Path) -> _Figure:
@@ -818,6 +1005,32 @@ def _seed_paragraph(bode: _Figure, psd: _Figure, rows, policy_name: str) -> str:
     return " ".join(lines)
 
 
+def _benchmark_table(rows, policy_name: str) -> list[str]:
+    """The benchmark table, with the bound's row and gap column when the rows hold them, and
+    what the gap column means."""
+    from .oracle import GAP_COLUMN
+
+    by = {r["policy"]: r for r in rows}
+    if _BOUND not in by:
+        return [
+            format_table(rows),
+            "No clairvoyant bound in this report (`python train.py report` adds it; fast mode "
+            "leaves it out), so no share of the sky-hook → bound gap is shown.",
+        ]
+    b, me = by[_BOUND], by[policy_name]
+    note = (
+        f"Row **bound**: the clairvoyant bound of `agents.oracle` — the cheapest yield-force "
+        "sequence its optimiser found for each road with the whole road known in advance, "
+        "replayed in the env, and never dearer than any baseline's own sequence on any road: "
+        "what a controller that sees the future could reach. Its return is "
+        f"{b['mean_return']:.1f} against sky-hook's {by['skyhook']['mean_return']:.1f} and "
+        f"passive's {by['passive']['mean_return']:.1f}. The last column is the share of the "
+        "sky-hook → bound gap in cost (−return) each controller closes: 0 is sky-hook, 1 the "
+        f"bound, below 0 worse than sky-hook. {policy_name} closes {me['gap_closed']:.2f}."
+    )
+    return [format_table(rows, {**BENCHMARK_METRICS, **GAP_COLUMN}), note]
+
+
 def _markdown(
     *,
     policy_name: str,
@@ -849,9 +1062,12 @@ def _markdown(
         seed_paragraph,
     ]
     for fig in figures:
-        parts += [f"## {fig.title}", f"![{fig.title}]({fig.file})", fig.caption]
+        parts.append(f"## {fig.title}")
+        if fig.file is not None:
+            parts.append(f"![{fig.title}]({fig.file})")
+        parts.append(fig.caption)
         if fig.file == "rms_bars.png":
-            parts += ["### Benchmark, every controller", format_table(rows)]
+            parts += ["### Benchmark, every controller", *_benchmark_table(rows, policy_name)]
         if fig.file == "bump.png":
             parts += ["### Bump table", format_table(bump_rows, BUMP_METRICS)]
     return "\n\n".join(parts) + "\n"

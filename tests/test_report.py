@@ -12,7 +12,11 @@ from PIL import Image
 from test_analysis import _seed_laplace
 
 from agents.baselines import Skyhook
-from agents.report import C_SKY_BODE, make_report
+from agents.callbacks import read_learning_curve
+from agents.evaluate import EVAL_SEED
+from agents.oracle import bound
+from agents.report import C_SKY_BODE, find_learning_curves, make_report
+from agents.training import resolve_config, train
 from mr_suspension_env import QuarterCarParams
 from mr_suspension_env.analysis import frequency_response
 
@@ -25,6 +29,7 @@ FIGURES = (
     "bump.png",
 )
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+SHORT = {"episode_seconds": 0.5}
 
 
 @pytest.fixture(scope="module")
@@ -33,6 +38,33 @@ def report(tmp_path_factory):
     # differ from the paper's sky-hook so a mix-up of the two would show.
     out = tmp_path_factory.mktemp("report")
     return make_report(Skyhook(1500.0), out, policy_name="learned", fast=True, command="pytest")
+
+
+@pytest.fixture(scope="module")
+def curve_run(tmp_path_factory):
+    """A real (tiny) training run with its learning curve."""
+    run = tmp_path_factory.mktemp("curves") / "ppo"
+    overrides = {"n_envs": 4, "n_steps": 64, "batch_size": 128, "eval_freq": 256}
+    cfg = resolve_config("ppo", seed=1, timesteps=512, env_kwargs=SHORT, overrides=overrides)
+    train(cfg, run, progress_bar=False, tensorboard=False)
+    return run
+
+
+@pytest.fixture(scope="module")
+def tiny_bound(tmp_path_factory):
+    # the fast report's roads (2 roads of 2 s from EVAL_SEED), a short optimisation
+    settings = {"starts": ("skyhook",), "widths": (100.0,), "iterations": (5,)}
+    cache = tmp_path_factory.mktemp("oracle")
+    return bound(2, EVAL_SEED, settings=settings, cache_dir=cache, episode_seconds=2.0)
+
+
+@pytest.fixture(scope="module")
+def full_report(tmp_path_factory, curve_run, tiny_bound):
+    out = tmp_path_factory.mktemp("full_report")
+    curves = find_learning_curves(curve_run.parent)
+    return make_report(
+        Skyhook(1500.0), out, fast=True, command="pytest", bound=tiny_bound, curves=curves
+    )
 
 
 @pytest.fixture(scope="module")
@@ -106,3 +138,54 @@ def test_bode_csv_matches_seed_laplace_system(bode):
 def test_policy_name_must_not_shadow_a_baseline(tmp_path):
     with pytest.raises(ValueError, match="policy_name"):
         make_report(Skyhook(), tmp_path, policy_name="skyhook", fast=True)
+
+
+def test_report_without_bound_or_curves_says_so(report):
+    text = report.read_text()
+    assert "No clairvoyant bound in this report" in text
+    assert "| bound |" not in text and "gap closed" not in text
+    assert "No learning curve was given to this report" in text
+    assert "learning_curves.png" not in text
+    assert not (report.parent / "learning_curves.png").exists()
+
+
+def test_bound_is_a_table_row_with_the_gap_column_and_a_pareto_point(full_report, tiny_bound):
+    text = full_report.read_text()
+    header = next(line for line in text.splitlines() if line.startswith("| policy | body acc"))
+    assert header.rstrip(" |").endswith("share of the sky-hook → bound gap closed (-)")
+    rows = {
+        line.split("|")[1].strip(): [c.strip() for c in line.split("|")[2:-1]]
+        for line in text.splitlines()
+        if line.startswith("| ")
+        and len(line.split("|")) == len(header.split("|"))
+        and line != header
+    }
+    assert rows["bound"][-1] == "1" and rows["skyhook"][-1] == "0"
+    # the bound's return, as the oracle reported it, in its row and the table note
+    return_col = header.split("|")[2:-1].index(" mean return (-) ")
+    assert rows["bound"][return_col].startswith(f"{tiny_bound['mean_return']:.4g}")
+    # no controller beats the bound's cost, so none closes more than the whole gap
+    assert all(float(cells[-1]) <= 1.0 for cells in rows.values())
+    # the Pareto figure's caption describes the point it drew for the bound
+    pareto = text.split("## Comfort vs suspension travel", 1)[1].split("## ", 1)[0]
+    assert f"The cross is the clairvoyant bound: {tiny_bound['rms_body_acc']:.3f} m/s²" in pareto
+    assert "Pareto-dominated by bound" not in pareto
+
+
+def test_learning_curve_figure_from_a_run(full_report, curve_run):
+    assert "![Learning curves](learning_curves.png)" in full_report.read_text()
+    path = full_report.parent / "learning_curves.png"
+    assert path.read_bytes()[:8] == PNG_SIGNATURE
+    with Image.open(path) as im:
+        assert 500 <= im.size[0] <= 3000
+    last = read_learning_curve(curve_run / "learning_curve.csv")[-1]
+    text = full_report.read_text()
+    assert f"PPO: 3 evaluations up to {last['timesteps']:,} steps" in text
+    assert f"final return {last['mean_return']:.1f}" in text
+
+
+def test_bound_of_other_roads_is_refused(tmp_path, tiny_bound):
+    with pytest.raises(ValueError, match="bound must be computed on the report's 2 road"):
+        make_report(Skyhook(), tmp_path, fast=True, seconds=1.0, bound=tiny_bound)
+    with pytest.raises(ValueError, match="not a learning_curve.csv"):
+        make_report(Skyhook(), tmp_path, fast=True, curves={"PPO": tmp_path})
