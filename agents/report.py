@@ -773,11 +773,15 @@ def _fig_bump(out: Path, trio: Mapping[str, Any], policy_name: str, policy):
 
 
 def plot_learning_curves(curves: Mapping[str, str | Path], path: str | Path) -> dict[str, dict]:
-    """Validation return against environment steps, one panel per run (shared return axis),
-    sky-hook and passive on the same roads as horizontal lines; saved to ``path``.
+    """Validation return against environment steps, one column per run, saved to ``path``.
+
+    Top row: the return (shared axis), sky-hook and passive on the same roads as horizontal
+    lines. Bottom row: the cost and the three RMS metrics in % against sky-hook (0 = sky-hook,
+    below is better), the axis cut at the range of the second half of the runs (the first
+    evaluations of a run from scratch are tens of % off and would flatten the rest).
 
     ``curves`` maps a label to a ``learning_curve.csv``. Returns, per label, the final and the
-    best row and the number of evaluations."""
+    best row (by return) and the number of evaluations."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -793,36 +797,55 @@ def plot_learning_curves(curves: Mapping[str, str | Path], path: str | Path) -> 
     if empty:
         raise ValueError(f"curves {empty}: the learning_curve.csv holds no evaluation")
     fig, axes = plt.subplots(
-        1, len(data), figsize=(4.8 * len(data) + 1.0, 4.4), sharey=True, squeeze=False
+        2,
+        len(data),
+        figsize=(4.8 * len(data) + 1.0, 7.6),
+        sharey="row",
+        squeeze=False,
+        gridspec_kw={"height_ratios": (1.2, 1)},
     )
-    facts = {}
+    metrics_pct = (
+        ("return_vs_skyhook_pct", "cost (−return)", "k", "-"),
+        ("body_acc_vs_skyhook_pct", "body acc", "tab:red", "--"),
+        ("tire_load_vs_skyhook_pct", "tire load", "tab:green", "-."),
+        ("susp_defl_vs_skyhook_pct", "travel", "tab:purple", ":"),
+    )
+    facts, late = {}, [5.0]
     colours = plt.cm.tab10(np.arange(len(data)) % 10)
-    for ax, (label, rows), colour in zip(axes[0], data.items(), colours, strict=True):
+    for (top, bottom), (label, rows), colour in zip(axes.T, data.items(), colours, strict=True):
         steps = [r["timesteps"] for r in rows]
-        ax.plot(steps, [r["mean_return"] for r in rows], "o-", color=colour, ms=3.5, label=label)
+        top.plot(steps, [r["mean_return"] for r in rows], "o-", color=colour, ms=3.5, label=label)
         # the references of each run's own roads (runs may differ in roads or scenario)
         for key, name, style in (
             ("skyhook_return", "sky-hook", "--"),
             ("passive_return", "passive", ":"),
         ):
-            ax.axhline(rows[0][key], color="0.3", ls=style, lw=1.2, label=name)
+            top.axhline(rows[0][key], color="0.3", ls=style, lw=1.2, label=name)
         first = rows[0]
-        ax.set_title(
+        top.set_title(
             f"{label}: {first['n_roads']} validation roads (seeds {first['seed']}–"
             f"{first['seed'] + first['n_roads'] - 1})",
             fontsize=10,
         )
-        ax.set_xlabel("environment steps")
-        ax.xaxis.set_major_formatter(EngFormatter(sep=""))
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="best", fontsize=8)
+        for key, name, c, ls in metrics_pct:
+            bottom.plot(steps, [r[key] for r in rows], color=c, ls=ls, lw=1.3, label=name)
+            late += [abs(r[key]) for r in rows[len(rows) // 2 :]]
+        bottom.axhline(0.0, color="0.3", ls="--", lw=1.2)
+        bottom.set_xlabel("environment steps")
+        for ax in (top, bottom):
+            ax.xaxis.set_major_formatter(EngFormatter(sep=""))
+            ax.grid(True, alpha=0.3)
+            ax.legend(loc="best", fontsize=8)
         facts[label] = {
             "final": rows[-1],
             "best": max(rows, key=lambda r: r["mean_return"]),
             "n_evaluations": len(rows),
         }
-    axes[0][0].set_ylabel("mean return, env's default reward (higher is better)")
-    fig.suptitle("Learning curves: validation return during training")
+    limit = 1.3 * max(late)
+    axes[1][0].set_ylim(-limit, limit)
+    axes[0][0].set_ylabel("mean return, env's default reward\n(higher is better)")
+    axes[1][0].set_ylabel("vs sky-hook on the same roads (%)\n(below 0 is better)")
+    fig.suptitle("Learning curves: the policy being trained, scored on validation roads")
     fig.tight_layout()
     _save(fig, Path(path))
     return facts
@@ -855,8 +878,10 @@ def _fig_learning_curves(out: Path, curves: Mapping[str, Path]) -> _Figure:
         )
     caption = (
         "Each point scores the policy being trained on validation roads (never the evaluation "
-        "roads of the tables), as `agents.callbacks.BenchmarkCallback` logged it; lines: "
-        "sky-hook (2000 N·s/m) and passive on the same roads. "
+        "roads of the tables), as `agents.callbacks.BenchmarkCallback` logged it. Top: the "
+        "return, with sky-hook (2000 N·s/m) and passive on the same roads as lines; bottom: "
+        "cost and RMS body acceleration, dynamic tire load and suspension travel in % against "
+        "sky-hook (the axis cut to the later evaluations' range). "
         + "; ".join(parts)
         + ". Sources: "
         + ", ".join(f"`{p}`" for p in curves.values())
