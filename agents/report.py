@@ -607,7 +607,7 @@ def _fig_pareto(out: Path, rows, sweep, policy_name: str) -> _Figure:
     ax.set_title(f"Comfort vs travel on the benchmark ({n_roads} roads); lower left is better")
     ax.grid(True, alpha=0.3)
     ax.margins(0.07)  # room for the labels of the outermost points
-    ax.legend(loc="upper right", fontsize=8)
+    ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
     _place_labels(ax, labels)  # after the layout: it works in display coordinates
     _save(fig, out / "pareto.png")
