@@ -25,7 +25,7 @@ from stable_baselines3.common.type_aliases import TrainFrequencyUnit
 from tqdm.auto import tqdm
 
 from .evaluate import EVAL_SEED, evaluate
-from .sb3 import LearnedPolicy, YieldForceMap
+from .sb3 import OBSERVATIONS, LearnedPolicy, YieldForceMap
 
 __all__ = [
     "CURVE_COLUMNS",
@@ -163,6 +163,9 @@ class BenchmarkCallback(BaseCallback):
         Leave out training-only reward weights: the curve is on the env's default reward.
     csv_path : path, optional
         Where to write the learning curve; None: TensorBoard only.
+    observation : str
+        What the network reads (``"raw"``, ``"scale_free"``, ...; the run config's
+        ``observation``), as :class:`agents.sb3.LearnedPolicy` takes it.
     """
 
     def __init__(
@@ -173,6 +176,7 @@ class BenchmarkCallback(BaseCallback):
         seed: int | None = None,
         env_kwargs: Mapping[str, Any] | None = None,
         csv_path: str | Path | None = None,
+        observation: str = "raw",
     ) -> None:
         from .tuning import VALIDATION_SEED
 
@@ -187,8 +191,11 @@ class BenchmarkCallback(BaseCallback):
                 f"seed must be an integer in [0, {EVAL_SEED - int(n_roads)}] so that the "
                 f"{n_roads} roads stay below the evaluation seeds ({EVAL_SEED}+), got {seed!r}"
             )
+        if observation not in OBSERVATIONS:
+            raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
         self.eval_freq = int(eval_freq)
         self.force_map = force_map
+        self.observation = observation
         self.n_roads = int(n_roads)
         self.seed = int(seed)
         self.env_kwargs = dict(env_kwargs or {})
@@ -231,7 +238,7 @@ class BenchmarkCallback(BaseCallback):
     def evaluate(self) -> dict[str, float]:
         """Score the current policy now; returns (and records) its row."""
         policy = LearnedPolicy.from_vec_normalize(
-            self.model, self.model.get_vec_normalize_env(), self.force_map
+            self.model, self.model.get_vec_normalize_env(), self.force_map, self.observation
         )
         scores = self._score(policy)
         sky = self.references["skyhook"]

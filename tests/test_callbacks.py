@@ -74,10 +74,14 @@ def test_resumed_bar_starts_at_the_steps_done_and_the_curve_continues(tmp_path, 
     assert [r["timesteps"] for r in rows] == [0, 512, 1024, 1536, 2048]
 
 
-def test_learning_curve_rows_are_validation_evaluations_of_the_policy(tmp_path):
+# scale_free_command: a stateful policy on transformed observations, which the callback must
+# build as load_policy does
+@pytest.mark.parametrize("observation", ["raw", "scale_free_command"])
+def test_learning_curve_rows_are_validation_evaluations_of_the_policy(tmp_path, observation):
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-    train(_config(1024, eval_freq=512), tmp_path, progress_bar=False)
+    config = _config(1024, eval_freq=512, observation=observation)
+    train(config, tmp_path, progress_bar=False)
     rows = read_learning_curve(tmp_path / "learning_curve.csv")
     # the start, each multiple of eval_freq passed, the end
     assert [r["timesteps"] for r in rows] == [0, 512, 1024]
@@ -127,6 +131,7 @@ def test_eval_freq_zero_writes_no_curve_and_bad_values_are_refused(tmp_path):
         ({"n_roads": 0}, "n_roads"),
         ({"seed": 9_997}, "evaluation seeds"),  # roads 9997-10000 would reach them
         ({"seed": -1}, "seed"),
+        ({"observation": "pixels"}, "observation"),
     ],
 )
 def test_benchmark_callback_refuses_bad_arguments(kwargs, match):
