@@ -13,8 +13,9 @@ margin over all cells and metrics.
     python -m benchmarks.generalist shipped --seed 10000           # the reported numbers
 
 ``RUN_DIR`` is a ``train.py`` run folder (``RUN_DIR@1000000`` one of its checkpoints,
-``RUN_DIR@all`` every one), or ``shipped`` / ``specialist`` for the shipped policies. Settings are chosen with the default seed (validation roads); ``--seed 10000`` is
-for the README's numbers only.
+``RUN_DIR@all`` every one), or ``shipped`` / ``specialist`` for the shipped policies.
+Settings are chosen with the default seed (validation roads); ``--seed 10000`` is for the
+README's numbers only.
 """
 
 from __future__ import annotations
