@@ -13,7 +13,10 @@ The graph needs only an ONNX runtime (no SB3, no torch)::
 
 A policy that reads its own previous command (``observation: scale_free_command``, e.g. the
 shipped generalist) has a second input, ``previous_yield_force`` (batch x 1, N: the force it
-commanded one period earlier, 0 at the start), fed back by the caller.
+commanded one period earlier, 0 at the start), fed back by the caller. One that divides its
+observation by its running RMS (``observation: running_rms``) has the input ``rms_memory``
+(batch x 2: mean square and count of the episode's observations, zeros at the start) and a
+second output ``next_rms_memory``, which the caller feeds back at the next period.
 
 :class:`NumpyPolicy` is the same computation in a few lines of numpy, the reference for a
 hand-written fixed-size implementation on an ECU.
@@ -31,7 +34,7 @@ import numpy as np
 
 from mr_suspension_env.wrappers import BODY_VEL_INDEX, SUSP_VEL_INDEX, YieldForceMap, scale_free
 
-from .sb3 import LearnedPolicy, _input_scales
+from .sb3 import RMS_WINDOW, LearnedPolicy, _input_scales, network_input, rms_update
 
 __all__ = ["NumpyPolicy", "check_export", "export_onnx", "onnx_inputs"]
 
@@ -92,12 +95,13 @@ def _graph_module(policy: LearnedPolicy):
     observation = getattr(policy, "observation", "raw")
     free = observation.startswith("scale_free")
     command = observation == "scale_free_command"
+    rms = observation == "running_rms"
     n_in = N_OBS + command
 
     class Graph(nn.Module):
         def __init__(self) -> None:
             super().__init__()
-            scales = _input_scales(n_in, observation) if free else np.ones(n_in)
+            scales = _input_scales(n_in, observation) if free or rms else np.ones(n_in)
             self.register_buffer("scales", torch.tensor(scales, dtype=torch.float32))
             self.register_buffer("mean", torch.tensor(mean, dtype=torch.float32))
             self.register_buffer("std", torch.tensor(std, dtype=torch.float32))
@@ -110,6 +114,15 @@ def _graph_module(policy: LearnedPolicy):
 
         def forward(self, obs: torch.Tensor, previous: torch.Tensor | None = None):
             z = torch.cat([obs, previous], dim=1) if command else obs
+            if rms:  # agents.sb3.rms_update, then network_input
+                z = z / self.scales
+                r = torch.mean(z[:, :N_OBS] * z[:, :N_OBS], dim=1, keepdim=True)
+                ms, count = previous[:, :1], previous[:, 1:2]
+                weight = torch.clamp(1.0 / (count + 1.0), min=1.0 / RMS_WINDOW)
+                ms = ms + weight * (r - ms)
+                memory = torch.cat([ms, count + 1.0], dim=1)
+                size = torch.sqrt(ms)
+                z = torch.where(size > 0, z / torch.clamp(size, min=1e-30), 0.0)
             if free:  # mr_suspension_env.wrappers.scale_free
                 z = z / self.scales
                 base = z[:, :N_OBS]
@@ -126,17 +139,22 @@ def _graph_module(policy: LearnedPolicy):
             if fm.mode == "skyhook":
                 v2 = obs[:, BODY_VEL_INDEX : BODY_VEL_INDEX + 1]
                 gain = fm.cap * torch.exp2(fm.exponent * a)
-                return torch.where(v2 * dv >= 0.0, gain * torch.abs(v2), 0.0)
-            level = fm.cap * ((a + 1.0) * 0.5) ** fm.exponent
-            if fm.mode == "damping":
-                level = level * torch.abs(dv)
-            return level
+                force = torch.where(v2 * dv >= 0.0, gain * torch.abs(v2), 0.0)
+            else:
+                force = fm.cap * ((a + 1.0) * 0.5) ** fm.exponent
+                if fm.mode == "damping":
+                    force = force * torch.abs(dv)
+            return (force, memory) if rms else force
 
     return Graph().eval()
 
 
-def _reads_command(policy) -> bool:
-    return getattr(policy, "observation", "raw") == "scale_free_command"
+# the memory a stateful policy's graph reads: (input name, width)
+_MEMORY = {"scale_free_command": ("previous_yield_force", 1), "running_rms": ("rms_memory", 2)}
+
+
+def _memory(policy) -> tuple[str, int] | None:
+    return _MEMORY.get(getattr(policy, "observation", "raw"))
 
 
 def export_onnx(policy: LearnedPolicy, path: str | Path, opset: int = 18) -> Path:
@@ -153,10 +171,14 @@ def export_onnx(policy: LearnedPolicy, path: str | Path, opset: int = 18) -> Pat
     names = ["obs"]
     batch = torch.export.Dim("batch", min=1)
     shapes = {"obs": {0: batch}}
-    if _reads_command(policy):
-        example += (torch.zeros((1, 1), dtype=torch.float32),)
-        names.append("previous_yield_force")
+    outputs = ["yield_force"]
+    if _memory(policy):
+        name, width = _memory(policy)
+        example += (torch.zeros((1, width), dtype=torch.float32),)
+        names.append(name)
         shapes["previous"] = {0: batch}
+        if name == "rms_memory":
+            outputs.append("next_rms_memory")
     # the exporter logs one line per torchvision op it cannot register and warns about its
     # own pytree internals; neither concerns this graph
     registration = logging.getLogger("torch.onnx._internal.exporter._registration")
@@ -172,7 +194,7 @@ def export_onnx(policy: LearnedPolicy, path: str | Path, opset: int = 18) -> Pat
                 example,
                 str(path),
                 input_names=names,
-                output_names=["yield_force"],
+                output_names=outputs,
                 dynamic_shapes=shapes,
                 opset_version=opset,
                 external_data=False,  # one self-contained file for the control unit
@@ -203,9 +225,12 @@ class NumpyPolicy:
     def __call__(self, obs: np.ndarray, previous: np.ndarray | None = None) -> np.ndarray:
         obs = np.atleast_2d(np.asarray(obs, dtype=np.float64))
         z = obs
+        if self.observation == "running_rms":
+            memory = None if previous is None else np.reshape(previous, (-1, 2))
+            z = network_input(obs, "running_rms", rms_update(obs, memory)).astype(np.float64)
         if self.observation == "scale_free_command":
             z = np.column_stack([obs, np.reshape(previous, len(obs))])
-        if self.observation != "raw":
+        if self.observation.startswith("scale_free"):
             z = scale_free(z, _input_scales(z.shape[-1], self.observation), np.float64)
         z = np.clip((z - self.mean) / self.std, -self.clip, self.clip)
         for kind, p in self.layers:
@@ -231,9 +256,12 @@ def _observations(policy: LearnedPolicy, n_envs: int = 8, steps: int = 250) -> n
     env = gym.make_vec(ENV_ID, num_envs=n_envs)
     obs, _ = env.reset(seed=VALIDATION_SEED)
     seen, previous, state = [], [], None
+    width = (_memory(policy) or ("", 1))[1]
     for _ in range(steps):
         seen.append(obs.copy())
-        previous.append(np.zeros(n_envs) if state is None else np.asarray(state))
+        previous.append(
+            np.zeros((n_envs, width)) if state is None else np.reshape(state, (n_envs, width))
+        )
         force, state = policy.predict(obs, state=state)
         obs = env.step(force)[0]
     env.close()
@@ -241,12 +269,14 @@ def _observations(policy: LearnedPolicy, n_envs: int = 8, steps: int = 250) -> n
 
 
 def onnx_inputs(policy, obs: np.ndarray, previous: np.ndarray | None = None) -> dict:
-    """The ONNX graph's inputs for raw observations (N, 9) and, for a policy that reads its
-    previous command, those commands (N,) in N (zeros when ``None``)."""
+    """The ONNX graph's inputs for raw observations (N, 9) and, for a stateful policy, its
+    memory (zeros when ``None``): the previous commands (N,) in N, or the running-RMS memory
+    (N, 2)."""
     feeds = {"obs": np.asarray(obs, np.float32)}
-    if _reads_command(policy):
-        prev = np.zeros(len(obs)) if previous is None else previous
-        feeds["previous_yield_force"] = np.asarray(prev, np.float32).reshape(-1, 1)
+    if _memory(policy):
+        name, width = _memory(policy)
+        prev = np.zeros((len(obs), width)) if previous is None else previous
+        feeds[name] = np.asarray(prev, np.float32).reshape(-1, width)
     return feeds
 
 
@@ -273,7 +303,8 @@ def check_export(policy: LearnedPolicy, path: str | Path, repeats: int = 2000) -
     sess = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
     obs, previous = _observations(policy)
     feeds = onnx_inputs(policy, obs, previous)
-    state = previous if _reads_command(policy) else None
+    name = (_memory(policy) or (None, 0))[0]
+    state = feeds[name].astype(np.float64) if name else None
     expected = policy.predict(obs, state=state)[0].astype(np.float64)
     got = sess.run(None, feeds)[0].astype(np.float64)
     numpy_policy = NumpyPolicy(policy)
@@ -283,10 +314,10 @@ def check_export(policy: LearnedPolicy, path: str | Path, repeats: int = 2000) -
         "n_obs": len(obs),
         "max_abs_diff_n": float(diff.max()),
         "max_rel_excess": float(np.max(diff / np.maximum(0.5, 1e-3 * np.abs(expected)))),
-        "numpy_max_abs_diff_n": float(np.abs(numpy_policy(obs, previous) - expected).max()),
+        "numpy_max_abs_diff_n": float(np.abs(numpy_policy(obs, state) - expected).max()),
         "onnxruntime_us": _median_us(lambda x: sess.run(None, x), one, repeats),
         "numpy_us": _median_us(lambda x: numpy_policy(*x.values()), one, repeats),
         "sb3_predict_us": _median_us(
-            lambda x: policy.predict(x["obs"], state=x.get("previous_yield_force")), one, repeats
+            lambda x: policy.predict(x["obs"], state=x.get(name)), one, repeats
         ),
     }

@@ -30,9 +30,27 @@ from mr_suspension_env.wrappers import (
     scale_free,
 )
 
-# what the policy's network reads: the raw observation, its scale-free form, or the scale-free
-# form of the observation with the yield force the policy commanded one period earlier
-OBSERVATIONS = ("raw", "scale_free", "scale_free_command")
+# what the policy's network reads: the raw observation, its scale-free form, the scale-free
+# form of the observation with the yield force the policy commanded one period earlier, or the
+# observation divided by its own running RMS
+OBSERVATIONS = ("raw", "scale_free", "scale_free_command", "running_rms")
+# "running_rms": exponential window of the mean square, in control periods (2 s at 5 ms),
+# after a running mean over the first RMS_WINDOW periods of an episode
+RMS_WINDOW = 400
+
+
+def rms_update(obs: np.ndarray, memory: np.ndarray | None) -> np.ndarray:
+    """``"running_rms"``'s memory ``(N, 2)``: ``[mean square, count]`` of the observations
+    seen in this episode (``obs[:, :9]`` in units of :func:`observation_scales`), updated
+    with ``obs`` (N, n); ``memory`` ``None`` or count 0 starts an episode. Homogeneous: the
+    mean square of ``alpha obs`` is ``alpha^2`` times that of ``obs``."""
+    z = np.asarray(obs, np.float64)[:, :9] / observation_scales()
+    r = np.mean(z * z, axis=1)
+    if memory is None:
+        memory = np.zeros((len(z), 2))
+    ms, count = memory[:, 0], memory[:, 1]
+    weight = np.maximum(1.0 / (count + 1.0), 1.0 / RMS_WINDOW)
+    return np.column_stack([ms + weight * (r - ms), count + 1.0])
 
 
 def _input_scales(n: int, observation: str) -> np.ndarray:
@@ -49,6 +67,10 @@ def network_input(
     episode's first step)."""
     if observation == "raw":
         return obs
+    if observation == "running_rms":  # command: the updated rms_update memory
+        z = np.asarray(obs, np.float64) / observation_scales(np.shape(obs)[-1])
+        size = np.sqrt(np.reshape(command, (-1, 2))[:, :1])
+        return np.divide(z, size, out=np.zeros_like(z), where=size > 0).astype(np.float32)
     if observation == "scale_free_command":
         obs = np.concatenate([obs, np.reshape(command, (-1, 1))], axis=1)
     return scale_free(obs, _input_scales(obs.shape[-1], observation))
@@ -162,8 +184,12 @@ class MRQuarterCarSB3VecEnv(VecEnv):
         self._domain_rng = np.random.default_rng(seed)
         self._actions: np.ndarray | None = None
         self._command = np.zeros(num_envs)  # the force commanded one period earlier, N
+        self._memory = np.zeros((num_envs, 2))  # running_rms: [mean square, count]
 
     def _out(self, obs: np.ndarray, command: np.ndarray | None = None) -> np.ndarray:
+        if self.observation == "running_rms":
+            memory = self._memory if command is None else command
+            return network_input(obs, self.observation, memory).astype(np.float32)
         command = self._command if command is None else command
         return network_input(obs, self.observation, command).astype(np.float32)
 
@@ -210,6 +236,7 @@ class MRQuarterCarSB3VecEnv(VecEnv):
                 obs[sl] = self._redraw(k)
         self._reset_seeds()
         self._reset_options()
+        self._memory = rms_update(obs, None)
         return self._out(obs)
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -229,11 +256,16 @@ class MRQuarterCarSB3VecEnv(VecEnv):
             dones[lo:hi] = done
             for i in np.flatnonzero(done):
                 final = info["final_obs"][i][None]
-                infos[lo + i]["terminal_observation"] = self._out(final, mapped.last_force[i])[0]
+                last = mapped.last_force[i]
+                if self.observation == "running_rms":  # the episode's memory, continued
+                    last = rms_update(final, self._memory[lo + i : lo + i + 1])
+                infos[lo + i]["terminal_observation"] = self._out(final, last)[0]
                 infos[lo + i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
             self._command[lo + np.flatnonzero(done)] = 0.0  # a new episode starts
+            self._memory[lo + np.flatnonzero(done)] = 0.0
             if self.randomize is not None and done.all():
                 obs[lo:hi] = self._redraw(k)
+        self._memory = rms_update(obs, self._memory)
         return self._out(obs), rewards, dones, infos
 
     def close(self) -> None:
@@ -355,10 +387,16 @@ class LearnedPolicy:
         single = obs.ndim == 1
         raw = obs.reshape(-1, obs.shape[-1])
         command = None
+        fresh = None if episode_start is None else np.reshape(episode_start, (len(raw), 1))
         if self.observation == "scale_free_command":
             command = np.zeros(len(raw)) if state is None else np.reshape(state, len(raw))
-            if episode_start is not None:
-                command = np.where(np.reshape(episode_start, len(raw)), 0.0, command)
+            if fresh is not None:
+                command = np.where(fresh[:, 0], 0.0, command)
+        elif self.observation == "running_rms":
+            memory = np.zeros((len(raw), 2)) if state is None else np.reshape(state, (-1, 2))
+            if fresh is not None:
+                memory = np.where(fresh, 0.0, memory)
+            command = state = rms_update(raw, memory)
         action, _ = self.model.predict(self.normalize(raw, command), deterministic=deterministic)
         force64 = self.force_map.to_force(action, raw)
         if self.observation == "scale_free_command":

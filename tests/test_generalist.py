@@ -71,23 +71,34 @@ def test_scale_free_wrappers_keep_the_raw_velocity_for_the_damping_map():
     assert env.observation_space.shape == (9,)
 
 
+def _untrained(observation: str) -> LearnedPolicy:
+    """An untrained (random-weight) PPO: homogeneity must hold for any network, not only for
+    a trained one."""
+    torch.set_num_threads(1)
+    venv = make_sb3_vec_env(2, seed=0, env_kwargs=SHORT, observation=observation)
+    model = PPO("MlpPolicy", venv, n_steps=16, batch_size=32, seed=1, device="cpu")
+    return LearnedPolicy.from_vec_normalize(model, None, YieldForceMap(), observation)
+
+
 @pytest.fixture(scope="module")
 def scale_free_policy():
-    """An untrained (random-weight) PPO on scale-free observations: homogeneity must hold
-    for any network, not only for a trained one."""
-    torch.set_num_threads(1)
-    venv = make_sb3_vec_env(2, seed=0, env_kwargs=SHORT, observation="scale_free")
-    model = PPO("MlpPolicy", venv, n_steps=16, batch_size=32, seed=1, device="cpu")
-    return LearnedPolicy.from_vec_normalize(model, None, YieldForceMap(), "scale_free")
+    return _untrained("scale_free")
 
 
-def test_a_scale_free_damping_policy_scales_exactly_with_the_road(scale_free_policy):
-    for policy in (scale_free_policy, Skyhook()):
-        b = evaluate(policy, n_roads=3, seed=2000, road_class="B", episode_seconds=2.0)
-        d = evaluate(policy, n_roads=3, seed=2000, road_class="D", episode_seconds=2.0)
-        for k in RMS_KEYS:
-            assert d[k] == pytest.approx(4.0 * b[k], rel=1e-6), k
-        assert d["mean_return"] == pytest.approx(16.0 * b["mean_return"], rel=1e-6)
+@pytest.mark.parametrize("observation", ["scale_free", "running_rms", "skyhook"])
+def test_a_scale_free_damping_policy_scales_exactly_with_the_road(observation):
+    """Class B -> D (x4 amplitude) and 10 -> 40 m/s (x2: the road's noise gain is
+    sqrt(G0 V), its corner frequency f0 does not depend on V)."""
+    policy = Skyhook() if observation == "skyhook" else _untrained(observation)
+    b = evaluate(policy, n_roads=3, seed=2000, road_class="B", episode_seconds=2.0)
+    d = evaluate(policy, n_roads=3, seed=2000, road_class="D", episode_seconds=2.0)
+    for k in RMS_KEYS:
+        assert d[k] == pytest.approx(4.0 * b[k], rel=1e-6), k
+    assert d["mean_return"] == pytest.approx(16.0 * b["mean_return"], rel=1e-6)
+    slow = evaluate(policy, n_roads=3, seed=2000, speed=10.0, episode_seconds=2.0)
+    fast = evaluate(policy, n_roads=3, seed=2000, speed=40.0, episode_seconds=2.0)
+    for k in RMS_KEYS:
+        assert fast[k] == pytest.approx(2.0 * slow[k], rel=1e-6), k
 
 
 def test_the_homogeneity_check_can_fail(scale_free_policy):
@@ -145,9 +156,33 @@ def test_shipped_policies_by_name():
                 assert pol.env_kwargs == {}
 
 
+def _check_memory_glue(kw, fm):
+    """running_rms: the glue's observations are network_input of the raw ones with the
+    episode's running mean square, restarted at each episode."""
+    from agents.sb3 import rms_update
+
+    mine = MRQuarterCarSB3VecEnv(2, kw, fm, seed=5, observation="running_rms")
+    raw = MRQuarterCarSB3VecEnv(2, kw, fm, seed=5)
+    z, o = mine.reset(), raw.reset()
+    memory = rms_update(o, None)
+    np.testing.assert_allclose(z, network_input(o, "running_rms", memory), rtol=1e-6)
+    ms = [np.mean((o[:, :9] / observation_scales()) ** 2, axis=1)]
+    for _ in range(8):
+        a = np.full((2, 1), 0.2, np.float32)
+        z, _, done, _ = mine.step(a)
+        o, *_ = raw.step(a)
+        ms = [] if done.any() else ms
+        memory = rms_update(o, None if done.any() else memory)
+        ms.append(np.mean((o[:, :9] / observation_scales()) ** 2, axis=1))
+        # within the first RMS_WINDOW periods the memory is the plain mean over the episode
+        np.testing.assert_allclose(memory[:, 0], np.mean(ms, axis=0), rtol=1e-12)
+        np.testing.assert_allclose(z, network_input(o, "running_rms", memory), rtol=1e-6)
+
+
 def test_the_previous_command_is_the_force_commanded_one_period_earlier():
     fm = YieldForceMap()
     kw = {"episode_seconds": 0.03}  # 6 steps: an autoreset inside the loop
+    _check_memory_glue(kw, fm)
     mine = MRQuarterCarSB3VecEnv(3, kw, fm, seed=4, observation="scale_free_command")
     raw = MRQuarterCarSB3VecEnv(3, kw, fm, seed=4)
     z, o = mine.reset(), raw.reset()
