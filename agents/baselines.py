@@ -91,16 +91,19 @@ class BaselineController:
         raise NotImplementedError
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
-        """Commanded yield force for one observation ``(9,)`` or a batch ``(N, 9)``.
+        """Commanded yield force for one observation ``(9,)`` or a batch ``(N, 9)``; in an env
+        with road preview, the entries after the ninth (``(N, 9 + P)``) are ignored: these
+        controllers do not look ahead.
 
         Returns ``(action, state)``: ``action`` float32 of shape ``(1,)`` or ``(N, 1)`` in N,
         within ``[0, Fy_max]``; ``state`` as given (these controllers have none).
         """
         obs = np.asarray(observation, dtype=np.float64)
-        if obs.ndim not in (1, 2) or obs.shape[-1] != len(OBSERVATION_NAMES):
+        n = len(OBSERVATION_NAMES)
+        if obs.ndim not in (1, 2) or obs.shape[-1] < n:
             raise ValueError(
-                f"observation must have shape ({len(OBSERVATION_NAMES)},) or "
-                f"(N, {len(OBSERVATION_NAMES)}), got {obs.shape}"
+                f"observation must have shape ({n},) or (N, {n}) (or {n} + preview points), "
+                f"got {obs.shape}"
             )
         fy = self.yield_force(np.atleast_2d(obs))
         action = np.clip(fy, 0.0, self._cap).astype(np.float32)[:, None]

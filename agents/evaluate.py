@@ -119,7 +119,12 @@ def run_episode(
     Returns arrays of shape ``(n_cars, n_steps)``: the info signals ``body_acc, wheel_acc,
     susp_defl, tire_load, yield_force, mr_force, road``, the ``reward``, and the scalar
     ``control_dt`` (s).
+
+    A policy with an ``env_kwargs`` attribute (a shipped preview policy's road preview, see
+    :func:`agents.load_pretrained`) runs with those settings under ``env_kwargs``; they do not
+    change the road, so every policy still meets the same roads.
     """
+    env_kwargs = {**(getattr(policy, "env_kwargs", None) or {}), **env_kwargs}
     envs = gym.make_vec(mr_suspension_env.ENV_ID, num_envs=n_cars, **env_kwargs)
     try:
         obs, _ = envs.reset(seed=seed, options=dict(options or {}))
