@@ -9,8 +9,8 @@ mismatch in the scaled cars) drive the same roads; the table shows body accelera
 tire load and suspension travel RMS relative to sky-hook (negative: better) and the smallest
 margin over all cells and metrics.
 
-    python -m benchmarks.generalist RUN_DIR [RUN_DIR ...]          # validation roads 2000+
-    python -m benchmarks.generalist shipped --seed 10000           # the reported numbers
+    python -m benchmarks.generalist RUN_DIR [RUN_DIR ...]     # validation roads 2000-2039
+    python -m benchmarks.generalist shipped --seed 10000 --n-roads 20   # reported numbers
 
 ``RUN_DIR`` is a ``train.py`` run folder (``RUN_DIR@1000000`` one of its checkpoints,
 ``RUN_DIR@all`` every one), or ``shipped`` / ``specialist`` for the shipped policies.
@@ -75,7 +75,7 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("runs", nargs="+", help="run folders, or shipped / specialist")
     ap.add_argument("--seed", type=int, default=VALIDATION_SEED, help="first road seed")
-    ap.add_argument("--n-roads", type=int, default=20)
+    ap.add_argument("--n-roads", type=int, default=40, help="roads per cell (default 40)")
     args = ap.parse_args(argv)
     for name, policy in (item for run in args.runs for item in _policies(run)):
         start = time.perf_counter()

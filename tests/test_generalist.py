@@ -139,8 +139,10 @@ def test_randomization_draws_dampers_and_lags():
 
 def test_hyperparameter_file_sets_observation_and_randomization():
     cfg = resolve_config("ppo", conf="hyperparams/ppo_generalist.yml")
-    assert cfg["observation"] == "scale_free" and cfg["force_map"]["mode"] == "damping"
-    assert Randomization.from_config(cfg["randomize"]).bouc_wen > 0
+    assert cfg["observation"] == "running_rms" and cfg["force_map"]["mode"] == "damping"
+    assert Randomization.from_config(cfg["randomize"]).mass == (0.8, 1.2)
+    with pytest.raises(ValueError, match="observation must be one of"):
+        resolve_config("ppo", overrides={"observation": "bogus"})
     assert cfg["pretrain"] == {}
     assert resolve_config("ppo")["observation"] == "raw"
 
