@@ -58,15 +58,24 @@ def test_onnx_equals_predict_on_real_episodes(tmp_path, damping_ppo):
         obs = (rng.normal(size=(33, 9)) * [0.5, 1, 1, 0.05, 1, 0.02, 0.01, 10, 2000]).astype(
             np.float32
         )
-        previous = rng.uniform(0.0, 3000.0, 33)  # used by a policy that reads its command
+        # the memory of a stateful policy: its previous command (N), or the running mean
+        # square and count of the observations
+        previous = rng.uniform(0.0, 3000.0, 33)
+        if policy.observation == "running_rms":
+            previous = np.column_stack([rng.uniform(0.2, 5.0, 33), rng.integers(0, 900, 33)])
         sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
         feeds = onnx_inputs(policy, obs, previous)
-        (got,) = sess.run(None, feeds)
+        outputs = sess.run(None, feeds)
+        got = outputs[0]
         assert got.shape == (33, 1) and got.dtype == np.float32
-        state = feeds["previous_yield_force"][:, 0] if len(feeds) == 2 else None
-        expected = policy.predict(obs, state=state)[0]
+        state = None
+        if len(feeds) == 2:
+            state = next(v for k, v in feeds.items() if k != "obs").astype(np.float64)
+        expected, next_state = policy.predict(obs, state=state)
         assert _within_tolerance(got, expected), name
         assert _within_tolerance(NumpyPolicy(policy)(obs, state), expected), name
+        if policy.observation == "running_rms":  # the graph returns the updated memory
+            np.testing.assert_allclose(outputs[1], next_state, rtol=1e-5)
 
 
 def test_damping_graph_scales_with_relative_velocity(tmp_path, damping_ppo):
