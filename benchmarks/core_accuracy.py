@@ -11,7 +11,7 @@ counts, which an RMS comparison would hide).
 
 Scenarios: an open-loop yield-force sequence (0, 150, 400, 900, 1500 N, each held 50 ms, over
 and over), closed-loop sky-hook (paper eq. 17; each solution feeds its own state back), and the
-shipped policy in the loop. Prints a table and writes ``results/bench/core_accuracy.json``.
+shipped specialist (SAC) in the loop. Prints a table and writes ``results/bench/core_accuracy.json``.
 """
 
 from __future__ import annotations
@@ -132,14 +132,15 @@ def _shipped_policy():
     except ImportError:  # pragma: no cover - the training extras are optional
         return {}
     try:
-        policy = agents.load_pretrained()
+        # the SAC specialist: its forces are the least smooth of the shipped policies
+        policy = agents.load_pretrained("specialist")
     except (FileNotFoundError, ImportError):  # pragma: no cover
         return {}
 
     def act(k, obs):
         return float(np.clip(policy.predict(obs[None])[0][0, 0], 0.0, 12923.0))
 
-    return {"shipped policy": act}
+    return {"shipped specialist": act}
 
 
 def main(argv=None) -> int:

@@ -39,7 +39,8 @@ def main(argv=None) -> None:
     cost = {
         "passive": -evaluate(Passive(), n, seed)["mean_return"],
         "skyhook": -evaluate(Skyhook(), n, seed)["mean_return"],
-        "shipped policy": -evaluate(load_pretrained(), n, seed)["mean_return"],
+        "generalist": -evaluate(load_pretrained(), n, seed)["mean_return"],
+        "specialist": -evaluate(load_pretrained("specialist"), n, seed)["mean_return"],
         "bound": -b["mean_return"],
     }
     gap = cost["skyhook"] - cost["bound"]

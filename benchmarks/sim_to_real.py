@@ -11,7 +11,7 @@ evaluation seeds 10000-10019, :func:`agents.evaluate.compare`):
   see ``docs/bouc_wen.md``): hysteresis, pre-yield stiffness, a 5.3 ms voltage filter.
 
 Policies: every baseline of :func:`agents.all_baselines` with its default gains, and the
-shipped policy (:func:`agents.load_pretrained`). Each metric (RMS body acceleration, dynamic
+shipped policies (:func:`agents.load_pretrained`: the generalist and the specialist). Each metric (RMS body acceleration, dynamic
 tire load, suspension travel) is shown relative to the passive car and to sky-hook on the same
 roads and damper (negative: better).
 
@@ -45,7 +45,6 @@ METRICS = {
     "rms_tire_load": ("tire load", 1.0, "N"),
     "rms_susp_defl": ("travel", 1e3, "mm"),
 }
-SHIPPED = "shipped policy"
 
 
 def policies() -> dict:
@@ -53,7 +52,8 @@ def policies() -> dict:
 
     torch.set_num_threads(1)  # SB3 inference on a shared machine
     out = dict(all_baselines())
-    out[SHIPPED] = load_pretrained()
+    out["shipped generalist"] = load_pretrained()
+    out["shipped specialist (SAC)"] = load_pretrained("specialist")
     return out
 
 

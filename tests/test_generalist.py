@@ -148,13 +148,15 @@ def test_hyperparameter_file_sets_observation_and_randomization():
 
 
 def test_shipped_policies_by_name():
+    assert all((PRETRAINED_DIR / n / "model.zip").exists() for n in SHIPPED)
     with pytest.raises(ValueError, match="name must be one of"):
         load_pretrained("nonsense")
     for name in SHIPPED:
         if (PRETRAINED_DIR / name / "model.zip").exists():
             pol = load_pretrained(name)
-            assert isinstance(pol.env_kwargs, dict)
-            if name != "preview":
+            if name == "preview":
+                assert pol.env_kwargs["preview_distance"] > 0
+            else:
                 assert pol.env_kwargs == {}
 
 
