@@ -11,7 +11,8 @@ counts, which an RMS comparison would hide).
 
 Scenarios: an open-loop yield-force sequence (0, 150, 400, 900, 1500 N, each held 50 ms, over
 and over), closed-loop sky-hook (paper eq. 17; each solution feeds its own state back), and the
-shipped specialist (SAC) in the loop. Prints a table and writes ``results/bench/core_accuracy.json``.
+shipped specialist (SAC) in the loop. Prints a table and writes
+``results/bench/core_accuracy.json``.
 """
 
 from __future__ import annotations

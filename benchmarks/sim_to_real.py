@@ -11,9 +11,9 @@ evaluation seeds 10000-10019, :func:`agents.evaluate.compare`):
   see ``docs/bouc_wen.md``): hysteresis, pre-yield stiffness, a 5.3 ms voltage filter.
 
 Policies: every baseline of :func:`agents.all_baselines` with its default gains, and the
-shipped policies (:func:`agents.load_pretrained`: the generalist and the specialist). Each metric (RMS body acceleration, dynamic
-tire load, suspension travel) is shown relative to the passive car and to sky-hook on the same
-roads and damper (negative: better).
+shipped policies (:func:`agents.load_pretrained`: the generalist and the specialist). Each
+metric (RMS body acceleration, dynamic tire load, suspension travel) is shown relative to the
+passive car and to sky-hook on the same roads and damper (negative: better).
 
 Run ``python -m benchmarks.sim_to_real``; writes ``results/bench/sim_to_real.md`` and
 ``.json``.
