@@ -327,8 +327,8 @@ def _benchmark(
 
 
 def _verdict(rows: list[dict], name: str) -> str:
-    """Pareto check against sky-hook and the return ranking against the eight baselines, as
-    the issue defines them; a behaviour-cloning teacher is compared on its own line."""
+    """Pareto check against sky-hook (no metric worse) and the return ranking against the
+    eight baselines; a behaviour-cloning teacher is compared on its own line."""
     from .evaluate import all_baselines
 
     by = {r["policy"]: r for r in rows}

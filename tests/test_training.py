@@ -14,6 +14,7 @@ import pytest
 from agents.evaluate import evaluate
 from agents.training import PRETRAINED_DIR, load_policy, load_pretrained, resolve_config, train
 from mr_suspension_env import QuarterCarParams
+from mr_suspension_env.wrappers import observation_scales
 
 ROOT = Path(__file__).resolve().parent.parent
 TINY = {
@@ -108,7 +109,15 @@ def test_load_pretrained_contract(name):
         np.float32
     )
     force, state = pol.predict(obs, deterministic=True)
-    assert state is None and force.shape == (5, 1) and force.dtype == np.float32
+    assert force.shape == (5, 1) and force.dtype == np.float32
+    if name == "generalist":  # stateful: the running mean square and count of the episode
+        np.testing.assert_allclose(state[:, 1], 1.0)
+        z = obs[:, :9] / observation_scales()
+        np.testing.assert_allclose(state[:, 0], np.mean(z.astype(np.float64) ** 2, axis=1))
+        nxt, state2 = pol.predict(obs, state=state, episode_start=np.zeros(5, bool))
+        np.testing.assert_allclose(state2[:, 1], 2.0)
+    else:
+        assert state is None
     assert np.all((force >= 0) & (force <= fmax))
     single, _ = pol.predict(obs[0])
     assert single.shape == (1,)
