@@ -38,7 +38,15 @@ from .sb3 import RMS_WINDOW, LearnedPolicy, _input_scales, network_input, rms_up
 
 __all__ = ["NumpyPolicy", "check_export", "export_onnx", "onnx_inputs"]
 
-N_OBS = 9
+N_OBS = 9  # the env's own observation; a road preview adds entries after it
+
+
+def _n_obs(policy) -> int:
+    """Width of the raw observation the policy reads (9, or 9 + preview points)."""
+    from mr_suspension_env import EnvConfig
+
+    kw = getattr(policy, "env_kwargs", None) or {}
+    return N_OBS + EnvConfig.from_kwargs(None, dict(kw)).n_preview
 
 
 def _mlp_layers(*modules) -> list[tuple[str, Any]]:
@@ -81,7 +89,8 @@ def _actor(policy: LearnedPolicy) -> tuple[list[tuple[str, Any]], bool]:
 
 def _normalisation(policy: LearnedPolicy) -> tuple[np.ndarray, np.ndarray, float]:
     if policy.obs_mean is None:
-        return np.zeros(N_OBS), np.ones(N_OBS), np.inf
+        n = _n_obs(policy) + (getattr(policy, "observation", "raw") == "scale_free_command")
+        return np.zeros(n), np.ones(n), np.inf
     return policy.obs_mean, np.sqrt(policy.obs_var + policy.epsilon), policy.clip_obs
 
 
@@ -96,7 +105,7 @@ def _graph_module(policy: LearnedPolicy):
     free = observation.startswith("scale_free")
     command = observation == "scale_free_command"
     rms = observation == "running_rms"
-    n_in = N_OBS + command
+    n_in = _n_obs(policy) + command
 
     class Graph(nn.Module):
         def __init__(self) -> None:
@@ -167,7 +176,7 @@ def export_onnx(policy: LearnedPolicy, path: str | Path, opset: int = 18) -> Pat
     torch.set_num_threads(1)
     path = Path(path)
     module = _graph_module(policy)
-    example = (torch.zeros((1, N_OBS), dtype=torch.float32),)
+    example = (torch.zeros((1, _n_obs(policy)), dtype=torch.float32),)
     names = ["obs"]
     batch = torch.export.Dim("batch", min=1)
     shapes = {"obs": {0: batch}}
@@ -253,7 +262,7 @@ def _observations(policy: LearnedPolicy, n_envs: int = 8, steps: int = 250) -> n
 
     from .tuning import VALIDATION_SEED
 
-    env = gym.make_vec(ENV_ID, num_envs=n_envs)
+    env = gym.make_vec(ENV_ID, num_envs=n_envs, **(getattr(policy, "env_kwargs", None) or {}))
     obs, _ = env.reset(seed=VALIDATION_SEED)
     seen, previous, state = [], [], None
     width = (_memory(policy) or ("", 1))[1]

@@ -39,7 +39,7 @@ def damping_ppo(tmp_path_factory):
 
 def _policies(damping_ppo):
     out = [("ppo_damping", damping_ppo[1])]
-    for name in ("generalist", "specialist"):
+    for name in ("generalist", "specialist", "preview"):
         if (PRETRAINED_DIR / name / "model.zip").exists():
             out.append((name, load_policy(PRETRAINED_DIR / name)))
     return out
@@ -58,6 +58,9 @@ def test_onnx_equals_predict_on_real_episodes(tmp_path, damping_ppo):
         obs = (rng.normal(size=(33, 9)) * [0.5, 1, 1, 0.05, 1, 0.02, 0.01, 10, 2000]).astype(
             np.float32
         )
+        n_preview = (policy.env_kwargs or {}).get("preview_points", 0)
+        if n_preview:  # road elevations ahead, m
+            obs = np.hstack([obs, rng.normal(0, 0.01, (33, n_preview)).astype(np.float32)])
         # the memory of a stateful policy: its previous command (N), or the running mean
         # square and count of the observations
         previous = rng.uniform(0.0, 3000.0, 33)

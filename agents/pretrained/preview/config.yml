@@ -19,7 +19,7 @@ env_kwargs:
   reward_weights:
     travel: 1.0
   preview_distance: 4.0
-  preview_points: 8
+  preview_points: 16
 algo_kwargs:
   policy: MlpPolicy
   n_steps: 512
