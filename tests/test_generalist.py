@@ -145,6 +145,9 @@ def test_hyperparameter_file_sets_observation_and_randomization():
         resolve_config("ppo", overrides={"observation": "bogus"})
     assert cfg["pretrain"] == {}
     assert resolve_config("ppo")["observation"] == "raw"
+    preview = resolve_config("ppo", conf="hyperparams/ppo_preview.yml")
+    assert preview["env_kwargs"]["preview_distance"] == 4.0 and preview["pretrain"] == {}
+    assert preview["observation"] == "running_rms"
 
 
 def test_shipped_policies_by_name():
