@@ -551,7 +551,7 @@ def _tune(args) -> int:
 
 
 def _export(args) -> int:
-    from .export import check_export, export_onnx
+    from .export import _n_obs, check_export, export_onnx, onnx_inputs
 
     out = Path(args.out)
     if out.suffix != ".onnx":
@@ -560,7 +560,11 @@ def _export(args) -> int:
         raise _UsageError(f"--out: folder {out.parent} does not exist")
     policy = _load(args.model)
     export_onnx(policy, out)
-    print(f"wrote {out}: raw observations (batch x 9, float32, SI) -> yield force (N)")
+    import numpy as np
+
+    inputs = onnx_inputs(policy, np.zeros((1, _n_obs(policy))))
+    shapes = ", ".join(f"{k} (batch x {v.shape[1]})" for k, v in inputs.items())
+    print(f"wrote {out}: {shapes}, float32 -> yield force (N)")
     if not args.no_check:
         report = check_export(policy, out)
         print(
