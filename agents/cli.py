@@ -21,6 +21,9 @@ __all__ = ["main", "parse_env_kwargs"]
 
 PROG = "train.py"
 EXIT_USAGE = 2
+MODEL_HELP = (
+    "run folder, or a shipped policy's name: generalist, specialist, preview (default: generalist)"
+)
 
 
 class _UsageError(Exception):
@@ -164,7 +167,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_train_flags(tr)
 
     ev = sub.add_parser("evaluate", help="standard benchmark of a saved or the shipped policy")
-    ev.add_argument("--model", default=None, help="run folder (default: the shipped policy)")
+    ev.add_argument("--model", default=None, help=MODEL_HELP)
     ev.add_argument(
         "--out", default="results/evaluate", help="output folder (default: results/evaluate)"
     )
@@ -177,7 +180,7 @@ def _parser() -> argparse.ArgumentParser:
     )
 
     rp = sub.add_parser("report", help="figures and report (results/report/report.md)")
-    rp.add_argument("--model", default=None, help="run folder (default: the shipped policy)")
+    rp.add_argument("--model", default=None, help=MODEL_HELP)
     rp.add_argument(
         "--out", default="results/report", help="output folder (default: results/report)"
     )
@@ -245,7 +248,7 @@ def _parser() -> argparse.ArgumentParser:
     )
 
     ex = sub.add_parser("export", help="ONNX graph: raw observations -> yield force (N)")
-    ex.add_argument("--model", default=None, help="run folder (default: the shipped policy)")
+    ex.add_argument("--model", default=None, help=MODEL_HELP)
     ex.add_argument(
         "--out", default="policy.onnx", help="ONNX file to write (default: policy.onnx)"
     )

@@ -26,6 +26,7 @@ from mr_suspension_env.env import MRQuarterCarVectorEnv
 from mr_suspension_env.wrappers import (
     YieldForceMap,
     YieldForceVectorAction,
+    command_scales,
     observation_scales,
     scale_free,
 )
@@ -54,8 +55,9 @@ def rms_update(obs: np.ndarray, memory: np.ndarray | None) -> np.ndarray:
 
 
 def _input_scales(n: int, observation: str) -> np.ndarray:
-    if observation == "scale_free_command":  # the command is a force: the MR force's scale
-        return np.append(observation_scales(n - 1), observation_scales()[-1])
+    """Scales of the network input's ``n`` entries (the previous command last, if any)."""
+    if observation == "scale_free_command":
+        return command_scales(n - 1, True)
     return observation_scales(n)
 
 
@@ -189,9 +191,9 @@ class MRQuarterCarSB3VecEnv(VecEnv):
     def _out(self, obs: np.ndarray, command: np.ndarray | None = None) -> np.ndarray:
         if self.observation == "running_rms":
             memory = self._memory if command is None else command
-            return network_input(obs, self.observation, memory).astype(np.float32)
+            return network_input(obs, self.observation, memory).astype(np.float32, copy=False)
         command = self._command if command is None else command
-        return network_input(obs, self.observation, command).astype(np.float32)
+        return network_input(obs, self.observation, command).astype(np.float32, copy=False)
 
     def _make_group(self, n: int, params: QuarterCarParams | None = None, extra=None):
         kw = dict(self.env_kwargs)
@@ -236,7 +238,8 @@ class MRQuarterCarSB3VecEnv(VecEnv):
                 obs[sl] = self._redraw(k)
         self._reset_seeds()
         self._reset_options()
-        self._memory = rms_update(obs, None)
+        if self.observation == "running_rms":
+            self._memory = rms_update(obs, None)
         return self._out(obs)
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -265,7 +268,8 @@ class MRQuarterCarSB3VecEnv(VecEnv):
             self._memory[lo + np.flatnonzero(done)] = 0.0
             if self.randomize is not None and done.all():
                 obs[lo:hi] = self._redraw(k)
-        self._memory = rms_update(obs, self._memory)
+        if self.observation == "running_rms":
+            self._memory = rms_update(obs, self._memory)
         return self._out(obs), rewards, dones, infos
 
     def close(self) -> None:

@@ -55,6 +55,7 @@ __all__ = [
     "YieldForceAction",
     "YieldForceMap",
     "YieldForceVectorAction",
+    "command_scales",
     "observation_scales",
     "scale_free",
 ]
@@ -327,7 +328,9 @@ def _scale_free_space(n: int) -> spaces.Box:
     return spaces.Box(-np.inf, np.inf, (n,), np.float32)
 
 
-def _command_scales(n_obs: int, command: bool) -> np.ndarray:
+def command_scales(n_obs: int, command: bool) -> np.ndarray:
+    """:func:`observation_scales` of ``n_obs`` entries, with the previous command's scale
+    appended when ``command``."""
     scales = observation_scales(n_obs)
     # the previous command is a force: the MR force's scale
     return np.append(scales, scales[OBSERVATION_NAMES.index("mr_force")]) if command else scales
@@ -366,7 +369,7 @@ class ScaleFreeObservation(gym.ObservationWrapper, gym.utils.RecordConstructorAr
         self._map = _action_map(env) if self.command else None
         n = env.observation_space.shape[-1]
         self.observation_space = _scale_free_space(n + self.command)
-        self.scales = _command_scales(n, self.command)
+        self.scales = command_scales(n, self.command)
 
     def reset(self, *, seed=None, options=None):
         if self._map is not None:
@@ -392,7 +395,7 @@ class ScaleFreeVectorObservation(VectorObservationWrapper, gym.utils.RecordConst
         n = env.single_observation_space.shape[-1]
         self.single_observation_space = _scale_free_space(n + self.command)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self.scales = _command_scales(n, self.command)
+        self.scales = command_scales(n, self.command)
         self._done = np.zeros(self.num_envs, dtype=bool)
 
     def reset(self, *, seed=None, options=None):
