@@ -273,30 +273,45 @@ def _uniform(rng, row, i):  # pragma: no cover - compiled
     return float(_bits(rng, row, i) >> np.uint64(11)) * (1.0 / 9007199254740992.0)
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline="always")
 def _normal(rng, row, i):  # pragma: no cover - compiled
-    """A standard normal from stream ``rng[row, i]`` (ziggurat)."""
+    """A standard normal from stream ``rng[row, i]`` (ziggurat).
+
+    Inlined, with the sign applied branch-free (a random sign branch is mispredicted every
+    other draw) and the rare paths in functions of their own: with the tail's ``log1p`` in
+    the loop body a draw cost ~21 ns instead of ~3 (measured). Multiplying by +-1.0 is exact,
+    so the values are those of the textbook loop."""
     while True:
         r = _bits(rng, row, i)
-        idx = r & np.uint64(0xFF)
+        idx = np.intp(r & np.uint64(0xFF))
         r = r >> np.uint64(8)
-        negative = (r & np.uint64(1)) != 0
+        sign = 1.0 - 2.0 * float(np.int64(r & np.uint64(1)))
         rabs = (r >> np.uint64(1)) & np.uint64(0x000FFFFFFFFFFFFF)
-        x = float(rabs) * _ZIG_W[idx]
-        if negative:
-            x = -x
+        x = sign * (float(np.int64(rabs)) * _ZIG_W[idx])
         if rabs < _ZIG_K[idx]:
             return x
-        if idx == 0:  # the tail beyond r (Marsaglia's method)
-            while True:
-                xx = -_ZIG_INV_R * math.log1p(-_uniform(rng, row, i))
-                yy = -math.log1p(-_uniform(rng, row, i))
-                if yy + yy > xx * xx:
-                    return -(_ZIG_R + xx) if negative else _ZIG_R + xx
-        elif (_ZIG_F[idx - 1] - _ZIG_F[idx]) * _uniform(rng, row, i) + _ZIG_F[idx] < math.exp(
-            -0.5 * x * x
-        ):
+        if idx == 0:
+            return _normal_tail(rng, row, i, sign)
+        if _in_wedge(rng, row, i, idx, x):
             return x
+
+
+@numba.njit(cache=True, nogil=True)
+def _normal_tail(rng, row, i, sign):  # pragma: no cover - compiled
+    """The ziggurat's tail beyond r (Marsaglia's method), with the draw's sign."""
+    while True:
+        xx = -_ZIG_INV_R * math.log1p(-_uniform(rng, row, i))
+        yy = -math.log1p(-_uniform(rng, row, i))
+        if yy + yy > xx * xx:
+            return -(_ZIG_R + xx) if sign < 0.0 else _ZIG_R + xx
+
+
+@numba.njit(cache=True, nogil=True)
+def _in_wedge(rng, row, i, idx, x):  # pragma: no cover - compiled
+    """The ziggurat's wedge test of layer ``idx`` for ``x`` outside its rectangle."""
+    return (_ZIG_F[idx - 1] - _ZIG_F[idx]) * _uniform(rng, row, i) + _ZIG_F[idx] < math.exp(
+        -0.5 * x * x
+    )
 
 
 @numba.njit(cache=True, nogil=True)
@@ -349,7 +364,7 @@ def _mode_at(c, x, y, fy):  # pragma: no cover - compiled
     return (1.0 if fc > 0.0 else -1.0), fc
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline="always")
 def _chunk(c, level, mode, fy, x, ya, yb, out):  # pragma: no cover - compiled
     """``out`` = state after a chunk ``h / 2^level`` in ``mode`` from ``x``, the road going
     linearly from ``ya`` to ``yb``."""
@@ -395,21 +410,18 @@ def _dips(v0, v1, d0, d1):  # pragma: no cover - compiled
     qa = 6.0 * (v0 - v1) + 3.0 * (d0 + d1)  # p'(s) = qa s^2 + qb s + qc
     qb = 6.0 * (v1 - v0) - 4.0 * d0 - 2.0 * d1
     qc = d0
-    roots = np.empty(2)
-    nr = 0
+    # the interpolant's extremes: roots of p' (no array: this runs in the event loop)
+    r0, r1 = -1.0, -1.0
     if abs(qa) < 1e-300:
         if qb != 0.0:
-            roots[0] = -qc / qb
-            nr = 1
+            r0 = -qc / qb
     else:
         disc = qb * qb - 4.0 * qa * qc
         if disc >= 0.0:
             sq = math.sqrt(disc)
-            roots[0] = (-qb - sq) / (2.0 * qa)
-            roots[1] = (-qb + sq) / (2.0 * qa)
-            nr = 2
-    for r in range(nr):
-        t = roots[r]
+            r0 = (-qb - sq) / (2.0 * qa)
+            r1 = (-qb + sq) / (2.0 * qa)
+    for t in (r0, r1):
         if 0.0 < t < 1.0:
             t2, t3 = t * t, t * t * t
             p = (

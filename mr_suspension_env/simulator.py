@@ -264,8 +264,8 @@ class Simulator:
         self.preview_speed = min(config.speed, PREVIEW_MIN_SPEED)
         self.ahead = max(int(ahead), config.preview_samples(self.preview_speed))
         self.buf = _rows(CAR.size, self.n)
-        self.rng = np.zeros((STREAM.size, self.n), dtype=np.uint64)
-        self.ring = np.zeros((self.ahead + int(behind) + config.n_sub + 1, self.n))
+        self.rng = _rows(STREAM.size, self.n).view(np.uint64)
+        self.ring = _rows(self.ahead + int(behind) + config.n_sub + 1, self.n)
         self.replay = np.zeros((1, self.n))  # grows to hold replayed profiles
         # no episode yet: stepping raises ResetNeeded until a reset
         self.step_index = np.full(self.n, self.n_steps, dtype=np.int64)
