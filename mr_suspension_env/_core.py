@@ -995,6 +995,29 @@ def _fill_ring(buf, rng, ring, replay, i, g0, g1):  # pragma: no cover - compile
             j = j + 1 if j + 1 < r else 0
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _fill_block(buf, rng, ring, replay, i0, m, g0, g1):  # pragma: no cover - compiled
+    """:func:`_fill_ring` for the ``m`` side-by-side cars ``i0 ...`` at the same instant:
+    one sample for every car, then the next, so that the cars' independent recursions
+    overlap in the pipeline instead of waiting on one car's chain. Each car draws from its
+    own stream in the same order as :func:`_fill_ring`: the values are identical."""
+    r = ring.shape[0]
+    for k in range(m):
+        if buf[CAR.replay, i0 + k] != 0.0:
+            _fill_ring(buf, rng, ring, replay, i0 + k, g0, g1)
+    j = g0 % r
+    jp = j - 1 if j > 0 else r - 1
+    for _ in range(g0, g1):
+        for k in range(m):
+            i = i0 + k
+            if buf[CAR.replay, i] == 0.0:
+                ring[j, i] = buf[CAR.road_rho, i] * ring[jp, i] + buf[CAR.road_innov, i] * _normal(
+                    rng, STREAM.road, i
+                )
+        jp = j
+        j = j + 1 if j + 1 < r else 0
+
+
 # -- entry points -----------------------------------------------------------------------------
 @numba.njit(cache=True, nogil=True)
 def step(c, n_steps, ahead, actions, buf, step_index, rng, ring, replay, flags, envk, obs, info):
@@ -1037,11 +1060,16 @@ def step(c, n_steps, ahead, actions, buf, step_index, rng, ring, replay, flags, 
             a = float(actions[i])  # the damper's range, evaluated as np.clip does
             a = a if a > 0.0 else 0.0
             buf[CAR.command, i] = a if a < max_yield else max_yield
-            g = step_index[i] * n_sub
-            _fill_ring(buf, rng, ring, replay, i, g + ahead + 1, g + ahead + n_sub + 1)
         together = cars[m - 1] - cars[0] + 1 == m
         for k in range(m):
             together &= step_index[cars[k]] == step_index[cars[0]]
+        if together:
+            g = step_index[cars[0]] * n_sub + ahead
+            _fill_block(buf, rng, ring, replay, cars[0], m, g + 1, g + n_sub + 1)
+        else:
+            for k in range(m):
+                g = step_index[cars[k]] * n_sub + ahead
+                _fill_ring(buf, rng, ring, replay, cars[k], g + 1, g + n_sub + 1)
         for s in range(n_sub + 1):
             if together:
                 row = (step_index[cars[0]] * n_sub + s) % r
