@@ -68,6 +68,56 @@ def test_stream_normals_are_standard_normal():
     assert abs(np.corrcoef(z[:-1], z[1:])[0, 1]) < 4 / np.sqrt(z.size)
 
 
+def _textbook_normals(state: int, n: int) -> list[float]:
+    """splitmix64 and the 256-layer ziggurat (Marsaglia & Tsang 2000, numpy's layer tables
+    and tail method), written as the textbook loop in plain Python integers."""
+    mask = (1 << 64) - 1
+    r_tail, k, w, f = _core._ZIG_R, _core._ZIG_K, _core._ZIG_W, _core._ZIG_F
+
+    def bits():
+        nonlocal state
+        state = (state + 0x9E3779B97F4A7C15) & mask
+        z = ((state ^ (state >> 30)) * 0xBF58476D1CE4E5B9) & mask
+        z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & mask
+        return z ^ (z >> 31)
+
+    def uniform():
+        return float(bits() >> 11) * (1.0 / 9007199254740992.0)
+
+    out = []
+    while len(out) < n:
+        r = bits()
+        idx, r = r & 0xFF, r >> 8
+        negative, rabs = bool(r & 1), (r >> 1) & 0x000FFFFFFFFFFFFF
+        x = float(rabs) * float(w[idx])
+        x = -x if negative else x
+        if rabs < int(k[idx]):
+            out.append(x)
+        elif idx == 0:
+            while True:
+                xx = -(1.0 / r_tail) * np.log1p(-uniform())
+                yy = -np.log1p(-uniform())
+                if yy + yy > xx * xx:
+                    out.append(-(r_tail + xx) if negative else r_tail + xx)
+                    break
+        elif (f[idx - 1] - f[idx]) * uniform() + f[idx] < np.exp(-0.5 * x * x):
+            out.append(x)
+    return out
+
+
+def test_stream_normals_are_the_textbook_ziggurat_bit_for_bit():
+    """The compiled draw (inlined fast path, branch-free sign, tail and wedge in functions
+    of their own) gives exactly the textbook loop's values, rare paths included."""
+    seed, n = 0x0123456789ABCDEF, 60_000
+    rng = np.zeros((_core.STREAM.size, 1), dtype=np.uint64)
+    rng[0, 0] = np.uint64(seed)
+    z = np.empty(n)
+    _core.normals(rng, 0, 0, z)
+    ref = np.array(_textbook_normals(seed, n))
+    assert np.sum(np.abs(ref) > _core._ZIG_R) >= 5  # the tail was exercised
+    np.testing.assert_array_equal(z, ref)
+
+
 def test_the_road_the_cars_drive_has_the_iso8608_psd():
     """The on-the-fly OU road of paper eq. 1, recorded at every physics instant (control
     period = substep, so nothing aliases): its spatial PSD equals Gd(n) = G0 (n/n0)^-2
