@@ -173,3 +173,33 @@ def test_sac_checkpoints_keep_the_replay_buffer_and_resume_continues(tmp_path):
 
     model = SAC.load(tmp_path / "model.zip", device="cpu")
     assert 600 <= model.num_timesteps < 600 + 2 * 2
+
+
+def test_averaged_checkpoints_are_the_parameter_mean_and_load_as_a_run(tmp_path):
+    """benchmarks.average_checkpoints: the averaged network is the uniform mean of the
+    checkpoints' parameters, with the last one's normalisation, and loads as a run folder."""
+    import torch
+    from stable_baselines3 import PPO
+
+    from benchmarks.average_checkpoints import average
+
+    run = tmp_path / "run"
+    train(_tiny_config(timesteps=2048), run, progress_bar=False, tensorboard=False)
+    steps = sorted(int(p.stem.split("_")[1]) for p in (run / "checkpoints").glob("model_*.zip"))
+    assert len(steps) >= 2
+    steps = steps[-2:]
+    out = average(run, tmp_path / "avg", steps)
+    models = [PPO.load(run / "checkpoints" / f"model_{s}_steps.zip", device="cpu") for s in steps]
+    mean = PPO.load(out / "model.zip", device="cpu").policy.state_dict()
+    first, last = (m.policy.state_dict() for m in models)
+    assert any(not torch.equal(first[k], last[k]) for k in first)  # training moved them
+    for k in first:
+        torch.testing.assert_close(mean[k], (first[k] + last[k]) / 2, rtol=0, atol=1e-7)
+    norm = run / "checkpoints" / f"model_vecnormalize_{steps[-1]}_steps.pkl"
+    assert (out / "vecnormalize.pkl").read_bytes() == norm.read_bytes()
+    policy = load_policy(out)
+    assert np.all(
+        np.isfinite(evaluate(policy, n_roads=1, seed=2000, episode_seconds=0.5)["rms_body_acc"])
+    )
+    with pytest.raises(ValueError, match="steps"):
+        average(run, tmp_path / "avg1", steps[:1])
