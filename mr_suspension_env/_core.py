@@ -975,36 +975,22 @@ def _bw_outputs(c, p, c2, x, y, by, bz, bu, buf, i):  # pragma: no cover - compi
 
 
 # -- the road ---------------------------------------------------------------------------------
-@numba.njit(cache=True, nogil=True)
-def _fill_ring(buf, rng, ring, replay, i, g0, g1):  # pragma: no cover - compiled
-    """Samples ``g0 .. g1 - 1`` of car ``i``'s road into its ring (row ``g % len(ring)``):
-    the OU recursion ``z[g] = rho z[g - 1] + innov xi`` or the stored profile."""
-    r = ring.shape[0]
-    j = g0 % r
-    if buf[CAR.replay, i] != 0.0:
-        last = replay.shape[0] - 1
-        for g in range(g0, g1):
-            ring[j, i] = replay[min(g, last), i]
-            j = j + 1 if j + 1 < r else 0
-    else:
-        rho, innov = buf[CAR.road_rho, i], buf[CAR.road_innov, i]
-        z = ring[j - 1 if j > 0 else r - 1, i]
-        for _ in range(g0, g1):
-            z = rho * z + innov * _normal(rng, STREAM.road, i)
-            ring[j, i] = z
-            j = j + 1 if j + 1 < r else 0
-
-
 @numba.njit(cache=True, nogil=True, inline="always")
-def _fill_block(buf, rng, ring, replay, i0, m, g0, g1):  # pragma: no cover - compiled
-    """:func:`_fill_ring` for the ``m`` side-by-side cars ``i0 ...`` at the same instant:
-    one sample for every car, then the next, so that the cars' independent recursions
-    overlap in the pipeline instead of waiting on one car's chain. Each car draws from its
-    own stream in the same order as :func:`_fill_ring`: the values are identical."""
+def _fill_ring(buf, rng, ring, replay, i0, m, g0, g1):  # pragma: no cover - compiled
+    """Samples ``g0 .. g1 - 1`` of the roads of the ``m`` side-by-side cars ``i0 ...`` into
+    their rings (row ``g % len(ring)``): the OU recursion ``z[g] = rho z[g - 1] + innov xi``
+    or the stored profile. One sample for every car, then the next: the cars' recursions are
+    independent, so they overlap in the pipeline instead of waiting on one car's chain; each
+    car still draws from its own stream in order."""
     r = ring.shape[0]
+    last = replay.shape[0] - 1
     for k in range(m):
-        if buf[CAR.replay, i0 + k] != 0.0:
-            _fill_ring(buf, rng, ring, replay, i0 + k, g0, g1)
+        i = i0 + k
+        if buf[CAR.replay, i] != 0.0:
+            j = g0 % r
+            for g in range(g0, g1):
+                ring[j, i] = replay[min(g, last), i]
+                j = j + 1 if j + 1 < r else 0
     j = g0 % r
     jp = j - 1 if j > 0 else r - 1
     for _ in range(g0, g1):
@@ -1065,11 +1051,11 @@ def step(c, n_steps, ahead, actions, buf, step_index, rng, ring, replay, flags, 
             together &= step_index[cars[k]] == step_index[cars[0]]
         if together:
             g = step_index[cars[0]] * n_sub + ahead
-            _fill_block(buf, rng, ring, replay, cars[0], m, g + 1, g + n_sub + 1)
+            _fill_ring(buf, rng, ring, replay, cars[0], m, g + 1, g + n_sub + 1)
         else:
             for k in range(m):
                 g = step_index[cars[k]] * n_sub + ahead
-                _fill_ring(buf, rng, ring, replay, cars[k], g + 1, g + n_sub + 1)
+                _fill_ring(buf, rng, ring, replay, cars[k], 1, g + 1, g + n_sub + 1)
         for s in range(n_sub + 1):
             if together:
                 row = (step_index[cars[0]] * n_sub + s) % r
@@ -1137,7 +1123,7 @@ def reset_cars(c, ahead, cars, rk, buf, step_index, rng, ring, replay):  # pragm
                     acc += rk[RESET.chol + 6 * j + q] * tmp[q]
                 buf[j, i] = acc
         ring[0, i] = y
-        _fill_ring(buf, rng, ring, replay, i, 1, ahead + 1)
+        _fill_ring(buf, rng, ring, replay, i, 1, 1, ahead + 1)
         for j in range(6):
             tmp[j] = buf[j, i]
         if c[COEF.damper] != 0.0:
