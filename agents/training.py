@@ -13,6 +13,7 @@ import copy
 import dataclasses
 import difflib
 import inspect
+import math
 import os
 import pickle
 import shutil
@@ -81,6 +82,36 @@ DEFAULT_CHECKPOINT_SECONDS = 120.0
 # second (4 roads x 10 s) against minutes of training between two of them.
 DEFAULT_EVAL_ROADS = 4
 _RUN_FILES = ("config.yml", "model.zip", "vecnormalize.pkl", "checkpoints", "tb")
+
+
+# Hyperparameters that may be rl-baselines3-zoo's ``lin_<value>`` string: a value annealed
+# linearly from <value> at the start of the run to 0 at its end.
+_SCHEDULES = ("learning_rate", "clip_range", "clip_range_vf")
+
+
+def _schedule(key: str, value: Any):
+    """``value``, or the :class:`LinearSchedule` that ``"lin_<value>"`` names (the zoo's
+    spelling); :class:`UserError` naming ``key`` for any other string."""
+    if not isinstance(value, str):
+        return value
+    from stable_baselines3.common.utils import LinearSchedule
+
+    head, _, tail = value.partition("_")
+    try:
+        start = float(tail)
+    except ValueError:
+        start = float("nan")
+    if head != "lin" or not (math.isfinite(start) and start > 0.0):
+        try:
+            float(value)
+            hint = " (YAML reads 3e-4 as a string: write 3.0e-4)"
+        except ValueError:
+            hint = ""
+        raise UserError(
+            f"{key} must be a number or 'lin_<value>' with a finite value > 0 (linear "
+            f"annealing to 0 over the run), got {value!r}{hint}"
+        )
+    return LinearSchedule(start, 0.0, 1.0)
 
 
 class UserError(ValueError):
@@ -255,6 +286,9 @@ def resolve_config(
     hp = load_hyperparams(algo, path=conf)
     hp.update(overrides or {})
     check_hyperparams(algo, hp)
+    for key in _SCHEDULES:
+        if key in hp:
+            _schedule(key, hp[key])
     if timesteps is not None:
         if int(timesteps) < 1:
             raise UserError(f"timesteps must be >= 1, got {timesteps!r}")
@@ -542,6 +576,9 @@ def train(
     tb = str(run_dir / "tb") if tensorboard else None
     kwargs = dict(config["algo_kwargs"])
     policy = kwargs.pop("policy", "MlpPolicy")
+    for key in _SCHEDULES:  # config.yml keeps the string; the model gets the schedule
+        if key in kwargs:
+            kwargs[key] = _schedule(key, kwargs[key])
     try:
         venv = _make_env(config)
     except (TypeError, ValueError) as e:

@@ -93,6 +93,27 @@ def test_resume_continues_from_the_last_checkpoint(tmp_path):
     assert 2048 <= model.num_timesteps < 2048 + 4 * 64  # continued, not restarted from zero
 
 
+def test_zoo_linear_schedule_anneals_the_learning_rate_to_zero(tmp_path):
+    over = {**TINY, "pretrain": {}, "learning_rate": "lin_1e-3", "clip_range": "lin_0.2"}
+    cfg = resolve_config("ppo", seed=1, timesteps=1024, env_kwargs=SHORT, overrides=over)
+    assert cfg["algo_kwargs"]["learning_rate"] == "lin_1e-3"  # config.yml stays plain data
+    train(cfg, tmp_path, progress_bar=False, tensorboard=False)
+    from stable_baselines3 import PPO
+
+    model = PPO.load(tmp_path / "model.zip", device="cpu")
+    assert model.lr_schedule(1.0) == pytest.approx(1e-3)
+    assert model.lr_schedule(0.25) == pytest.approx(2.5e-4)
+    assert model.clip_range(0.5) == pytest.approx(0.1)
+    # the last update ran at the end of the budget, where the schedule reaches 0
+    assert model.policy.optimizer.param_groups[0]["lr"] == pytest.approx(0.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("value", ["exp_3e-4", "lin_", "lin_-1e-3", "lin_nan", "3e-4"])
+def test_bad_schedule_strings_name_the_hyperparameter(value):
+    with pytest.raises(ValueError, match="learning_rate must be a number or 'lin_<value>'"):
+        resolve_config("ppo", overrides={"learning_rate": value})
+
+
 def test_training_seeds_exclude_evaluation_seeds():
     with pytest.raises(ValueError, match="seed"):
         resolve_config("ppo", seed=10_000)
