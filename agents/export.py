@@ -16,7 +16,9 @@ shipped generalist) has a second input, ``previous_yield_force`` (batch x 1, N: 
 commanded one period earlier, 0 at the start), fed back by the caller. One that divides its
 observation by its running RMS (``observation: running_rms``) has the input ``rms_memory``
 (batch x 2: mean square and count of the episode's observations, zeros at the start) and a
-second output ``next_rms_memory``, which the caller feeds back at the next period.
+second output ``next_rms_memory``, which the caller feeds back at the next period. With
+``observation: running_rms_command`` that memory has a third column, the yield force
+commanded one period earlier (N), and ``next_rms_memory`` carries the force just commanded.
 
 :class:`NumpyPolicy` is the same computation in a few lines of numpy, the reference for a
 hand-written fixed-size implementation on an ECU.
@@ -34,7 +36,7 @@ import numpy as np
 
 from mr_suspension_env.wrappers import BODY_VEL_INDEX, SUSP_VEL_INDEX, YieldForceMap, scale_free
 
-from .sb3 import RMS_WINDOW, LearnedPolicy, _input_scales, network_input, rms_update
+from .sb3 import _COMMAND, RMS_WINDOW, LearnedPolicy, _input_scales, network_input, rms_update
 
 __all__ = ["NumpyPolicy", "check_export", "export_onnx", "onnx_inputs"]
 
@@ -89,7 +91,7 @@ def _actor(policy: LearnedPolicy) -> tuple[list[tuple[str, Any]], bool]:
 
 def _normalisation(policy: LearnedPolicy) -> tuple[np.ndarray, np.ndarray, float]:
     if policy.obs_mean is None:
-        n = _n_obs(policy) + (getattr(policy, "observation", "raw") == "scale_free_command")
+        n = _n_obs(policy) + (getattr(policy, "observation", "raw") in _COMMAND)
         return np.zeros(n), np.ones(n), np.inf
     return policy.obs_mean, np.sqrt(policy.obs_var + policy.epsilon), policy.clip_obs
 
@@ -104,8 +106,9 @@ def _graph_module(policy: LearnedPolicy):
     observation = getattr(policy, "observation", "raw")
     free = observation.startswith("scale_free")
     command = observation == "scale_free_command"
-    rms = observation == "running_rms"
-    n_in = _n_obs(policy) + command
+    rms = observation.startswith("running_rms")
+    rms_command = observation == "running_rms_command"
+    n_in = _n_obs(policy) + (observation in _COMMAND)
 
     class Graph(nn.Module):
         def __init__(self) -> None:
@@ -123,6 +126,8 @@ def _graph_module(policy: LearnedPolicy):
 
         def forward(self, obs: torch.Tensor, previous: torch.Tensor | None = None):
             z = torch.cat([obs, previous], dim=1) if command else obs
+            if rms_command:
+                z = torch.cat([obs, previous[:, 2:3]], dim=1)
             if rms:  # agents.sb3.rms_update, then network_input
                 z = z / self.scales
                 r = torch.mean(z[:, :N_OBS] * z[:, :N_OBS], dim=1, keepdim=True)
@@ -153,13 +158,19 @@ def _graph_module(policy: LearnedPolicy):
                 force = fm.cap * ((a + 1.0) * 0.5) ** fm.exponent
                 if fm.mode == "damping":
                     force = force * torch.abs(dv)
+            if rms_command:
+                memory = torch.cat([memory, force], dim=1)
             return (force, memory) if rms else force
 
     return Graph().eval()
 
 
 # the memory a stateful policy's graph reads: (input name, width)
-_MEMORY = {"scale_free_command": ("previous_yield_force", 1), "running_rms": ("rms_memory", 2)}
+_MEMORY = {
+    "scale_free_command": ("previous_yield_force", 1),
+    "running_rms": ("rms_memory", 2),
+    "running_rms_command": ("rms_memory", 3),
+}
 
 
 def _memory(policy) -> tuple[str, int] | None:
@@ -234,9 +245,12 @@ class NumpyPolicy:
     def __call__(self, obs: np.ndarray, previous: np.ndarray | None = None) -> np.ndarray:
         obs = np.atleast_2d(np.asarray(obs, dtype=np.float64))
         z = obs
-        if self.observation == "running_rms":
-            memory = None if previous is None else np.reshape(previous, (-1, 2))
-            z = network_input(obs, "running_rms", rms_update(obs, memory)).astype(np.float64)
+        if self.observation.startswith("running_rms"):
+            width = 2 if self.observation == "running_rms" else 3
+            memory = np.zeros((len(obs), width)) if previous is None else previous
+            memory = np.reshape(memory, (-1, width))
+            memory = np.column_stack([rms_update(obs, memory[:, :2]), memory[:, 2:]])
+            z = network_input(obs, self.observation, memory).astype(np.float64)
         if self.observation == "scale_free_command":
             z = np.column_stack([obs, np.reshape(previous, len(obs))])
         if self.observation.startswith("scale_free"):

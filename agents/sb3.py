@@ -32,9 +32,11 @@ from mr_suspension_env.wrappers import (
 )
 
 # what the policy's network reads: the raw observation, its scale-free form, the scale-free
-# form of the observation with the yield force the policy commanded one period earlier, or the
-# observation divided by its own running RMS
-OBSERVATIONS = ("raw", "scale_free", "scale_free_command", "running_rms")
+# form of the observation with the yield force the policy commanded one period earlier, the
+# observation divided by its own running RMS, or that with the previous command (divided alike)
+OBSERVATIONS = ("raw", "scale_free", "scale_free_command", "running_rms", "running_rms_command")
+# the observations whose network input ends with the previous command
+_COMMAND = ("scale_free_command", "running_rms_command")
 # "running_rms": exponential window of the mean square, in control periods (2 s at 5 ms),
 # after a running mean over the first RMS_WINDOW periods of an episode
 RMS_WINDOW = 400
@@ -56,7 +58,7 @@ def rms_update(obs: np.ndarray, memory: np.ndarray | None) -> np.ndarray:
 
 def _input_scales(n: int, observation: str) -> np.ndarray:
     """Scales of the network input's ``n`` entries (the previous command last, if any)."""
-    if observation == "scale_free_command":
+    if observation in _COMMAND:
         return command_scales(n - 1, True)
     return observation_scales(n)
 
@@ -66,12 +68,19 @@ def network_input(
 ) -> np.ndarray:
     """What the network reads, from raw observations (N, n) and, for
     ``"scale_free_command"``, the yield forces (N,) commanded one period earlier (N; 0 at an
-    episode's first step)."""
+    episode's first step). For ``"running_rms"``, ``command`` is the updated
+    :func:`rms_update` memory (N, 2); for ``"running_rms_command"``, that memory with the
+    previous yield force as a third column (N, 3): the force is divided by the MR force's
+    scale and the same running RMS, so the input stays homogeneous of degree zero."""
     if observation == "raw":
         return obs
-    if observation == "running_rms":  # command: the updated rms_update memory
-        z = np.asarray(obs, np.float64) / observation_scales(np.shape(obs)[-1])
-        size = np.sqrt(np.reshape(command, (-1, 2))[:, :1])
+    if observation in ("running_rms", "running_rms_command"):
+        z = np.asarray(obs, np.float64)
+        memory = np.reshape(command, (len(z), -1))
+        if observation == "running_rms_command":
+            z = np.column_stack([z, memory[:, 2]])
+        z = z / _input_scales(z.shape[-1], observation)
+        size = np.sqrt(memory[:, :1])
         return np.divide(z, size, out=np.zeros_like(z), where=size > 0).astype(np.float32)
     if observation == "scale_free_command":
         obs = np.concatenate([obs, np.reshape(command, (-1, 1))], axis=1)
@@ -179,7 +188,7 @@ class MRQuarterCarSB3VecEnv(VecEnv):
         action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
         raw_space = self.groups[0].single_observation_space
         self._n_raw = raw_space.shape[-1]
-        n_obs = self._n_raw + (observation == "scale_free_command")
+        n_obs = self._n_raw + (observation in _COMMAND)
         obs_space = spaces.Box(-np.inf, np.inf, (n_obs,), np.float32)
         super().__init__(num_envs, obs_space, action_space)
         self._first_seed = seed
@@ -188,11 +197,15 @@ class MRQuarterCarSB3VecEnv(VecEnv):
         self._command = np.zeros(num_envs)  # the force commanded one period earlier, N
         self._memory = np.zeros((num_envs, 2))  # running_rms: [mean square, count]
 
-    def _out(self, obs: np.ndarray, command: np.ndarray | None = None) -> np.ndarray:
+    def _out(self, obs, command=None, memory=None) -> np.ndarray:
+        """The network input for ``obs``: the env's current previous commands and running
+        RMS memory unless given (a terminal observation's own)."""
+        command = self._command if command is None else np.reshape(command, -1)
+        memory = self._memory if memory is None else memory
         if self.observation == "running_rms":
-            memory = self._memory if command is None else command
-            return network_input(obs, self.observation, memory).astype(np.float32, copy=False)
-        command = self._command if command is None else command
+            command = memory
+        elif self.observation == "running_rms_command":
+            command = np.column_stack([memory, command])
         return network_input(obs, self.observation, command).astype(np.float32, copy=False)
 
     def _make_group(self, n: int, params: QuarterCarParams | None = None, extra=None):
@@ -238,7 +251,7 @@ class MRQuarterCarSB3VecEnv(VecEnv):
                 obs[sl] = self._redraw(k)
         self._reset_seeds()
         self._reset_options()
-        if self.observation == "running_rms":
+        if self.observation.startswith("running_rms"):
             self._memory = rms_update(obs, None)
         return self._out(obs)
 
@@ -259,16 +272,16 @@ class MRQuarterCarSB3VecEnv(VecEnv):
             dones[lo:hi] = done
             for i in np.flatnonzero(done):
                 final = info["final_obs"][i][None]
-                last = mapped.last_force[i]
-                if self.observation == "running_rms":  # the episode's memory, continued
-                    last = rms_update(final, self._memory[lo + i : lo + i + 1])
-                infos[lo + i]["terminal_observation"] = self._out(final, last)[0]
+                # the episode's memory, continued
+                memory = rms_update(final, self._memory[lo + i : lo + i + 1])
+                out = self._out(final, mapped.last_force[i : i + 1], memory)
+                infos[lo + i]["terminal_observation"] = out[0]
                 infos[lo + i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
             self._command[lo + np.flatnonzero(done)] = 0.0  # a new episode starts
             self._memory[lo + np.flatnonzero(done)] = 0.0
             if self.randomize is not None and done.all():
                 obs[lo:hi] = self._redraw(k)
-        if self.observation == "running_rms":
+        if self.observation.startswith("running_rms"):
             self._memory = rms_update(obs, self._memory)
         return self._out(obs), rewards, dones, infos
 
@@ -396,14 +409,17 @@ class LearnedPolicy:
             command = np.zeros(len(raw)) if state is None else np.reshape(state, len(raw))
             if fresh is not None:
                 command = np.where(fresh[:, 0], 0.0, command)
-        elif self.observation == "running_rms":
-            memory = np.zeros((len(raw), 2)) if state is None else np.reshape(state, (-1, 2))
+        elif self.observation.startswith("running_rms"):
+            width = 2 if self.observation == "running_rms" else 3
+            memory = np.zeros((len(raw), width)) if state is None else np.reshape(state, (-1, width))
             if fresh is not None:
                 memory = np.where(fresh, 0.0, memory)
-            command = state = rms_update(raw, memory)
+            command = state = np.column_stack([rms_update(raw, memory[:, :2]), memory[:, 2:]])
         action, _ = self.model.predict(self.normalize(raw, command), deterministic=deterministic)
         force64 = self.force_map.to_force(action, raw)
         if self.observation == "scale_free_command":
             state = force64
+        elif self.observation == "running_rms_command":  # [mean square, count, this command]
+            state = np.column_stack([state[:, :2], force64])
         force = force64.astype(np.float32)[:, None]
         return (force[0] if single else force), state

@@ -24,31 +24,41 @@ def _within_tolerance(got, expected):
     return np.all(np.abs(got - expected) <= np.maximum(0.5, 1e-3 * np.abs(expected)))
 
 
-@pytest.fixture(scope="module")
-def damping_ppo(tmp_path_factory):
-    """A small PPO with the damping map: the graph must carry |x2' - x1'| through."""
+def _tiny_damping_ppo(tmp_path_factory, name, **extra):
     over = {"n_envs": 4, "n_steps": 64, "batch_size": 128, "pretrain": {},
             "force_map": {"cap": 4000.0, "exponent": 1.0, "mode": "damping"},
-            "policy_kwargs": {"net_arch": [16, 16], "log_std_init": -1.0}}  # fmt: skip
+            "policy_kwargs": {"net_arch": [16, 16], "log_std_init": -1.0}, **extra}  # fmt: skip
     cfg = resolve_config("ppo", seed=4, timesteps=256, env_kwargs={"episode_seconds": 0.5},
                          overrides=over)  # fmt: skip
-    run = tmp_path_factory.mktemp("ppo_damping")
+    run = tmp_path_factory.mktemp(name)
     policy, _ = train(cfg, run, progress_bar=False, tensorboard=False)
     return run, policy
 
 
-def _policies(damping_ppo):
-    out = [("ppo_damping", damping_ppo[1])]
+@pytest.fixture(scope="module")
+def damping_ppo(tmp_path_factory):
+    """A small PPO with the damping map: the graph must carry |x2' - x1'| through."""
+    return _tiny_damping_ppo(tmp_path_factory, "ppo_damping")
+
+
+@pytest.fixture(scope="module")
+def rms_command_ppo(tmp_path_factory):
+    """One that reads its running-RMS observation and its previous command."""
+    return _tiny_damping_ppo(tmp_path_factory, "ppo_rms_command", observation="running_rms_command")
+
+
+def _policies(damping_ppo, rms_command_ppo):
+    out = [("ppo_damping", damping_ppo[1]), ("ppo_rms_command", rms_command_ppo[1])]
     for name in ("generalist", "specialist", "preview"):
         if (PRETRAINED_DIR / name / "model.zip").exists():
             out.append((name, load_policy(PRETRAINED_DIR / name)))
     return out
 
 
-def test_onnx_equals_predict_on_real_episodes(tmp_path, damping_ppo):
+def test_onnx_equals_predict_on_real_episodes(tmp_path, damping_ppo, rms_command_ppo):
     import onnxruntime as ort
 
-    for name, policy in _policies(damping_ppo):
+    for name, policy in _policies(damping_ppo, rms_command_ppo):
         path = export_onnx(policy, tmp_path / f"{name}.onnx")
         report = check_export(policy, path, repeats=20)
         assert report["n_obs"] == 2000
@@ -62,10 +72,13 @@ def test_onnx_equals_predict_on_real_episodes(tmp_path, damping_ppo):
         if n_preview:  # road elevations ahead, m
             obs = np.hstack([obs, rng.normal(0, 0.01, (33, n_preview)).astype(np.float32)])
         # the memory of a stateful policy: its previous command (N), or the running mean
-        # square and count of the observations
+        # square and count of the observations (and the previous command)
         previous = rng.uniform(0.0, 3000.0, 33)
-        if policy.observation == "running_rms":
-            previous = np.column_stack([rng.uniform(0.2, 5.0, 33), rng.integers(0, 900, 33)])
+        if policy.observation.startswith("running_rms"):
+            memory = [rng.uniform(0.2, 5.0, 33), rng.integers(0, 900, 33)]
+            if policy.observation == "running_rms_command":
+                memory.append(previous)
+            previous = np.column_stack(memory)
         sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
         feeds = onnx_inputs(policy, obs, previous)
         outputs = sess.run(None, feeds)
@@ -77,7 +90,7 @@ def test_onnx_equals_predict_on_real_episodes(tmp_path, damping_ppo):
         expected, next_state = policy.predict(obs, state=state)
         assert _within_tolerance(got, expected), name
         assert _within_tolerance(NumpyPolicy(policy)(obs, state), expected), name
-        if policy.observation == "running_rms":  # the graph returns the updated memory
+        if policy.observation.startswith("running_rms"):  # the graph returns the new memory
             np.testing.assert_allclose(outputs[1], next_state, rtol=1e-5)
 
 

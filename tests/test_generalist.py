@@ -270,3 +270,41 @@ def test_the_skyhook_map_at_zero_is_the_papers_skyhook_and_scales_its_gain():
         # float64 force, as the wrapper passes it (predict() rounds to float32)
         r, *_ = ref.step(Skyhook().yield_force(r[None].astype(np.float64)))
         np.testing.assert_array_equal(o, r)
+
+
+def test_running_rms_command_glue_and_learned_policy_read_the_same_input():
+    """The training glue's input and LearnedPolicy's (which evaluation and export use) agree
+    step by step through autoresets, so the policy acts in evaluation as it was trained."""
+    torch.set_num_threads(1)
+    fm = YieldForceMap(cap=4000.0, mode="damping")
+    kw = {"episode_seconds": 0.03}  # 6 steps: autoresets inside the loop
+    mine = MRQuarterCarSB3VecEnv(3, kw, fm, seed=4, observation="running_rms_command")
+    raw = MRQuarterCarSB3VecEnv(3, kw, fm, seed=4)
+    # a model of its own env: seeding a model reseeds its env's next reset
+    other = MRQuarterCarSB3VecEnv(3, kw, fm, observation="running_rms_command")
+    model = PPO("MlpPolicy", other, n_steps=16, batch_size=48, seed=1, device="cpu")
+    pol = LearnedPolicy.from_vec_normalize(model, None, fm, "running_rms_command")
+    z, o = mine.reset(), raw.reset()
+    assert z.shape == (3, 10) and z[0, -1] == 0.0
+    state, start, ends = None, np.ones(3, bool), 0
+    for _ in range(14):
+        a, _ = model.predict(z, deterministic=True)
+        force, state = pol.predict(o, state=state, episode_start=start)
+        np.testing.assert_allclose(force[:, 0], fm.to_force(a, o), rtol=1e-5)
+        np.testing.assert_allclose(state[:, 2], force[:, 0], rtol=1e-6)
+        z, _, start, _ = mine.step(a)
+        o, *_ = raw.step(a)
+        ends += start.sum()
+    assert ends == 6  # the loop crossed two episode ends of each car
+
+
+def test_running_rms_command_input_is_homogeneous_of_degree_zero():
+    rng = np.random.default_rng(3)
+    o = rng.normal(size=(4, 9)) * observation_scales()
+    memory = np.column_stack([rng.uniform(0.5, 2, 4), np.full(4, 7.0), rng.uniform(0, 900, 4)])
+    alpha = 3.7
+    scaled = memory * [alpha**2, 1.0, alpha]
+    z = network_input(o, "running_rms_command", memory)
+    np.testing.assert_allclose(network_input(alpha * o, "running_rms_command", scaled), z, rtol=1e-5)
+    force_scale = observation_scales()[-1]  # the MR force's
+    np.testing.assert_allclose(z[:, -1], memory[:, 2] / force_scale / np.sqrt(memory[:, 0]), rtol=1e-6)
