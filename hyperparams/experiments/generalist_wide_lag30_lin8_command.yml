@@ -1,0 +1,47 @@
+# docs/generalist.md row 23: row 22 with the previous command in the input (observation: running_rms_command).
+# python train.py --conf-file hyperparams/experiments/generalist_wide_lag30_lin8_command.yml --seed 0
+MRQuarterCar-v0:
+  policy: MlpPolicy
+  n_timesteps: 8000000
+  n_envs: 16
+  n_steps: 512
+  batch_size: 2048
+  n_epochs: 10
+  learning_rate: lin_3.0e-4
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs:
+    net_arch:
+    - 64
+    - 64
+    log_std_init: -1.0
+  normalize: true
+  env_kwargs:
+    reward_weights:
+      travel: 2.4
+  env_wrapper:
+  - mr_suspension_env.wrappers.DampingMapAction:
+      cap: 4000.0
+project:
+  MRQuarterCar-v0:
+    checkpoint_freq: 500000
+    pretrain: {}
+    observation: running_rms_command
+    randomize:
+      road_classes:
+      - C
+      speed:
+      - 10.0
+      - 30.0
+      mass:
+      - 0.7
+      - 1.3
+      stiffness:
+      - 0.7
+      - 1.3
+      group_size: 2
+      lag:
+      - 0.0
+      - 0.03
