@@ -411,7 +411,9 @@ class LearnedPolicy:
                 command = np.where(fresh[:, 0], 0.0, command)
         elif self.observation.startswith("running_rms"):
             width = 2 if self.observation == "running_rms" else 3
-            memory = np.zeros((len(raw), width)) if state is None else np.reshape(state, (-1, width))
+            memory = np.zeros((len(raw), width))
+            if state is not None:
+                memory = np.reshape(state, (-1, width))
             if fresh is not None:
                 memory = np.where(fresh, 0.0, memory)
             command = state = np.column_stack([rms_update(raw, memory[:, :2]), memory[:, 2:]])

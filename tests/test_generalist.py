@@ -305,6 +305,8 @@ def test_running_rms_command_input_is_homogeneous_of_degree_zero():
     alpha = 3.7
     scaled = memory * [alpha**2, 1.0, alpha]
     z = network_input(o, "running_rms_command", memory)
-    np.testing.assert_allclose(network_input(alpha * o, "running_rms_command", scaled), z, rtol=1e-5)
+    again = network_input(alpha * o, "running_rms_command", scaled)
+    np.testing.assert_allclose(again, z, rtol=1e-5)
     force_scale = observation_scales()[-1]  # the MR force's
-    np.testing.assert_allclose(z[:, -1], memory[:, 2] / force_scale / np.sqrt(memory[:, 0]), rtol=1e-6)
+    expected = memory[:, 2] / force_scale / np.sqrt(memory[:, 0])
+    np.testing.assert_allclose(z[:, -1], expected, rtol=1e-6)
