@@ -36,7 +36,15 @@ import numpy as np
 
 from mr_suspension_env.wrappers import BODY_VEL_INDEX, SUSP_VEL_INDEX, YieldForceMap, scale_free
 
-from .sb3 import _COMMAND, RMS_WINDOW, LearnedPolicy, _input_scales, network_input, rms_update
+from .sb3 import (
+    _COMMAND,
+    MEMORY_WIDTH,
+    RMS_WINDOW,
+    LearnedPolicy,
+    _input_scales,
+    memory_step,
+    network_input,
+)
 
 __all__ = ["NumpyPolicy", "check_export", "export_onnx", "onnx_inputs"]
 
@@ -168,8 +176,7 @@ def _graph_module(policy: LearnedPolicy):
 # the memory a stateful policy's graph reads: (input name, width)
 _MEMORY = {
     "scale_free_command": ("previous_yield_force", 1),
-    "running_rms": ("rms_memory", 2),
-    "running_rms_command": ("rms_memory", 3),
+    **{name: ("rms_memory", width) for name, width in MEMORY_WIDTH.items()},
 }
 
 
@@ -245,11 +252,10 @@ class NumpyPolicy:
     def __call__(self, obs: np.ndarray, previous: np.ndarray | None = None) -> np.ndarray:
         obs = np.atleast_2d(np.asarray(obs, dtype=np.float64))
         z = obs
-        if self.observation.startswith("running_rms"):
-            width = 2 if self.observation == "running_rms" else 3
+        if self.observation in MEMORY_WIDTH:
+            width = MEMORY_WIDTH[self.observation]
             memory = np.zeros((len(obs), width)) if previous is None else previous
-            memory = np.reshape(memory, (-1, width))
-            memory = np.column_stack([rms_update(obs, memory[:, :2]), memory[:, 2:]])
+            memory = memory_step(obs, np.reshape(memory, (-1, width)))
             z = network_input(obs, self.observation, memory).astype(np.float64)
         if self.observation == "scale_free_command":
             z = np.column_stack([obs, np.reshape(previous, len(obs))])

@@ -56,6 +56,16 @@ def rms_update(obs: np.ndarray, memory: np.ndarray | None) -> np.ndarray:
     return np.column_stack([ms + weight * (r - ms), count + 1.0])
 
 
+# width of a running-RMS policy's memory: [mean square, count] (+ the previous command, N)
+MEMORY_WIDTH = {"running_rms": 2, "running_rms_command": 3}
+
+
+def memory_step(obs: np.ndarray, memory: np.ndarray) -> np.ndarray:
+    """A running-RMS memory (N, 2 or 3) after ``obs``: :func:`rms_update` of its first two
+    columns; the previous command, if any, is carried unchanged."""
+    return np.column_stack([rms_update(obs, memory[:, :2]), memory[:, 2:]])
+
+
 def _input_scales(n: int, observation: str) -> np.ndarray:
     """Scales of the network input's ``n`` entries (the previous command last, if any)."""
     if observation in _COMMAND:
@@ -74,7 +84,7 @@ def network_input(
     scale and the same running RMS, so the input stays homogeneous of degree zero."""
     if observation == "raw":
         return obs
-    if observation in ("running_rms", "running_rms_command"):
+    if observation in MEMORY_WIDTH:
         z = np.asarray(obs, np.float64)
         memory = np.reshape(command, (len(z), -1))
         if observation == "running_rms_command":
@@ -251,7 +261,7 @@ class MRQuarterCarSB3VecEnv(VecEnv):
                 obs[sl] = self._redraw(k)
         self._reset_seeds()
         self._reset_options()
-        if self.observation.startswith("running_rms"):
+        if self.observation in MEMORY_WIDTH:
             self._memory = rms_update(obs, None)
         return self._out(obs)
 
@@ -272,8 +282,9 @@ class MRQuarterCarSB3VecEnv(VecEnv):
             dones[lo:hi] = done
             for i in np.flatnonzero(done):
                 final = info["final_obs"][i][None]
-                # the episode's memory, continued
-                memory = rms_update(final, self._memory[lo + i : lo + i + 1])
+                memory = None
+                if self.observation in MEMORY_WIDTH:  # the episode's memory, continued
+                    memory = rms_update(final, self._memory[lo + i : lo + i + 1])
                 out = self._out(final, mapped.last_force[i : i + 1], memory)
                 infos[lo + i]["terminal_observation"] = out[0]
                 infos[lo + i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
@@ -281,7 +292,7 @@ class MRQuarterCarSB3VecEnv(VecEnv):
             self._memory[lo + np.flatnonzero(done)] = 0.0
             if self.randomize is not None and done.all():
                 obs[lo:hi] = self._redraw(k)
-        if self.observation.startswith("running_rms"):
+        if self.observation in MEMORY_WIDTH:
             self._memory = rms_update(obs, self._memory)
         return self._out(obs), rewards, dones, infos
 
@@ -409,14 +420,14 @@ class LearnedPolicy:
             command = np.zeros(len(raw)) if state is None else np.reshape(state, len(raw))
             if fresh is not None:
                 command = np.where(fresh[:, 0], 0.0, command)
-        elif self.observation.startswith("running_rms"):
-            width = 2 if self.observation == "running_rms" else 3
+        elif self.observation in MEMORY_WIDTH:
+            width = MEMORY_WIDTH[self.observation]
             memory = np.zeros((len(raw), width))
             if state is not None:
                 memory = np.reshape(state, (-1, width))
             if fresh is not None:
                 memory = np.where(fresh, 0.0, memory)
-            command = state = np.column_stack([rms_update(raw, memory[:, :2]), memory[:, 2:]])
+            command = state = memory_step(raw, memory)
         action, _ = self.model.predict(self.normalize(raw, command), deterministic=deterministic)
         force64 = self.force_map.to_force(action, raw)
         if self.observation == "scale_free_command":
