@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import gymnasium as gym
 
+from ._threads import get_num_threads, set_num_threads
 from .dampers import BoucWen
 from .params import GRAVITY, ISO8608_G0, QuarterCarParams, RoadParams
 from .simulator import EnvConfig
@@ -21,6 +22,8 @@ __all__ = [
     "EnvConfig",
     "QuarterCarParams",
     "RoadParams",
+    "get_num_threads",
+    "set_num_threads",
 ]
 __version__ = "0.1.0"
 

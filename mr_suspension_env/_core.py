@@ -57,6 +57,7 @@ __all__ = [
     "OUT",
     "RESET",
     "STREAM",
+    "BLOCK",
     "BW",
     "MAX_REFINE",
     "Z_STEP",
@@ -65,10 +66,12 @@ __all__ = [
     "bouc_wen_step",
     "bouc_wen_voltage",
     "bouc_wen_yield_force",
+    "check_step",
     "normals",
     "observe",
     "reset_cars",
     "step",
+    "step_cars",
 ]
 
 
@@ -228,6 +231,7 @@ _N_OUT, _N_OBS, _N_BW = (
     BW.size,
 )  # (compiled code reads module constants, not class attributes)
 _BLOCK = 128  # cars per block: the workspace stays in L1 between substeps
+BLOCK = _BLOCK
 _STICK = 0.0
 
 
@@ -1005,6 +1009,98 @@ def _fill_ring(buf, rng, ring, replay, i0, m, g0, g1):  # pragma: no cover - com
 
 
 # -- entry points -----------------------------------------------------------------------------
+@numba.njit(cache=True, nogil=True, inline="always")
+def check_step(n_steps, actions, step_index, active):  # pragma: no cover - compiled
+    """0, or the error status of :func:`step` (checked before anything changes)."""
+    for i in range(actions.size):
+        if not math.isfinite(actions[i]):
+            return NOT_FINITE
+    for i in range(actions.size):
+        if active[i] and step_index[i] >= n_steps:
+            return EPISODE_OVER
+    return 0
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _step_range(
+    c, n_steps, ahead, actions, buf, step_index, rng, ring, replay, flags, envk, obs, info, i0, i1
+):  # pragma: no cover - compiled
+    """The body of :func:`step_cars` (inlined: a call with 15 arrays costs ~0.4 us)."""
+    n_sub = (c.size - COEF.period_w) // 6 - 1
+    active = flags[0]
+    max_yield = c[COEF.max_yield]
+    r = ring.shape[0]
+    cars = np.empty(_BLOCK, dtype=np.int64)
+    wy = np.empty((n_sub + 1, _BLOCK))
+    n_ended = 0
+    for b0 in range(i0, i1, _BLOCK):
+        b1 = min(b0 + _BLOCK, i1)
+        m = 0
+        for i in range(b0, b1):
+            if active[i]:
+                cars[m] = i
+                m += 1
+        if m > 0:  # (a block with no car to advance still clears its end flags)
+            for k in range(m):
+                i = cars[k]
+                a = float(actions[i])  # the damper's range, evaluated as np.clip does
+                a = a if a > 0.0 else 0.0
+                buf[CAR.command, i] = a if a < max_yield else max_yield
+            together = cars[m - 1] - cars[0] + 1 == m
+            for k in range(m):
+                together &= step_index[cars[k]] == step_index[cars[0]]
+            if together:
+                g = step_index[cars[0]] * n_sub + ahead
+                _fill_ring(buf, rng, ring, replay, cars[0], m, g + 1, g + n_sub + 1)
+            else:
+                for k in range(m):
+                    g = step_index[cars[k]] * n_sub + ahead
+                    _fill_ring(buf, rng, ring, replay, cars[k], 1, g + 1, g + n_sub + 1)
+            for s in range(n_sub + 1):
+                if together:
+                    row = (step_index[cars[0]] * n_sub + s) % r
+                    wy[s, :m] = ring[row, cars[0] : cars[0] + m]
+                else:
+                    for k in range(m):
+                        wy[s, k] = ring[(step_index[cars[k]] * n_sub + s) % r, cars[k]]
+            _advance(c, n_sub, buf, cars, m, wy)
+        for i in range(b0, b1):
+            step_index[i] += active[i]
+            ended = active[i] and step_index[i] >= n_steps
+            flags[1, i] = ended
+            n_ended += ended
+        _observe(buf, rng, envk, active, obs, info, ring, step_index, b0, b1)
+    return n_ended
+
+
+@numba.njit(cache=True, nogil=True)
+def step_cars(
+    c, n_steps, ahead, actions, buf, step_index, rng, ring, replay, flags, envk, obs, info, i0, i1
+):  # pragma: no cover - compiled
+    """:func:`step` for the cars ``i0 .. i1 - 1`` (``i0`` a multiple of the block size):
+    each block of cars is advanced, counted and observed. Touches no other car's columns,
+    so disjoint ranges can run on several threads at once (it holds no GIL), with the same
+    result as one call, bit for bit. Returns the number of episodes ended. Check the batch
+    with :func:`check_step` first."""
+    return _step_range(
+        c,
+        n_steps,
+        ahead,
+        actions,
+        buf,
+        step_index,
+        rng,
+        ring,
+        replay,
+        flags,
+        envk,
+        obs,
+        info,
+        i0,
+        i1,
+    )
+
+
 @numba.njit(cache=True, nogil=True)
 def step(c, n_steps, ahead, actions, buf, step_index, rng, ring, replay, flags, envk, obs, info):
     """One control period of a batch of cars, with their observations, rewards and info.
@@ -1020,58 +1116,13 @@ def step(c, n_steps, ahead, actions, buf, step_index, rng, ring, replay, flags, 
     Returns the number of episodes that just ended (>= 0), or NOT_FINITE (an action is not
     finite) / EPISODE_OVER (an active car's episode is over), having changed nothing.
     """  # pragma: no cover - compiled
+    status = check_step(n_steps, actions, step_index, flags[0])
+    if status != 0:
+        return status
     n = buf.shape[1]
-    n_sub = (c.size - COEF.period_w) // 6 - 1
-    active = flags[0]
-    for i in range(n):
-        if not math.isfinite(actions[i]):
-            return NOT_FINITE
-    for i in range(n):
-        if active[i] and step_index[i] >= n_steps:
-            return EPISODE_OVER
-    max_yield = c[COEF.max_yield]
-    r = ring.shape[0]
-    cars = np.empty(_BLOCK, dtype=np.int64)
-    wy = np.empty((n_sub + 1, _BLOCK))
-    for b0 in range(0, n, _BLOCK):
-        m = 0
-        for i in range(b0, min(b0 + _BLOCK, n)):
-            if active[i]:
-                cars[m] = i
-                m += 1
-        if m == 0:
-            continue
-        for k in range(m):
-            i = cars[k]
-            a = float(actions[i])  # the damper's range, evaluated as np.clip does
-            a = a if a > 0.0 else 0.0
-            buf[CAR.command, i] = a if a < max_yield else max_yield
-        together = cars[m - 1] - cars[0] + 1 == m
-        for k in range(m):
-            together &= step_index[cars[k]] == step_index[cars[0]]
-        if together:
-            g = step_index[cars[0]] * n_sub + ahead
-            _fill_ring(buf, rng, ring, replay, cars[0], m, g + 1, g + n_sub + 1)
-        else:
-            for k in range(m):
-                g = step_index[cars[k]] * n_sub + ahead
-                _fill_ring(buf, rng, ring, replay, cars[k], 1, g + 1, g + n_sub + 1)
-        for s in range(n_sub + 1):
-            if together:
-                row = (step_index[cars[0]] * n_sub + s) % r
-                wy[s, :m] = ring[row, cars[0] : cars[0] + m]
-            else:
-                for k in range(m):
-                    wy[s, k] = ring[(step_index[cars[k]] * n_sub + s) % r, cars[k]]
-        _advance(c, n_sub, buf, cars, m, wy)
-    n_ended = 0
-    for i in range(n):
-        step_index[i] += active[i]
-        ended = active[i] and step_index[i] >= n_steps
-        flags[1, i] = ended
-        n_ended += ended
-    observe(buf, rng, envk, active, obs, info, ring, step_index)
-    return n_ended
+    return _step_range(
+        c, n_steps, ahead, actions, buf, step_index, rng, ring, replay, flags, envk, obs, info, 0, n
+    )
 
 
 @numba.njit(cache=True, nogil=True)
@@ -1141,21 +1192,26 @@ def reset_cars(c, ahead, cars, rk, buf, step_index, rng, ring, replay):  # pragm
 
 @numba.njit(cache=True, nogil=True)
 def observe(buf, rng, envk, cars, obs, info, ring, step_index):  # pragma: no cover - compiled
+    """:func:`_observe` of every car."""
+    _observe(buf, rng, envk, cars, obs, info, ring, step_index, 0, buf.shape[1])
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _observe(buf, rng, envk, cars, obs, info, ring, step_index, i0, i1):  # pragma: no cover
     """The observation (row ``i`` of ``obs``, with its noise) and info, reward components
     and reward (column ``i`` of ``info``) of every car ``i`` where ``cars[i]``; the other
-    cars' rows and columns are left as they are.
+    cars' rows and columns are left as they are. Only the cars ``i0 .. i1 - 1`` are looked at.
 
     With a road preview, ``obs[i, OBS.size + p]`` is the road elevation
     ``(p + 1) / P * preview_distance`` ahead of the tire relative to the road under it, read
     from the car's ring (linear between samples)."""
-    n = buf.shape[1]
     k1 = envk[ENVK.tire_stiffness]
     n_preview = int(envk[ENVK.preview_points])
     if n_preview > 0:
         r = ring.shape[0]
         n_sub = int(envk[ENVK.n_sub])
         spacing = envk[ENVK.preview_distance] / n_preview
-        for i in range(n):
+        for i in range(i0, i1):
             if not cars[i]:
                 continue
             g = step_index[i] * n_sub
@@ -1166,7 +1222,7 @@ def observe(buf, rng, envk, cars, obs, info, ring, step_index):  # pragma: no co
                 frac = pos - j
                 y0, y1 = ring[(g + j) % r, i], ring[(g + j + 1) % r, i]
                 obs[i, _N_OBS + p] = (1.0 - frac) * y0 + frac * y1 - y_now
-    for i in range(n):
+    for i in range(i0, i1):
         if not cars[i]:
             continue
         v1, v2, v3 = buf[CAR.wheel_vel, i], buf[CAR.body_vel, i], buf[CAR.motor_vel, i]
@@ -1203,7 +1259,7 @@ def observe(buf, rng, envk, cars, obs, info, ring, step_index):  # pragma: no co
             + envk[ENVK.weight + 2] * travel
         )
     if envk[ENVK.noise] > 0.0 or envk[ENVK.noise + 1] > 0.0:
-        for i in range(n):
+        for i in range(i0, i1):
             if cars[i]:
                 for j in range(_N_OBS):
                     if envk[ENVK.noise + j] > 0.0:

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field, fields, replace
 import numpy as np
 from gymnasium.error import ResetNeeded
 
-from . import _core, model, road
+from . import _core, _threads, model, road
 from ._core import BW, CAR, COEF, COMPONENTS, ENVK, INFO, OBS, RESET, STREAM
 from ._validation import choice, integer, real
 from .dampers import BoucWen
@@ -291,6 +291,7 @@ class Simulator:
         envk[ENVK.preview_distance] = config.preview_distance
         self.envk = envk
         self._reset_constants: dict[tuple[float, float], np.ndarray] = {}
+        self._parts, self._ranges = 0, []
 
     # -- episodes -------------------------------------------------------------------------
     def seed(self, cars, generators) -> None:
@@ -386,12 +387,25 @@ class Simulator:
         """Hold the yield-force ``command`` (N,) for one control period on the cars marked in
         ``flags[0]`` (the others hold still); updates ``obs`` and ``info``; returns the number
         of episodes that just ended (marked in ``flags[1]``). Commands are clipped to the
-        damper's range ``[0, Fy_max]``."""
-        status = _core.step(
-            self.coef,
-            self.n_steps,
-            self.ahead,
-            command,
+        damper's range ``[0, Fy_max]``. A batch of several blocks of cars is split into runs
+        stepped on several threads (:func:`mr_suspension_env.set_num_threads`), with the
+        same result bit for bit."""
+        if self.n < 2 * _core.BLOCK:  # one block: one thread (the scalar env's path)
+            status = _core.step(self.coef, self.n_steps, self.ahead, command, *self._arrays())
+        else:
+            status = self._step_split(command)
+        if status == _core.NOT_FINITE:
+            raise ValueError(f"action (yield force, N) must be finite, got {command}")
+        if status == _core.EPISODE_OVER:
+            raise ResetNeeded(
+                "the episode is over (episode_seconds reached) or has not started: "
+                "call reset() before step()"
+            )
+        return status
+
+    def _arrays(self) -> tuple:
+        """The arrays the compiled step reads and writes, after the command."""
+        return (
             self.buf,
             self.step_index,
             self.rng,
@@ -402,14 +416,27 @@ class Simulator:
             self.obs,
             self.info,
         )
-        if status == _core.NOT_FINITE:
-            raise ValueError(f"action (yield force, N) must be finite, got {command}")
-        if status == _core.EPISODE_OVER:
-            raise ResetNeeded(
-                "the episode is over (episode_seconds reached) or has not started: "
-                "call reset() before step()"
-            )
-        return status
+
+    def _step_split(self, command: np.ndarray) -> int:
+        """:meth:`step` on runs of whole blocks of cars, one run per thread."""
+        args = (self.coef, self.n_steps, self.ahead, command, *self._arrays())
+        ranges = self._thread_ranges()
+        if len(ranges) < 2:
+            return _core.step(*args)
+        status = _core.check_step(self.n_steps, command, self.step_index, self.flags[0])
+        if status != 0:
+            return status
+        return sum(_threads.run_split(_core.step_cars, args, ranges))
+
+    def _thread_ranges(self) -> list[tuple[int, int]]:
+        """Runs of whole blocks of cars, one per thread."""
+        parts = min(_threads.get_num_threads(), self.n // _core.BLOCK)
+        if parts != self._parts:
+            blocks = -(-self.n // _core.BLOCK)
+            cut = [min(self.n, (t * blocks // parts) * _core.BLOCK) for t in range(parts + 1)]
+            self._ranges = list(zip(cut[:-1], cut[1:], strict=True))
+            self._parts = parts
+        return self._ranges
 
     @property
     def state(self) -> np.ndarray:

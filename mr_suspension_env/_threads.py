@@ -1,0 +1,124 @@
+"""Threads for large batches: disjoint runs of cars stepped at the same time.
+
+The compiled step (:func:`mr_suspension_env._core.step_cars`) holds no GIL and touches only
+its own cars' columns, so a batch can be split into runs of whole blocks of cars, one per
+thread, with the same result as a single call, bit for bit. The calling thread steps the
+first run and a few long-lived worker threads the others.
+
+Why not a library: ``concurrent.futures.ThreadPoolExecutor`` costs ~40 us more per step
+(its futures), which is a fifth of a 1024-car step; numba's ``parallel=True`` ran the same
+kernel about 1.7x slower per car (measured on 1024 cars with random commands), and its
+default threading layer on Linux (GNU OpenMP) aborts a process that forks after using it.
+The workers here are plain ``threading`` threads with one pair of events each. They are
+started on first use, and again in a forked child (threads do not survive a fork).
+
+``set_num_threads(1)`` (or ``MR_SUSPENSION_ENV_THREADS=1`` in the environment) keeps every
+step on the calling thread.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+
+__all__ = ["get_num_threads", "run_split", "set_num_threads"]
+
+
+def _default_threads() -> int:
+    value = os.environ.get("MR_SUSPENSION_ENV_THREADS")
+    if value is not None:
+        try:
+            n = int(value)
+        except ValueError:
+            n = 0
+        if n < 1:
+            raise ValueError(f"MR_SUSPENSION_ENV_THREADS must be an integer >= 1, got {value!r}")
+        return n
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+_num_threads = _default_threads()
+
+
+def set_num_threads(n: int) -> None:
+    """Use at most ``n`` threads (>= 1) to step a large vector env (default: the CPUs this
+    process may run on, or ``MR_SUSPENSION_ENV_THREADS``). Results do not depend on it."""
+    global _num_threads
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"n (threads) must be an integer >= 1, got {n!r}")
+    _num_threads = n
+
+
+def get_num_threads() -> int:
+    """The most threads a vector env's step may use (see :func:`set_num_threads`)."""
+    return _num_threads
+
+
+class _Worker:
+    def __init__(self) -> None:
+        self.go = threading.Event()
+        self.done = threading.Event()
+        self.call = None
+        self.result = None
+        self.error: BaseException | None = None
+        threading.Thread(target=self._loop, name="mr_suspension_env", daemon=True).start()
+
+    def _loop(self) -> None:
+        while True:
+            self.go.wait()
+            self.go.clear()
+            fn, args = self.call
+            try:
+                self.result = fn(*args)
+            except BaseException as e:  # handed to the caller, which raises it
+                self.error = e
+            self.done.set()
+
+    def start(self, fn, args) -> None:
+        self.call, self.error = (fn, args), None
+        self.done.clear()
+        self.go.set()
+
+    def join(self):
+        self.done.wait()
+        self.call = None
+        if self.error is not None:
+            raise self.error
+        return self.result
+
+
+_workers: list[_Worker] = []
+_busy = threading.Lock()  # one split step at a time: the workers serve one caller
+
+
+def _after_fork() -> None:  # a forked child has none of its parent's threads
+    global _busy
+    _workers.clear()
+    _busy = threading.Lock()
+
+
+os.register_at_fork(after_in_child=_after_fork)
+
+
+def run_split(fn, args: tuple, ranges: list[tuple[int, int]]) -> list:
+    """``[fn(*args, a, b) for a, b in ranges]``, the first on this thread and the others on
+    workers at the same time. Runs them one after another here instead while another thread
+    is using the workers."""
+    if len(ranges) < 2 or not _busy.acquire(blocking=False):
+        return [fn(*args, a, b) for a, b in ranges]
+    try:
+        while len(_workers) < len(ranges) - 1:
+            _workers.append(_Worker())
+        for w, (a, b) in zip(_workers, ranges[1:], strict=False):
+            w.start(fn, (*args, a, b))
+        first = ranges[0]
+        try:
+            out = [fn(*args, *first)]
+        finally:
+            rest = [w.join() for w in _workers[: len(ranges) - 1]]
+        return out + rest
+    finally:
+        _busy.release()
