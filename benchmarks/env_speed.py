@@ -36,11 +36,13 @@ import gymnasium as gym
 import numpy as np
 
 import mr_suspension_env  # noqa: F401  (registers MRQuarterCar-v0)
+from mr_suspension_env._core import BLOCK
 from mr_suspension_env.simulator import EnvConfig
 
 OUT_DIR = Path("results/bench")
 CARTPOLE = "CartPole-v1"
 VECTOR_SIZES = (1, 64, 1024, 4096)
+ONE = "MRQuarterCar-v0, one thread"
 
 
 # -- machine ----------------------------------------------------------------------------------
@@ -134,7 +136,9 @@ def bench_scalar(n_steps: int, reps: int) -> dict:
 
 
 # -- 2. vector env ----------------------------------------------------------------------------
-def _vector_run(env_id: str, n: int, n_steps: int, seed: int, **kwargs):
+def _vector_run(env_id: str, n: int, n_steps: int, seed: int, threads: int | None = None, **kwargs):
+    """A timed run of whole episodes; ``threads``: step our env on at most that many threads
+    (``mr_suspension_env.set_num_threads``) during the run, then restore the setting."""
     env = gym.make_vec(env_id, num_envs=n, **kwargs)
     env.action_space.seed(seed)
     # a pool of pre-sampled actions, cycled (all n_steps of them would be GBs at N = 4096)
@@ -144,12 +148,17 @@ def _vector_run(env_id: str, n: int, n_steps: int, seed: int, **kwargs):
         env.step(a)
 
     def run() -> float:
-        env.reset(seed=seed)
-        step = env.step
-        t = time.perf_counter()
-        for k in range(n_steps):
-            step(pool[k % 64])
-        return n * n_steps / (time.perf_counter() - t)
+        before = mr_suspension_env.get_num_threads()
+        mr_suspension_env.set_num_threads(threads or before)
+        try:
+            env.reset(seed=seed)
+            step = env.step
+            t = time.perf_counter()
+            for k in range(n_steps):
+                step(pool[k % 64])
+            return n * n_steps / (time.perf_counter() - t)
+        finally:
+            mr_suspension_env.set_num_threads(before)
 
     return run
 
@@ -167,7 +176,15 @@ def bench_vector(reps: int, sizes=VECTOR_SIZES, episode_seconds: float | None = 
             "MRQuarterCar-v0": _vector_run("MRQuarterCar-v0", n, n_steps, 0, **kwargs),
             CARTPOLE: _vector_run(CARTPOLE, n, n_steps, 0, vectorization_mode="vector_entry_point"),
         }
-        res = _summary(_alternate(runs, reps), "MRQuarterCar-v0", CARTPOLE)
+        threaded = min(mr_suspension_env.get_num_threads(), n // BLOCK) > 1
+        if threaded:  # the same env on one thread, for the like-for-like ratio
+            runs[ONE] = _vector_run("MRQuarterCar-v0", n, n_steps, 0, threads=1, **kwargs)
+        samples = _alternate(runs, reps)
+        res = _summary(samples, "MRQuarterCar-v0", CARTPOLE)
+        one = _summary(samples, ONE, CARTPOLE) if threaded else res
+        res.update(ratio_one_thread=one["ratio"], threads=mr_suspension_env.get_num_threads())
+        if not threaded:
+            res["threads"] = 1
         res.update(num_envs=n, vector_steps_per_rep=n_steps, episode_seconds=episode * 0.005)
         res["ours_us_per_call"] *= n  # per vector step
         res["ref_us_per_call"] *= n
@@ -287,21 +304,22 @@ def to_markdown(res: dict) -> str:
         "## Steps per second, side by side in one process",
         "",
         "| benchmark | MRQuarterCar-v0 steps/s | CartPole-v1 steps/s | ratio | "
-        "MRQuarterCar µs/call | CartPole µs/call |",
-        "|---|---:|---:|---:|---:|---:|",
+        "MRQuarterCar µs/call | CartPole µs/call | threads | ratio, one thread |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     s = res["scalar"]
     lines.append(
         f"| `gym.make`, scalar ({s['steps_per_rep']} steps/rep) | {_fmt(s['ours_steps_per_s'])}"
         f" | {_fmt(s['ref_steps_per_s'])} | **{s['ratio']:.2f}x** | "
-        f"{s['ours_us_per_call']:.2f} | {s['ref_us_per_call']:.2f} |"
+        f"{s['ours_us_per_call']:.2f} | {s['ref_us_per_call']:.2f} | 1 | {s['ratio']:.2f}x |"
     )
     for v in res["vector"]:
         lines.append(
             f"| `gym.make_vec`, N = {v['num_envs']}, {v['episode_seconds']:g} s episodes "
             f"({v['vector_steps_per_rep']} vector "
             f"steps/rep) | {_fmt(v['ours_steps_per_s'])} | {_fmt(v['ref_steps_per_s'])} | "
-            f"**{v['ratio']:.2f}x** | {v['ours_us_per_call']:.1f} | {v['ref_us_per_call']:.1f} |"
+            f"**{v['ratio']:.2f}x** | {v['ours_us_per_call']:.1f} | {v['ref_us_per_call']:.1f} | "
+            f"{v['threads']} | {v['ratio_one_thread']:.2f}x |"
         )
     lines += [
         "",
@@ -309,7 +327,11 @@ def to_markdown(res: dict) -> str:
         "N x vector steps/s, µs per vector step; CartPole's vector env is "
         '`vectorization_mode="vector_entry_point"`. Every repetition covers whole episodes, '
         "so each car's autoreset (a settled start on a new road) is included. Actions are "
-        "sampled from the action space (uniform 0 to Fy_max: mostly a locked damper).",
+        "sampled from the action space (uniform 0 to Fy_max: mostly a locked damper). "
+        "Threads: a batch of two blocks of 128 cars or more is stepped on up to "
+        "`mr_suspension_env.get_num_threads()` threads (CartPole's vector env uses one); the "
+        "last column is the same env held to one thread (`set_num_threads(1)`), timed in the "
+        "same alternation.",
         "",
         "## Memory",
         "",
@@ -363,16 +385,31 @@ def _memory_line(mem: dict) -> str:
 def targets(res: dict) -> list[tuple[str, str, bool]]:
     """(target, measured, met) for each target of the core."""
     scalar = res["scalar"]["ratio"]
-    vec = next(v["ratio"] for v in res["vector"] if v["num_envs"] == 1024)
-    short = next(v["ratio"] for v in res["vector"] if v["episode_seconds"] == 2.0)
+    vrow = next(v for v in res["vector"] if v["num_envs"] == 1024)
+    srow = next(v for v in res["vector"] if v["episode_seconds"] == 2.0)
+    vec, short = vrow["ratio"], srow["ratio"]
+
+    def how(row):
+        return (
+            f"{row['ratio']:.2f}x ({row['threads']} threads; one: {row['ratio_one_thread']:.2f}x)"
+        )
+
     acc = res["accuracy"]
     worst_open = max(acc["open loop"][k] for k in ("body_acc", "susp_defl", "tire_load"))
     worst_sky = max(acc["sky-hook"][k] for k in ("body_acc", "susp_defl", "tire_load"))
     rss = res["memory"].get("rss_bytes", float("inf"))
     out = [
         ("scalar env >= 1.0x CartPole-v1", f"{scalar:.2f}x", scalar >= 1.0),
-        ("vector env, N = 1024, >= 1.0x CartPole's vector env", f"{vec:.2f}x", vec >= 1.0),
-        ("vector env, N = 4096, 2 s episodes, >= 0.7x", f"{short:.2f}x", short >= 0.7),
+        (
+            "vector env, N = 1024, >= 1.0x CartPole's vector env",
+            how(vrow),
+            vec >= 1.0,
+        ),
+        (
+            "vector env, N = 4096, 2 s episodes, >= 0.7x",
+            how(srow),
+            short >= 0.7,
+        ),
         ("memory, 1024 cars x 60 s, <= 8 MB", f"{rss / 1e6:.2f} MB", rss <= 8e6),
         (
             "open loop: body acc, defl., tire load <= 2 %; MR force <= 2 %",

@@ -5,9 +5,9 @@ its own cars' columns, so a batch can be split into runs of whole blocks of cars
 thread, with the same result as a single call, bit for bit. The calling thread steps the
 first run and a few long-lived worker threads the others.
 
-Why not a library: ``concurrent.futures.ThreadPoolExecutor`` costs ~40 us more per step
-(its futures), which is a fifth of a 1024-car step; numba's ``parallel=True`` ran the same
-kernel about 1.7x slower per car (measured on 1024 cars with random commands), and its
+Why not a library: with ``concurrent.futures.ThreadPoolExecutor`` a 1024-car step took 284
+instead of 204 us (its futures); numba's ``parallel=True`` ran the same kernel 1.5-1.7x
+slower per car (both measured on 1024 cars with random commands, 2 cores), and its
 default threading layer on Linux (GNU OpenMP) aborts a process that forks after using it.
 The workers here are plain ``threading`` threads with one pair of events each. They are
 started on first use, and again in a forked child (threads do not survive a fork).
