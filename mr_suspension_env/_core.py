@@ -1025,7 +1025,8 @@ def check_step(n_steps, actions, step_index, active):  # pragma: no cover - comp
 def _step_range(
     c, n_steps, ahead, actions, buf, step_index, rng, ring, replay, flags, envk, obs, info, i0, i1
 ):  # pragma: no cover - compiled
-    """The body of :func:`step_cars` (inlined: a call with 15 arrays costs ~0.4 us)."""
+    """The body of :func:`step_cars`, inlined into it and into :func:`step`: a call passing 15
+    arrays cost the scalar env a few tenths of a microsecond per step."""
     n_sub = (c.size - COEF.period_w) // 6 - 1
     active = flags[0]
     max_yield = c[COEF.max_yield]

@@ -1,5 +1,6 @@
-# docs/generalist.md rows 25-26: masses and stiffnesses randomised over x0.7-1.3 (no lag), the learning rate
-# annealed linearly to 0 over 6 M steps, travel weight 2.0 (row 26: --set env_kwargs.reward_weights.travel=2.4).
+# docs/generalist.md rows 25-27: masses and stiffnesses randomised over x0.7-1.3 (no lag), the learning rate
+# annealed linearly to 0 over 6 M steps, travel weight 2.0 (row 26: --set env_kwargs.reward_weights.travel=2.4,
+# row 27: ...=2.2).
 # python train.py --conf-file hyperparams/experiments/generalist_wide_lin6.yml --seed 0
 MRQuarterCar-v0:
   policy: MlpPolicy
