@@ -430,9 +430,9 @@ class Simulator:
 
     def _thread_ranges(self) -> list[tuple[int, int]]:
         """Runs of whole blocks of cars, one per thread."""
-        parts = min(_threads.get_num_threads(), self.n // _core.BLOCK)
+        blocks = -(-self.n // _core.BLOCK)
+        parts = min(_threads.get_num_threads(), blocks)
         if parts != self._parts:
-            blocks = -(-self.n // _core.BLOCK)
             cut = [min(self.n, (t * blocks // parts) * _core.BLOCK) for t in range(parts + 1)]
             self._ranges = list(zip(cut[:-1], cut[1:], strict=True))
             self._parts = parts

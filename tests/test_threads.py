@@ -138,3 +138,14 @@ def test_a_bad_thread_count_in_the_environment_is_rejected_by_name(monkeypatch, 
 def test_the_thread_count_comes_from_the_environment(monkeypatch):
     monkeypatch.setenv("MR_SUSPENSION_ENV_THREADS", "3")
     assert _threads._default_threads() == 3
+
+
+def test_the_runs_are_whole_blocks_one_per_thread(threads):
+    env = MRQuarterCarVectorEnv(num_envs=N, **KW)
+    threads(3)
+    b = _core.BLOCK
+    assert env.sim._thread_ranges() == [(0, b), (b, 2 * b), (2 * b, N)]
+    threads(2)
+    assert env.sim._thread_ranges() == [(0, b), (b, N)]
+    threads(8)  # no more runs than blocks
+    assert len(env.sim._thread_ranges()) == 3
