@@ -9,7 +9,7 @@ Why not a library: with ``concurrent.futures.ThreadPoolExecutor`` a 1024-car ste
 instead of 204 us (its futures); numba's ``parallel=True`` ran the same kernel 1.5-1.7x
 slower per car (both measured on 1024 cars with random commands, 2 cores), and its
 default threading layer on Linux (GNU OpenMP) aborts a process that forks after using it.
-The workers here are plain ``threading`` threads with one pair of events each. They are
+The workers here are plain ``threading`` threads, each with an inbox and an outbox. They are
 started on first use, and again in a forked child (threads do not survive a fork).
 
 ``set_num_threads(1)`` (or ``MR_SUSPENSION_ENV_THREADS=1`` in the environment) keeps every
@@ -19,6 +19,7 @@ step on the calling thread.
 from __future__ import annotations
 
 import os
+import queue
 import threading
 
 __all__ = ["get_num_threads", "run_split", "set_num_threads"]
@@ -58,36 +59,31 @@ def get_num_threads() -> int:
 
 
 class _Worker:
+    """A daemon thread that runs the calls put in its inbox and puts their outcomes in its
+    outbox (``queue.SimpleQueue``, implemented in C: a hand-off to a worker and back took
+    22-31 us against 33-53 us with a pair of ``threading.Event``, two runs side by side)."""
+
     def __init__(self) -> None:
-        self.go = threading.Event()
-        self.done = threading.Event()
-        self.call = None
-        self.result = None
-        self.error: BaseException | None = None
+        self.inbox: queue.SimpleQueue = queue.SimpleQueue()
+        self.outbox: queue.SimpleQueue = queue.SimpleQueue()
         threading.Thread(target=self._loop, name="mr_suspension_env", daemon=True).start()
 
     def _loop(self) -> None:
         while True:
-            self.go.wait()
-            self.go.clear()
-            fn, args = self.call
+            fn, args = self.inbox.get()
             try:
-                self.result = fn(*args)
+                self.outbox.put((True, fn(*args)))
             except BaseException as e:  # handed to the caller, which raises it
-                self.error = e
-            self.done.set()
+                self.outbox.put((False, e))
 
     def start(self, fn, args) -> None:
-        self.call, self.error = (fn, args), None
-        self.done.clear()
-        self.go.set()
+        self.inbox.put((fn, args))
 
     def join(self):
-        self.done.wait()
-        self.call = None
-        if self.error is not None:
-            raise self.error
-        return self.result
+        ok, value = self.outbox.get()
+        if not ok:
+            raise value
+        return value
 
 
 _workers: list[_Worker] = []
