@@ -59,28 +59,47 @@ def get_num_threads() -> int:
 
 
 class _Worker:
-    """A daemon thread that runs the calls put in its inbox and puts their outcomes in its
-    outbox (``queue.SimpleQueue``, implemented in C: a hand-off to a worker and back took
-    22-31 us against 33-53 us with a pair of ``threading.Event``, two runs side by side)."""
+    """A daemon thread that runs the calls put in its inbox, one at a time.
+
+    The hand-offs are ``queue.SimpleQueue`` (implemented in C: a hand-off to a worker and
+    back took 22-31 us against 33-53 us with a pair of ``threading.Event``, two runs side by
+    side). The outbox only wakes the caller: the outcome and the count of finished calls are
+    attributes, so a KeyboardInterrupt that arrives as the caller takes the wake-up cannot
+    lose the outcome, and the caller still waits for a worker that is writing its cars."""
 
     def __init__(self) -> None:
         self.inbox: queue.SimpleQueue = queue.SimpleQueue()
         self.outbox: queue.SimpleQueue = queue.SimpleQueue()
+        self.started = 0  # calls handed to the worker
+        self.finished = 0  # calls it has finished
+        self.outcome: tuple = (True, None)
         threading.Thread(target=self._loop, name="mr_suspension_env", daemon=True).start()
 
     def _loop(self) -> None:
         while True:
             fn, args = self.inbox.get()
             try:
-                self.outbox.put((True, fn(*args)))
+                outcome = (True, fn(*args))
             except BaseException as e:  # handed to the caller, which raises it
-                self.outbox.put((False, e))
+                outcome = (False, e)
+            self.outcome = outcome
+            self.finished += 1
+            self.outbox.put(None)
 
     def start(self, fn, args) -> None:
+        self.started += 1
         self.inbox.put((fn, args))
 
     def join(self):
-        ok, value = self.outbox.get()
+        interrupted = None
+        while self.finished < self.started:
+            try:
+                self.outbox.get()  # a wake-up left by an interrupted join only loops once more
+            except BaseException as e:  # e.g. Ctrl-C: wait for the worker all the same
+                interrupted = e
+        if interrupted is not None:
+            raise interrupted
+        ok, value = self.outcome
         if not ok:
             raise value
         return value

@@ -5,8 +5,10 @@ in a forked child."""
 
 from __future__ import annotations
 
+import _thread
 import multiprocessing
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -149,3 +151,20 @@ def test_the_runs_are_whole_blocks_one_per_thread(threads):
     assert env.sim._thread_ranges() == [(0, b), (b, N)]
     threads(8)  # no more runs than blocks
     assert len(env.sim._thread_ranges()) == 3
+
+
+def test_an_interrupt_while_waiting_leaves_no_stale_result_behind():
+    """Ctrl-C while the caller waits for a worker: the caller still waits for the worker to
+    finish (it is writing its cars), then raises; the next call gets its own results."""
+
+    def part(delay, a, b):
+        time.sleep(delay if a > 0 else 0.0)
+        return (delay, a, b)
+
+    timer = threading.Timer(0.1, _thread.interrupt_main)
+    timer.start()
+    t0 = time.perf_counter()
+    with pytest.raises(KeyboardInterrupt):
+        _threads.run_split(part, (0.5,), [(0, 1), (1, 2)])
+    assert time.perf_counter() - t0 >= 0.45  # it waited for the worker
+    assert _threads.run_split(part, (0.0,), [(0, 1), (1, 2)]) == [(0.0, 0, 1), (0.0, 1, 2)]
