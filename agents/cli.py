@@ -486,8 +486,9 @@ def _train(args) -> int:
 
 def _load(model: str | None):
     """``--model``: a run folder, a shipped policy's name, or (``None``) the generalist."""
-    from .training import SHIPPED, load_policy, load_pretrained
+    from .training import SHIPPED, load_policy, load_pretrained, one_torch_thread
 
+    one_torch_thread()
     if model is None or model in SHIPPED:
         return load_pretrained(model or "generalist")
     return load_policy(model)

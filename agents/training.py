@@ -566,10 +566,9 @@ def train(
 
     Returns ``(policy, seconds)``: a :class:`LearnedPolicy` and the training wall time.
     """
-    import torch
     from stable_baselines3.common.vec_env import VecNormalize
 
-    torch.set_num_threads(1)  # measured: 2 threads make SB3 20-90x slower on 2 cores
+    one_torch_thread()
     run_dir = Path(run_dir)
     _check_run_dir(run_dir, resume, overwrite)
     algo_cls = _algo_class(config["algo"])
@@ -804,6 +803,16 @@ def behaviour_clone(
     for p in frozen:
         p.requires_grad_(True)
     return {"bc_loss": loss_value, "samples": len(X)}
+
+
+def one_torch_thread() -> None:
+    """Run torch on one thread (``torch.set_num_threads(1)``), as training and the command
+    line do. The networks are tiny: two threads made SB3 training 20-90x slower on 2 cores,
+    and two evaluations at once, each with torch's default two threads, took 311 s each
+    against 23 s alone (``benchmarks.generalist``, one checkpoint)."""
+    import torch
+
+    torch.set_num_threads(1)
 
 
 def load_policy(run_dir: str | Path) -> LearnedPolicy:

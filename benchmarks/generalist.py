@@ -27,7 +27,7 @@ from pathlib import Path
 from agents import load_pretrained
 from agents.baselines import Skyhook
 from agents.evaluate import compare, robustness_scenarios
-from agents.training import load_policy
+from agents.training import load_policy, one_torch_thread
 from agents.tuning import VALIDATION_SEED
 from mr_suspension_env import QuarterCarParams
 
@@ -77,6 +77,7 @@ def main(argv=None) -> None:
     ap.add_argument("--seed", type=int, default=VALIDATION_SEED, help="first road seed")
     ap.add_argument("--n-roads", type=int, default=40, help="roads per cell (default 40)")
     args = ap.parse_args(argv)
+    one_torch_thread()
     for name, policy in (item for run in args.runs for item in _policies(run)):
         start = time.perf_counter()
         table = versus_skyhook(policy, args.n_roads, args.seed)
