@@ -129,11 +129,18 @@ def run_split(fn, args: tuple, ranges: list[tuple[int, int]]) -> list:
             _workers.append(_Worker())
         for w, (a, b) in zip(_workers, ranges[1:], strict=False):
             w.start(fn, (*args, a, b))
-        first = ranges[0]
+        outcomes = []
         try:
-            out = [fn(*args, *first)]
-        finally:
-            rest = [w.join() for w in _workers[: len(ranges) - 1]]
-        return out + rest
+            out = [fn(*args, *ranges[0])]
+        finally:  # every worker is waited for, whatever failed, before anything is raised
+            for w in _workers[: len(ranges) - 1]:
+                try:
+                    outcomes.append((True, w.join()))
+                except BaseException as e:
+                    outcomes.append((False, e))
+        for ok, value in outcomes:
+            if not ok:
+                raise value
+        return out + [value for _, value in outcomes]
     finally:
         _busy.release()

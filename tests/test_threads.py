@@ -121,6 +121,10 @@ def test_an_error_on_a_worker_reaches_the_caller_and_the_workers_go_on():
 
     with pytest.raises(RuntimeError, match="cars 10..20"):
         _threads.run_split(part, ("bad",), [(0, 10), (10, 20)])
+    # the first failing worker's error is raised after the other workers have finished
+    with pytest.raises(RuntimeError, match="cars 10..20"):
+        _threads.run_split(part, ("bad",), [(0, 10), (10, 20), (20, 30)])
+    assert all(w.finished == w.started for w in _threads._workers)
     assert _threads.run_split(part, ("good",), [(0, 10), (10, 25), (25, 26)]) == [10, 15, 1]
 
 
