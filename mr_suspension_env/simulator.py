@@ -2,7 +2,8 @@
 
 :class:`EnvConfig` is the validated configuration (car, road, timing, reward, noise);
 :class:`Simulator` holds a batch of cars, their random streams and their road rings, and
-steps them with one compiled call (:func:`mr_suspension_env._core.step`). It knows nothing of
+steps them with one compiled call (:func:`mr_suspension_env._core.step`; a large batch with
+one call per thread, :func:`mr_suspension_env._core.step_cars`). It knows nothing of
 Gymnasium's spaces or wrappers: :mod:`mr_suspension_env.env` builds both the scalar env
 (N = 1) and the vector env on it, so they cannot diverge.
 """
