@@ -191,7 +191,9 @@ def export_onnx(policy: LearnedPolicy, path: str | Path, opset: int = 18) -> Pat
     float32, N)."""
     import torch
 
-    torch.set_num_threads(1)
+    from .training import one_torch_thread
+
+    one_torch_thread()
     path = Path(path)
     module = _graph_module(policy)
     example = (torch.zeros((1, _n_obs(policy)), dtype=torch.float32),)

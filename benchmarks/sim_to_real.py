@@ -28,6 +28,7 @@ from pathlib import Path
 
 from agents import all_baselines, load_pretrained
 from agents.evaluate import EVAL_SEED, compare
+from agents.training import one_torch_thread
 from mr_suspension_env import QuarterCarParams
 
 SCENARIOS = {
@@ -48,9 +49,7 @@ METRICS = {
 
 
 def policies() -> dict:
-    import torch
-
-    torch.set_num_threads(1)  # SB3 inference on a shared machine
+    one_torch_thread()  # SB3 inference on a shared machine
     out = dict(all_baselines())
     out["shipped generalist"] = load_pretrained()
     out["shipped specialist (SAC)"] = load_pretrained("specialist")
