@@ -24,7 +24,7 @@ from mr_suspension_env import _core
 from mr_suspension_env.dampers import BoucWen
 
 N = 1024
-B = _core._BLOCK
+B = _core.BLOCK
 
 
 def _best(fn, reps=5) -> float:

@@ -37,6 +37,7 @@ import numpy as np
 
 import mr_suspension_env  # noqa: F401  (registers MRQuarterCar-v0)
 from mr_suspension_env._core import BLOCK
+from mr_suspension_env._threads import split
 from mr_suspension_env.simulator import EnvConfig
 
 OUT_DIR = Path("results/bench")
@@ -176,7 +177,7 @@ def bench_vector(reps: int, sizes=VECTOR_SIZES, episode_seconds: float | None = 
             "MRQuarterCar-v0": _vector_run("MRQuarterCar-v0", n, n_steps, 0, **kwargs),
             CARTPOLE: _vector_run(CARTPOLE, n, n_steps, 0, vectorization_mode="vector_entry_point"),
         }
-        threaded = min(mr_suspension_env.get_num_threads(), n // BLOCK) > 1
+        threaded = len(split(n, BLOCK)) > 1
         if threaded:  # the same env on one thread, for the like-for-like ratio
             runs[ONE] = _vector_run("MRQuarterCar-v0", n, n_steps, 0, threads=1, **kwargs)
         samples = _alternate(runs, reps)

@@ -230,8 +230,7 @@ _N_OUT, _N_OBS, _N_BW = (
     OBS.size,
     BW.size,
 )  # (compiled code reads module constants, not class attributes)
-_BLOCK = 128  # cars per block: the workspace stays in L1 between substeps
-BLOCK = _BLOCK
+BLOCK = 128  # cars per block: the workspace stays in L1 between substeps
 _STICK = 0.0
 
 
@@ -628,8 +627,8 @@ def _advance(c, n_sub, buf, cars, m, wy):  # pragma: no cover - compiled
     if c[COEF.damper] != 0.0:
         _advance_bw(c, n_sub, buf, cars, m, wy)
         return
-    src, dst = np.empty((6, _BLOCK)), np.empty((6, _BLOCK))
-    wfy, wcmd, wev = np.empty(_BLOCK), np.empty(_BLOCK), np.empty(_BLOCK)
+    src, dst = np.empty((6, BLOCK)), np.empty((6, BLOCK))
+    wfy, wcmd, wev = np.empty(BLOCK), np.empty(BLOCK), np.empty(BLOCK)
     tmp = np.empty(12)
     i0 = cars[0]
     run = cars[m - 1] - i0 + 1 == m
@@ -1031,11 +1030,11 @@ def _step_range(
     active = flags[0]
     max_yield = c[COEF.max_yield]
     r = ring.shape[0]
-    cars = np.empty(_BLOCK, dtype=np.int64)
-    wy = np.empty((n_sub + 1, _BLOCK))
+    cars = np.empty(BLOCK, dtype=np.int64)
+    wy = np.empty((n_sub + 1, BLOCK))
     n_ended = 0
-    for b0 in range(i0, i1, _BLOCK):
-        b1 = min(b0 + _BLOCK, i1)
+    for b0 in range(i0, i1, BLOCK):
+        b1 = min(b0 + BLOCK, i1)
         m = 0
         for i in range(b0, b1):
             if active[i]:
@@ -1133,10 +1132,10 @@ def advance_given_road(c, buf, road, start):  # pragma: no cover - compiled
     ``buf[CAR.command]`` as they are (no clipping)."""
     n = buf.shape[1]
     n_sub = (c.size - COEF.period_w) // 6 - 1
-    cars = np.empty(_BLOCK, dtype=np.int64)
-    wy = np.empty((n_sub + 1, _BLOCK))
-    for b0 in range(0, n, _BLOCK):
-        m = min(b0 + _BLOCK, n) - b0
+    cars = np.empty(BLOCK, dtype=np.int64)
+    wy = np.empty((n_sub + 1, BLOCK))
+    for b0 in range(0, n, BLOCK):
+        m = min(b0 + BLOCK, n) - b0
         for k in range(m):
             cars[k] = b0 + k
             for s in range(n_sub + 1):

@@ -22,7 +22,7 @@ import os
 import queue
 import threading
 
-__all__ = ["get_num_threads", "run_split", "set_num_threads"]
+__all__ = ["get_num_threads", "run_split", "set_num_threads", "split"]
 
 
 def _default_threads() -> int:
@@ -56,6 +56,15 @@ def set_num_threads(n: int) -> None:
 def get_num_threads() -> int:
     """The most threads a vector env's step may use (see :func:`set_num_threads`)."""
     return _num_threads
+
+
+def split(n_cars: int, block: int) -> list[tuple[int, int]]:
+    """The runs of whole blocks a batch of ``n_cars`` is stepped in, one per thread: one run
+    below two blocks, else one per thread up to one per block."""
+    blocks = -(-n_cars // block)
+    parts = 1 if n_cars < 2 * block else min(_num_threads, blocks)
+    cut = [min(n_cars, (t * blocks // parts) * block) for t in range(parts + 1)]
+    return list(zip(cut[:-1], cut[1:], strict=True))
 
 
 class _Worker:

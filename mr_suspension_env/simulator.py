@@ -292,7 +292,7 @@ class Simulator:
         envk[ENVK.preview_distance] = config.preview_distance
         self.envk = envk
         self._reset_constants: dict[tuple[float, float], np.ndarray] = {}
-        self._parts, self._ranges = 0, []
+        self._ranges_for, self._ranges = 0, []  # thread count, its runs of cars
 
     # -- episodes -------------------------------------------------------------------------
     def seed(self, cars, generators) -> None:
@@ -391,7 +391,7 @@ class Simulator:
         damper's range ``[0, Fy_max]``. A batch of several blocks of cars is split into runs
         stepped on several threads (:func:`mr_suspension_env.set_num_threads`), with the
         same result bit for bit."""
-        if self.n < 2 * _core.BLOCK:  # one block: one thread (the scalar env's path)
+        if self.n < 2 * _core.BLOCK:  # one run (_threads.split): the scalar env's fast path
             status = _core.step(self.coef, self.n_steps, self.ahead, command, *self._arrays())
         else:
             status = self._step_split(command)
@@ -430,13 +430,11 @@ class Simulator:
         return sum(_threads.run_split(_core.step_cars, args, ranges))
 
     def _thread_ranges(self) -> list[tuple[int, int]]:
-        """Runs of whole blocks of cars, one per thread."""
-        blocks = -(-self.n // _core.BLOCK)
-        parts = min(_threads.get_num_threads(), blocks)
-        if parts != self._parts:
-            cut = [min(self.n, (t * blocks // parts) * _core.BLOCK) for t in range(parts + 1)]
-            self._ranges = list(zip(cut[:-1], cut[1:], strict=True))
-            self._parts = parts
+        """:func:`_threads.split` of this batch, kept until the thread count changes."""
+        threads = _threads.get_num_threads()
+        if threads != self._ranges_for:
+            self._ranges = _threads.split(self.n, _core.BLOCK)
+            self._ranges_for = threads
         return self._ranges
 
     @property

@@ -155,6 +155,7 @@ def test_the_runs_are_whole_blocks_one_per_thread(threads):
     assert env.sim._thread_ranges() == [(0, b), (b, N)]
     threads(8)  # no more runs than blocks
     assert len(env.sim._thread_ranges()) == 3
+    assert _threads.split(2 * b - 1, b) == [(0, 2 * b - 1)]  # below two blocks: one run
 
 
 def test_an_interrupt_while_waiting_leaves_no_stale_result_behind():
