@@ -25,7 +25,13 @@ from agents.sb3 import (
     make_sb3_vec_env,
     network_input,
 )
-from agents.training import PRETRAINED_DIR, SHIPPED, load_pretrained, resolve_config
+from agents.training import (
+    PRETRAINED_DIR,
+    SHIPPED,
+    load_pretrained,
+    load_run_config,
+    resolve_config,
+)
 from mr_suspension_env.wrappers import (
     DampingMapAction,
     DampingMapVectorAction,
@@ -140,7 +146,7 @@ def test_randomization_draws_dampers_and_lags():
 def test_hyperparameter_file_sets_observation_and_randomization():
     cfg = resolve_config("ppo", conf="hyperparams/ppo_generalist.yml")
     assert cfg["observation"] == "running_rms" and cfg["force_map"]["mode"] == "damping"
-    assert Randomization.from_config(cfg["randomize"]).mass == (0.8, 1.2)
+    assert Randomization.from_config(cfg["randomize"]).mass == (0.8, 1.5)
     with pytest.raises(ValueError, match="observation must be one of"):
         resolve_config("ppo", overrides={"observation": "bogus"})
     assert cfg["pretrain"] == {}
@@ -148,6 +154,16 @@ def test_hyperparameter_file_sets_observation_and_randomization():
     preview = resolve_config("ppo", conf="hyperparams/ppo_preview.yml")
     assert preview["env_kwargs"]["preview_distance"] == 4.0 and preview["pretrain"] == {}
     assert preview["observation"] == "running_rms"
+
+
+def test_the_shipped_generalist_was_trained_with_its_recipe_file():
+    """The shipped run's resolved configuration is the recipe's, but for the seed and the
+    checkpoint's step count: nothing else was changed by hand, and nothing was cloned."""
+    recipe = resolve_config("ppo", conf="hyperparams/ppo_generalist.yml")
+    shipped = load_run_config(PRETRAINED_DIR / "generalist")
+    differ = {k for k in recipe.keys() | shipped.keys() if recipe.get(k) != shipped.get(k)}
+    assert differ == {"seed", "n_timesteps"}
+    assert shipped["pretrain"] == {} and shipped["n_timesteps"] > 0
 
 
 def test_shipped_policies_by_name():

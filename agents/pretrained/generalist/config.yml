@@ -1,7 +1,7 @@
 env_id: MRQuarterCar-v0
 algo: ppo
-seed: 0
-n_timesteps: 4505600
+seed: 1
+n_timesteps: 6004736
 n_envs: 16
 normalize: true
 force_map:
@@ -20,26 +20,22 @@ randomize:
   - 30.0
   mass:
   - 0.8
-  - 1.2
+  - 1.5
   stiffness:
-  - 0.8
-  - 1.2
-  lag:
-  - 0.0
-  - 0.0
-  bouc_wen: 0.0
+  - 0.7
+  - 1.3
   group_size: 2
 observation: running_rms
 pretrain: {}
 env_kwargs:
   reward_weights:
-    travel: 1.7
+    travel: 2.2
 algo_kwargs:
   policy: MlpPolicy
   n_steps: 512
   batch_size: 2048
   n_epochs: 10
-  learning_rate: 0.0003
+  learning_rate: lin_3.0e-4
   gamma: 0.99
   gae_lambda: 0.95
   clip_range: 0.2
