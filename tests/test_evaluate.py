@@ -119,3 +119,34 @@ def test_command_line(tmp_path, capsys):
         "bump.csv",
         "bump.json",
     }
+
+
+def test_road_sampling_margins_are_the_benchmarks_pooled_rms_ratios():
+    """benchmarks.road_sampling: over all roads its margins are compare()'s pooled-RMS ratios;
+    a set of roads is scored from those roads alone; the draws are sets without repeats."""
+    from benchmarks.road_sampling import (
+        block_margins,
+        draws_of,
+        margin,
+        per_road_squares,
+        subset_margins,
+    )
+
+    n = 6
+    mine = per_road_squares(Passive(), n, 7, **SHORT)
+    sky = per_road_squares(Skyhook(), n, 7, **SHORT)
+    passive, skyhook = compare({"passive": Passive(), "skyhook": Skyhook()}, n_roads=n, seed=7,
+                               **SHORT)  # fmt: skip
+    keys = ("rms_body_acc", "rms_tire_load", "rms_susp_defl")
+    expected = [100.0 * (passive[k] / skyhook[k] - 1.0) for k in keys]
+    np.testing.assert_allclose(margin(mine, sky), expected, rtol=1e-9)
+    assert expected[2] > 10.0  # passive travels more than sky-hook: the check can fail
+
+    picks = draws_of(n, 3, 50)
+    assert picks.shape == (50, 3) and all(len(set(row)) == 3 for row in picks)
+    sub = subset_margins(mine, sky, picks)
+    np.testing.assert_allclose(sub[:, 4], margin(mine[:, picks[4]], sky[:, picks[4]]))
+    blocks = block_margins(mine, sky, 3)
+    np.testing.assert_allclose(blocks[:, 1], margin(mine[:, 3:], sky[:, 3:]))
+    with pytest.raises(ValueError, match="subset"):
+        draws_of(n, n + 1, 5)
