@@ -1,0 +1,68 @@
+"""What feed-forward lag compensation buys a controller on a lagging damper, and costs it on a
+prompt one.
+
+For each compensation time constant ``tau_c`` (0: none) the policy runs behind
+:class:`agents.compensation.LagCompensated` on the nominal car with a 15 ms damper lag and
+on the prompt Bingham damper, each against plain ``Skyhook()`` on the same damper and roads
+(% vs sky-hook, negative: better; cost is the ratio of the returns' costs).
+
+    python -m benchmarks.lag_compensation                       # the shipped generalist
+    python -m benchmarks.lag_compensation skyhook --taus 0 5 15
+    python -m benchmarks.lag_compensation RUN_DIR@STEPS --n-roads 40
+
+Validation roads (seeds 2000 and up, 200 by default): a tool for choosing, not for reporting.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from agents.baselines import Skyhook
+from agents.compensation import LagCompensated
+from agents.evaluate import EVAL_SEED, compare
+from agents.training import one_torch_thread
+from agents.tuning import VALIDATION_SEED
+from mr_suspension_env import QuarterCarParams
+
+from .generalist import KEYS, LABELS, _policies
+
+LAG = 0.015
+CELLS = {"15 ms lag": {"params": QuarterCarParams(mr_time_constant=LAG)}, "prompt damper": {}}
+
+
+def versus_skyhook(policy, n_roads: int, seed: int, **kw) -> list[float]:
+    """[body, tire, travel, cost] of ``policy`` in % vs plain sky-hook on the same roads."""
+    mine, sky = compare({"policy": policy, "skyhook": Skyhook()}, n_roads=n_roads, seed=seed, **kw)
+    keys = (*KEYS, "mean_return")
+    return [100.0 * (mine[k] / sky[k] - 1.0) for k in keys]
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("policy", nargs="?", default="shipped",
+                    help="shipped (default), skyhook, a run folder or RUN_DIR@STEPS")  # fmt: skip
+    ap.add_argument("--taus", type=float, nargs="+", default=[0.0, 2.0, 4.0, 6.0, 10.0, 15.0],
+                    help="compensation time constants, ms (0: none)")  # fmt: skip
+    ap.add_argument("--seed", type=int, default=VALIDATION_SEED, help="first road seed")
+    ap.add_argument("--n-roads", type=int, default=200, help="roads per cell (default 200)")
+    args = ap.parse_args(argv)
+    if args.seed < 0 or args.seed + args.n_roads > EVAL_SEED:
+        raise SystemExit(f"--seed and --n-roads must keep the roads below {EVAL_SEED}")
+    if any(t < 0 for t in args.taus):
+        raise SystemExit("--taus must be >= 0 (ms)")
+    one_torch_thread()
+    named = [("skyhook", Skyhook())] if args.policy == "skyhook" else _policies(args.policy)
+    for name, base in named:
+        print(f"\n{name}, {args.n_roads} roads (seeds {args.seed}+), % vs sky-hook on each damper")
+        heads = [f"{cell}: {' / '.join((*LABELS, 'cost'))}" for cell in CELLS]
+        print("| tau_c (ms) | " + " | ".join(heads) + " |")
+        print("|---:|" + "---:|" * len(CELLS))
+        for tau in args.taus:
+            policy = base if tau == 0 else LagCompensated(base, tau * 1e-3)
+            rows = [versus_skyhook(policy, args.n_roads, args.seed, **kw) for kw in CELLS.values()]
+            parts = [" / ".join(f"{p:+.2f}" for p in row) for row in rows]
+            print(f"| {tau:g} | " + " | ".join(parts) + " |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
