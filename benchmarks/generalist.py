@@ -15,7 +15,9 @@ margin over all cells and metrics.
 ``RUN_DIR`` is a ``train.py`` run folder (``RUN_DIR@1000000`` one of its checkpoints,
 ``RUN_DIR@all`` every one), or ``shipped`` / ``specialist`` for the shipped policies.
 Settings are chosen with the default seed (validation roads); ``--seed 10000`` is for the
-README's numbers only.
+README's numbers only. Margins on 40 roads, travel's above all, still depend on the road
+set: the shipped generalist was chosen with :mod:`benchmarks.road_sampling` (200 validation
+roads, each margin weighed by its scatter over 20-road sets).
 """
 
 from __future__ import annotations
