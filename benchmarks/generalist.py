@@ -37,25 +37,31 @@ KEYS = ("rms_body_acc", "rms_tire_load", "rms_susp_defl")
 LABELS = ("body acc", "tire load", "travel")
 
 
+DAMPER_CELLS = {
+    "15 ms lag": {"params": QuarterCarParams(mr_time_constant=0.015)},
+    "Bouc-Wen": {"damper": "bouc_wen"},
+}
+"""The sim-to-real cells: the nominal car on dampers the policies were not made for."""
+
+
 def cells() -> dict[str, dict]:
     """The 11 robustness cells, then the two damper cells."""
-    out = robustness_scenarios(road_classes=("A", "B", "C", "D", "E"))
-    out["15 ms lag"] = {"params": QuarterCarParams(mr_time_constant=0.015)}
-    out["Bouc-Wen"] = {"damper": "bouc_wen"}
-    return out
+    return {**robustness_scenarios(road_classes=("A", "B", "C", "D", "E")), **DAMPER_CELLS}
+
+
+def cell_versus_skyhook(policy, n_roads: int, seed: int, **env_kwargs) -> list[float]:
+    """[body, tire, travel] RMS in % vs ``Skyhook()`` on the same roads in one cell, then the
+    policy's return vs sky-hook's (cost ratio in %)."""
+    pair = {"policy": policy, "skyhook": Skyhook()}
+    mine, sky = compare(pair, n_roads=n_roads, seed=seed, **env_kwargs)
+    return [100.0 * (mine[k] / sky[k] - 1.0) for k in (*KEYS, "mean_return")]
 
 
 def versus_skyhook(policy, n_roads: int, seed: int) -> dict[str, list[float]]:
-    """Cell label -> [body, tire, travel] RMS in % vs sky-hook on the same roads, plus the
-    policy's return vs sky-hook's (``return`` entry: cost ratio in %)."""
-    table = {}
-    for label, kw in cells().items():
-        rows = compare({"policy": policy, "skyhook": Skyhook()}, n_roads=n_roads, seed=seed, **kw)
-        mine, sky = rows
-        pct = [100.0 * (mine[k] / sky[k] - 1.0) for k in KEYS]
-        pct.append(100.0 * (mine["mean_return"] / sky["mean_return"] - 1.0))
-        table[label] = pct
-    return table
+    """Cell label -> :func:`cell_versus_skyhook` for every cell of :func:`cells`."""
+    return {
+        label: cell_versus_skyhook(policy, n_roads, seed, **kw) for label, kw in cells().items()
+    }
 
 
 def _policies(name: str):

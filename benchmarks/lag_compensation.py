@@ -19,22 +19,13 @@ import argparse
 
 from agents.baselines import Skyhook
 from agents.compensation import LagCompensated
-from agents.evaluate import EVAL_SEED, compare
+from agents.evaluate import EVAL_SEED
 from agents.training import one_torch_thread
 from agents.tuning import VALIDATION_SEED
-from mr_suspension_env import QuarterCarParams
 
-from .generalist import KEYS, LABELS, _policies
+from .generalist import DAMPER_CELLS, LABELS, _policies, cell_versus_skyhook
 
-LAG = 0.015
-CELLS = {"15 ms lag": {"params": QuarterCarParams(mr_time_constant=LAG)}, "prompt damper": {}}
-
-
-def versus_skyhook(policy, n_roads: int, seed: int, **kw) -> list[float]:
-    """[body, tire, travel, cost] of ``policy`` in % vs plain sky-hook on the same roads."""
-    mine, sky = compare({"policy": policy, "skyhook": Skyhook()}, n_roads=n_roads, seed=seed, **kw)
-    keys = (*KEYS, "mean_return")
-    return [100.0 * (mine[k] / sky[k] - 1.0) for k in keys]
+CELLS = {"15 ms lag": DAMPER_CELLS["15 ms lag"], "prompt damper": {}}
 
 
 def main(argv=None) -> None:
@@ -59,7 +50,9 @@ def main(argv=None) -> None:
         print("|---:|" + "---:|" * len(CELLS))
         for tau in args.taus:
             policy = base if tau == 0 else LagCompensated(base, tau * 1e-3)
-            rows = [versus_skyhook(policy, args.n_roads, args.seed, **kw) for kw in CELLS.values()]
+            rows = [
+                cell_versus_skyhook(policy, args.n_roads, args.seed, **kw) for kw in CELLS.values()
+            ]
             parts = [" / ".join(f"{p:+.2f}" for p in row) for row in rows]
             print(f"| {tau:g} | " + " | ".join(parts) + " |", flush=True)
 

@@ -32,16 +32,16 @@ from agents.evaluate import EVAL_SEED, run_episode
 from agents.training import one_torch_thread
 from agents.tuning import VALIDATION_SEED
 
-from .generalist import LABELS, _policies, cells
+from .generalist import DAMPER_CELLS, LABELS, _policies, cells
 
 SIGNALS = ("body_acc", "tire_load", "susp_defl")
-DAMPER_CELLS = ("15 ms lag", "Bouc-Wen")  # the sim-to-real cells, outside the robustness table
 
 
 def distinct_cells() -> dict[str, dict]:
-    """:func:`benchmarks.generalist.cells` less the road classes and speeds: by the model's
-    homogeneity their percentages are the nominal cell's exactly (tests/test_generalist.py)."""
-    return {k: v for k, v in cells().items() if not k.startswith("class") and "m/s" not in k}
+    """:func:`benchmarks.generalist.cells` less those that change the road class or speed: by
+    the model's homogeneity their percentages are the nominal cell's exactly
+    (tests/test_generalist.py)."""
+    return {k: kw for k, kw in cells().items() if not {"road_class", "speed"} & kw.keys()}
 
 
 def per_road_squares(policy, n_roads: int, seed: int, **env_kwargs) -> np.ndarray:
