@@ -46,12 +46,15 @@ class LagCompensated:
         control_dt: float = 0.005,
         max_yield_force: float | None = None,
     ) -> None:
-        for name, value in (("time_constant", time_constant), ("control_dt", control_dt)):
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a finite number > 0 (s), got {value!r}")
         fmax = QuarterCarParams().max_yield_force if max_yield_force is None else max_yield_force
-        if not (math.isfinite(fmax) and fmax > 0):
-            raise ValueError(f"max_yield_force must be a finite number > 0 (N), got {fmax!r}")
+        for name, value, unit in (
+            ("time_constant", time_constant, "s"),
+            ("control_dt", control_dt, "s"),
+            ("max_yield_force", fmax, "N"),
+        ):
+            number = isinstance(value, (int, float)) and not isinstance(value, bool)
+            if not (number and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a finite number > 0 ({unit}), got {value!r}")
         self.policy = policy
         self.env_kwargs = getattr(policy, "env_kwargs", None) or {}
         self.time_constant, self.control_dt = float(time_constant), float(control_dt)

@@ -78,9 +78,11 @@ def test_a_vanishing_lag_passes_the_command_through_and_resets_restart_at_zero()
     assert np.all(state[1] <= slow.max_yield_force)
 
 
-@pytest.mark.parametrize("bad", [0.0, -0.01, math.nan, math.inf, "15 ms"])
-def test_bad_time_constants_are_refused_by_name(bad):
+@pytest.mark.parametrize("bad", [0.0, -0.01, math.nan, math.inf, "15 ms", True])
+def test_bad_settings_are_refused_by_name(bad):
     with pytest.raises(ValueError, match="time_constant"):
         LagCompensated(Skyhook(), bad)
     with pytest.raises(ValueError, match="control_dt"):
         LagCompensated(Skyhook(), TAU, control_dt=bad)
+    with pytest.raises(ValueError, match="max_yield_force"):
+        LagCompensated(Skyhook(), TAU, max_yield_force=bad)
