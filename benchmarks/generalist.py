@@ -13,7 +13,8 @@ margin over all cells and metrics.
     python -m benchmarks.generalist shipped --seed 10000 --n-roads 20   # reported numbers
 
 ``RUN_DIR`` is a ``train.py`` run folder (``RUN_DIR@1000000`` one of its checkpoints,
-``RUN_DIR@all`` every one), or ``shipped`` / ``specialist`` for the shipped policies.
+``RUN_DIR@all`` every one), ``shipped`` / ``specialist`` for the shipped policies, or
+``skyhook`` (the reference against itself: every entry 0, a check of the harness).
 Settings are chosen with the default seed (validation roads); ``--seed 10000`` is for the
 README's numbers only. Margins on 40 roads, travel's above all, still depend on the road
 set: the shipped generalist was chosen with :mod:`benchmarks.road_sampling` (200 validation
@@ -65,8 +66,10 @@ def versus_skyhook(policy, n_roads: int, seed: int) -> dict[str, list[float]]:
 
 
 def _policies(name: str):
-    """``(label, policy)``: a shipped policy by name, a run folder, or ``RUN_DIR@steps`` for
-    one of its checkpoints."""
+    """``(label, policy)``: a shipped policy by name, ``skyhook`` (the reference itself), a
+    run folder, or ``RUN_DIR@steps`` for one of its checkpoints."""
+    if name == "skyhook":
+        return [(name, Skyhook())]
     if name in ("shipped", "generalist", "specialist", "preview"):
         pol = load_pretrained() if name in ("shipped", "generalist") else load_pretrained(name)
         return [(name, pol)]
@@ -81,7 +84,7 @@ def _policies(name: str):
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("runs", nargs="+", help="run folders, or shipped / specialist")
+    ap.add_argument("runs", nargs="+", help="run folders, or shipped / specialist / skyhook")
     ap.add_argument("--seed", type=int, default=VALIDATION_SEED, help="first road seed")
     ap.add_argument("--n-roads", type=int, default=40, help="roads per cell (default 40)")
     args = ap.parse_args(argv)

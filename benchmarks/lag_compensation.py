@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 
-from agents.baselines import Skyhook
 from agents.compensation import LagCompensated
 from agents.evaluate import EVAL_SEED
 from agents.training import one_torch_thread
@@ -42,8 +41,7 @@ def main(argv=None) -> None:
     if any(t < 0 for t in args.taus):
         raise SystemExit("--taus must be >= 0 (ms)")
     one_torch_thread()
-    named = [("skyhook", Skyhook())] if args.policy == "skyhook" else _policies(args.policy)
-    for name, base in named:
+    for name, base in _policies(args.policy):
         print(f"\n{name}, {args.n_roads} roads (seeds {args.seed}+), % vs sky-hook on each damper")
         heads = [f"{cell}: {' / '.join((*LABELS, 'cost'))}" for cell in CELLS]
         print("| tau_c (ms) | " + " | ".join(heads) + " |")

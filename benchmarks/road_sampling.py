@@ -81,7 +81,7 @@ def margin(mine: np.ndarray, sky: np.ndarray) -> np.ndarray:
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("runs", nargs="+", help="run folders (RUN_DIR@STEPS), or shipped / specialist")
+    ap.add_argument("runs", nargs="+", help="RUN_DIR[@STEPS], shipped, specialist or skyhook")
     ap.add_argument("--seed", type=int, default=VALIDATION_SEED, help="first road seed")
     ap.add_argument("--n-roads", type=int, default=200, help="roads per cell (default 200)")
     ap.add_argument("--subset", type=int, default=20, help="roads per draw (default 20)")
@@ -89,6 +89,12 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     if args.seed < 0 or args.seed + args.n_roads > EVAL_SEED:
         raise SystemExit(f"--seed and --n-roads must keep the roads below {EVAL_SEED}")
+    if args.n_roads < 1:
+        raise SystemExit(f"--n-roads must be >= 1, got {args.n_roads}")
+    if args.draws < 1:
+        raise SystemExit(f"--draws must be >= 1, got {args.draws}")
+    if not 1 <= args.subset <= args.n_roads:
+        raise SystemExit(f"--subset must be in [1, --n-roads = {args.n_roads}], got {args.subset}")
     picks = draws_of(args.n_roads, args.subset, args.draws)
     one_torch_thread()
     sky = {label: per_road_squares(Skyhook(), args.n_roads, args.seed, **kw)
