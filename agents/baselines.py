@@ -43,6 +43,7 @@ __all__ = [
     "OnOffSkyhook",
     "Passive",
     "Skyhook",
+    "float32_cap",
     "lqr_model",
     "realisable_yield_force",
 ]
@@ -55,6 +56,13 @@ SUSP_VEL = OBSERVATION_NAMES.index("susp_vel")
 MOTOR_DEFL = OBSERVATION_NAMES.index("motor_defl")
 TIRE_DEFL = OBSERVATION_NAMES.index("tire_defl")
 BODY_ACC = OBSERVATION_NAMES.index("body_acc")
+
+
+def float32_cap(max_yield_force: float) -> np.float32:
+    """The largest float32 not above ``max_yield_force``: a float32 action clipped to it never
+    leaves ``[0, Fy_max]``, so the env has nothing to clip."""
+    cap = np.float32(max_yield_force)
+    return cap if cap <= max_yield_force else np.nextafter(cap, np.float32(0))
 
 
 def realisable_yield_force(u: np.ndarray, susp_vel: np.ndarray) -> np.ndarray:
@@ -83,9 +91,7 @@ class BaselineController:
     def __init__(self, params: QuarterCarParams | None = None) -> None:
         self.params = QuarterCarParams() if params is None else params
         self.max_yield_force = self.params.max_yield_force
-        # Largest float32 not above Fy_max, so the float32 action never leaves [0, Fy_max].
-        cap = np.float32(self.max_yield_force)
-        self._cap = cap if cap <= self.max_yield_force else np.nextafter(cap, np.float32(0))
+        self._cap = float32_cap(self.max_yield_force)
 
     def yield_force(self, obs: np.ndarray) -> np.ndarray:  # pragma: no cover - abstract
         raise NotImplementedError

@@ -25,6 +25,8 @@ import numpy as np
 
 from mr_suspension_env.params import QuarterCarParams
 
+from .baselines import float32_cap
+
 __all__ = ["LagCompensated"]
 
 
@@ -59,8 +61,7 @@ class LagCompensated:
         self.env_kwargs = getattr(policy, "env_kwargs", None) or {}
         self.time_constant, self.control_dt = float(time_constant), float(control_dt)
         self.max_yield_force = float(fmax)
-        cap = np.float32(fmax)  # the largest float32 not above Fy_max: the env sees no clip
-        self._cap = cap if cap <= fmax else np.nextafter(cap, np.float32(0))
+        self._cap = float32_cap(self.max_yield_force)
         self.decay = math.exp(-self.control_dt / self.time_constant)  # Fy0's share at T
         self.mean_weight = self.time_constant / self.control_dt * (1.0 - self.decay)
 
