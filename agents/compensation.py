@@ -1,20 +1,28 @@
-"""Feed-forward compensation of a damper's response lag, for a controller made for a prompt
-damper.
+"""Two ways to run a controller made for a prompt damper on a damper that responds late.
 
-With ``QuarterCarParams(mr_time_constant=tau)`` the damper's yield force follows the command
+**Feed-forward inversion** (:class:`LagCompensated`). With
+``QuarterCarParams(mr_time_constant=tau)`` the damper's yield force follows the command
 through a first-order lag, ``dFy/dt = (u - Fy) / tau``. Over a control period ``T`` with the
 command ``u`` held, ``Fy(t) = u + (Fy0 - u) exp(-t / tau)``: its mean over the period is
 ``u (1 - w) + Fy0 w`` with ``w = (tau / T) (1 - exp(-T / tau))``. :class:`LagCompensated`
 commands the ``u`` that makes that mean equal to the wrapped controller's yield force ``F*``:
 ``u = (F* - w Fy0) / (1 - w)``, clipped to the damper's range ``[0, Fy_max]``, and tracks
-``Fy0`` with the same model (``Fy`` at the period's end is ``u + (Fy0 - u) exp(-T / tau)``;
-the env integrates the lag exactly over its physics substeps, so the model's end value is
-the env's when ``tau`` is the damper's).
+``Fy0`` with the same model (``Fy`` at the period's end is ``u + (Fy0 - u) exp(-t / tau)``
+at ``t = T``; the env integrates the lag exactly over its physics substeps, so the model's
+end value is the env's when ``tau`` is the damper's). The clip is where the inversion stops
+being exact: the lag brings a large force down no faster than ``exp(-t / tau)`` however low
+the command, so a controller that switches fast gets its force late on the way down
+whatever the compensation. ``python -m benchmarks.lag_compensation`` measures what that
+leaves.
 
-The clip is where the inversion stops being exact: the lag brings a large force down no
-faster than ``exp(-t / tau)`` however low the command, so a controller that switches fast
-gets its force late on the way down whatever the compensation. ``python -m
-benchmarks.lag_compensation`` measures what that leaves.
+**State prediction** (:class:`StatePredictor`). Instead of changing the command, change
+what the controller sees: the observation the car is predicted to give ``horizon`` seconds
+later, so that the force that arrives late is the one meant for the moment it arrives (the
+idea of a Smith predictor). The prediction is the car's own linear model (paper eq. 6, the
+passive damping ``c2`` included) over the horizon with the MR force and the road elevation
+held at their present values: exact for the passive car on a level road, and first order in
+the horizon otherwise. ``python -m benchmarks.prediction`` chooses the horizon for a damper
+on validation roads.
 """
 
 from __future__ import annotations
@@ -22,12 +30,15 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import scipy.linalg
 
+from mr_suspension_env import _core
+from mr_suspension_env.model import state_space
 from mr_suspension_env.params import QuarterCarParams
 
 from .baselines import float32_cap
 
-__all__ = ["LagCompensated"]
+__all__ = ["LagCompensated", "StatePredictor"]
 
 
 class LagCompensated:
@@ -85,3 +96,85 @@ class LagCompensated:
 
     def __repr__(self) -> str:
         return f"LagCompensated({self.policy!r}, time_constant={self.time_constant})"
+
+
+class StatePredictor:
+    """``policy`` (the ``predict`` protocol) acting on the observation predicted ``horizon``
+    seconds ahead (see the module docstring): the car's state ``X = [x1', x2', x3', x1, x2,
+    x3]`` is rebuilt from the observation in the road's frame (``x1`` = tire deflection,
+    ``x2 = x1 +`` suspension deflection, ``x3 = x1 +`` motor deflection), advanced by
+    ``X(h) = exp(A h) X + (integral of exp(A s) ds over [0, h]) B_F F`` with ``A, B`` of
+    :func:`mr_suspension_env.model.state_space` (``params``: the car the model assumes,
+    default the nominal one) and ``F`` the observed MR force, and turned back into the
+    observation's entries; the MR force entry is the held ``F``. Entries beyond the nine of
+    the state (the road preview) are passed on unchanged. ``horizon = 0`` passes the
+    observation on unchanged.
+
+    The wrapped policy's ``state`` is passed through, so a stateful policy (the generalist's
+    running RMS) keeps its memory; its memory then holds the predicted observations.
+    """
+
+    def __init__(self, policy, horizon: float, params: QuarterCarParams | None = None) -> None:
+        number = isinstance(horizon, (int, float, np.floating)) and not isinstance(horizon, bool)
+        if not (number and math.isfinite(horizon) and 0.0 <= horizon <= 0.1):
+            raise ValueError(f"horizon must be a number in [0, 0.1] (s), got {horizon!r}")
+        params = QuarterCarParams() if params is None else params
+        if not isinstance(params, QuarterCarParams):
+            raise TypeError(f"params must be a QuarterCarParams, got {type(params).__name__}")
+        self.policy = policy
+        self.env_kwargs = getattr(policy, "env_kwargs", None) or {}
+        self.horizon, self.params = float(horizon), params
+        A, B, C, D = state_space(params)
+        # exp of [[A, b_F], [0, 0]] h holds both exp(A h) and the held force's column
+        M = np.zeros((7, 7))
+        M[:6, :6], M[:6, 6] = A * self.horizon, B[:, 0] * self.horizon
+        E = scipy.linalg.expm(M)
+        self._phi, self._g_force = E[:6, :6], E[:6, 6]
+        self._acc_row, self._acc_force = C[0], D[0, 0]  # body acceleration = C[0] X + D F
+
+    def predicted(self, observation) -> np.ndarray:
+        """The observation (shape ``(9 + preview,)`` or ``(n, 9 + preview)``) predicted
+        ``horizon`` ahead, float32 as the env's."""
+        obs = np.asarray(observation)
+        if self.horizon == 0.0:
+            return obs
+        o = np.array(obs, dtype=np.float64, ndmin=2)
+        if o.shape[-1] < _core.OBS.size:
+            raise ValueError(
+                f"observation must have at least {_core.OBS.size} entries, got {o.shape[-1]}"
+            )
+        k = _core.OBS
+        x1 = o[:, k.tire_defl]
+        state = np.stack(
+            [
+                o[:, k.wheel_vel],
+                o[:, k.body_vel],
+                o[:, k.motor_vel],
+                x1,
+                x1 + o[:, k.susp_defl],
+                x1 + o[:, k.motor_defl],
+            ],
+            axis=1,
+        )
+        force = o[:, k.mr_force]
+        x = state @ self._phi.T + force[:, None] * self._g_force[None, :]
+        out = o.copy()
+        out[:, k.wheel_vel], out[:, k.body_vel], out[:, k.motor_vel] = x[:, 0], x[:, 1], x[:, 2]
+        out[:, k.susp_defl] = x[:, 4] - x[:, 3]
+        out[:, k.susp_vel] = x[:, 1] - x[:, 0]
+        out[:, k.motor_defl] = x[:, 5] - x[:, 3]
+        out[:, k.tire_defl] = x[:, 3]
+        out[:, k.body_acc] = x @ self._acc_row + self._acc_force * force
+        out = out.astype(np.float32)
+        return out[0] if obs.ndim == 1 else out
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        return self.policy.predict(
+            self.predicted(observation),
+            state=state,
+            episode_start=episode_start,
+            deterministic=deterministic,
+        )
+
+    def __repr__(self) -> str:
+        return f"StatePredictor({self.policy!r}, horizon={self.horizon})"

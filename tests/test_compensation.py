@@ -1,4 +1,5 @@
-"""agents.compensation.LagCompensated: its lag model is the env's lag, and it inverts it."""
+"""agents.compensation: LagCompensated's lag model is the env's lag, and it inverts it;
+StatePredictor's prediction is the car's motion (the env's, and a fine ODE solution's)."""
 
 from __future__ import annotations
 
@@ -7,11 +8,13 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
+import scipy.integrate
 
 import mr_suspension_env
-from agents.baselines import Skyhook
-from agents.compensation import LagCompensated
-from mr_suspension_env import QuarterCarParams
+from agents import load_pretrained
+from agents.baselines import Passive, Skyhook
+from agents.compensation import LagCompensated, StatePredictor
+from mr_suspension_env import QuarterCarParams, model
 
 TAU = 0.015
 
@@ -86,3 +89,109 @@ def test_bad_settings_are_refused_by_name(bad):
         LagCompensated(Skyhook(), TAU, control_dt=bad)
     with pytest.raises(ValueError, match="max_yield_force"):
         LagCompensated(Skyhook(), TAU, max_yield_force=bad)
+
+
+# -- StatePredictor ---------------------------------------------------------------------------
+@pytest.mark.parametrize("periods", [1, 3])
+def test_the_prediction_is_the_passive_cars_next_observation_on_a_level_road(periods):
+    """With no MR force and a level road the prediction is exact: the observation predicted
+    ``periods`` control periods ahead is the one the env gives then (float32 rounding), for
+    every one of the nine entries. The car is set moving by a 2 cm step of the road at
+    50 ms; the road is level from 51 ms on."""
+    dt = 0.005
+    envs = gym.make_vec(mr_suspension_env.ENV_ID, num_envs=1, episode_seconds=1.0)
+    profile = np.where(np.arange(1010) < 50, 0.0, 0.02)  # samples 1 ms apart at 20 m/s
+    obs, _ = envs.reset(seed=7, options={"road_profile": profile, "road_spacing": 0.02})
+    pred = StatePredictor(Passive(), periods * dt)
+    seen, predicted = [], []
+    for _ in range(80):
+        predicted.append(pred.predicted(obs))
+        obs, _, _, _, _ = envs.step(np.zeros((1, 1), np.float32))
+        seen.append(obs)
+    envs.close()
+    first = 11  # the first observation after the step (t = 55 ms)
+    seen = np.array(seen[first + periods - 1 :])
+    predicted = np.array(predicted[first : first + len(seen)])
+    scale = np.max(np.abs(seen), axis=(0, 1))
+    assert np.all(scale[:8] > 1e-3 * np.array([1, 1, 1, 1e-2, 1, 1e-2, 1e-2, 10]))
+    np.testing.assert_array_equal(predicted[..., 8], 0.0)
+    np.testing.assert_allclose(predicted[..., :8] / scale[:8], seen[..., :8] / scale[:8], atol=2e-6)
+    # and the prediction is not the present: the check can fail
+    assert np.max(np.abs(seen[1:, :, :8] - seen[:-1, :, :8]) / scale[:8]) > 1e-2
+
+
+def test_the_held_force_enters_as_a_fine_ode_solution_says():
+    """A nonzero MR force held over the horizon: the predicted state against
+    ``solve_ivp`` of paper eq. 6 with that force (an independent integration)."""
+    h, force = 0.012, 2500.0
+    A, B, _, _ = model.state_space(QuarterCarParams())
+    x0 = np.array([0.3, -0.2, 0.1, 0.004, 0.011, 0.002])  # [x1', x2', x3', x1, x2, x3], y = 0
+    ref = scipy.integrate.solve_ivp(
+        lambda t, x: A @ x + B[:, 0] * force, (0, h), x0, method="DOP853", rtol=1e-12, atol=1e-14
+    ).y[:, -1]
+    obs = np.zeros(9)
+    k = mr_suspension_env._core.OBS
+    obs[k.wheel_vel], obs[k.body_vel], obs[k.motor_vel] = x0[0], x0[1], x0[2]
+    obs[k.tire_defl], obs[k.susp_defl], obs[k.motor_defl] = x0[3], x0[4] - x0[3], x0[5] - x0[3]
+    obs[k.mr_force] = force
+    out = StatePredictor(Passive(), h).predicted(obs).astype(np.float64)
+    want = {
+        "wheel_vel": ref[0],
+        "body_vel": ref[1],
+        "motor_vel": ref[2],
+        "tire_defl": ref[3],
+        "susp_defl": ref[4] - ref[3],
+        "motor_defl": ref[5] - ref[3],
+        "susp_vel": ref[1] - ref[0],
+        "body_acc": (A @ ref + B[:, 0] * force)[1],
+        "mr_force": force,
+    }
+    for name, value in want.items():
+        assert out[getattr(k, name)] == pytest.approx(value, rel=1e-5, abs=1e-9), name
+
+
+def test_horizon_zero_passes_everything_through_and_the_state_is_the_policys():
+    pol = load_pretrained()
+    rng = np.random.default_rng(2)
+    obs = (rng.normal(size=(4, 9)) * [0.2, 0.5, 0.5, 0.01, 0.3, 0.01, 0.002, 2, 500]).astype(
+        np.float32
+    )
+    start = np.ones(4, bool)
+    same = StatePredictor(pol, 0.0)
+    assert same.predicted(obs) is obs
+    a0, s0 = pol.predict(obs, episode_start=start)
+    a1, s1 = same.predict(obs, episode_start=start)
+    np.testing.assert_array_equal(a0, a1)
+    np.testing.assert_array_equal(s0, s1)
+    # a horizon: the policy answers the predicted observation, with its own memory
+    ahead = StatePredictor(pol, 0.006)
+    a2, s2 = ahead.predict(obs, episode_start=start)
+    a3, s3 = pol.predict(ahead.predicted(obs), episode_start=start)
+    np.testing.assert_array_equal(a2, a3)
+    np.testing.assert_array_equal(s2, s3)
+    assert not np.array_equal(a2, a0)
+    a4, _ = ahead.predict(obs, state=s2, episode_start=~start)  # the memory goes on
+    assert a4.shape == (4, 1)
+    single, _ = ahead.predict(obs[0], episode_start=np.ones(1, bool))
+    assert single.shape == (1,)
+
+
+def test_preview_entries_pass_unchanged():
+    rng = np.random.default_rng(3)
+    obs = rng.normal(size=(2, 9 + 5)).astype(np.float32) * 0.01
+    out = StatePredictor(Passive(), 0.01).predicted(obs)
+    np.testing.assert_array_equal(out[:, 9:], obs[:, 9:])
+    assert not np.array_equal(out[:, :9], obs[:, :9])
+    with pytest.raises(ValueError, match="at least 9"):
+        StatePredictor(Passive(), 0.01).predicted(obs[:, :5])
+
+
+@pytest.mark.parametrize("bad", [-0.001, 0.2, math.nan, math.inf, "5 ms", True, None])
+def test_bad_horizons_are_refused_by_name(bad):
+    with pytest.raises(ValueError, match="horizon"):
+        StatePredictor(Passive(), bad)
+
+
+def test_params_must_be_quarter_car_params():
+    with pytest.raises(TypeError, match="params"):
+        StatePredictor(Passive(), 0.005, params={"m1": 40.0})

@@ -1,0 +1,110 @@
+"""Choosing the prediction horizon of :class:`agents.compensation.StatePredictor` for a damper.
+
+For each damper cell (the nominal car with a 15 ms response lag, the Bouc-Wen damper, the
+prompt Bingham damper for what prediction costs there, and any ``--lag-ms`` lags) and each
+horizon, the policy runs behind the predictor and ``Skyhook()`` (plain, no prediction) on
+the same 200 validation roads. The margins (% vs sky-hook, negative: better) are also
+recomputed on 4000 random sets of 20 of those roads, as :mod:`benchmarks.road_sampling`
+does, and each is divided by its standard deviation over those sets. Per cell the chosen
+horizon is the one whose smallest margin / sd over body acceleration, dynamic tire load and
+suspension travel is largest (the rule that chose the shipped generalist's checkpoint).
+
+    python -m benchmarks.prediction                          # the shipped generalist
+    python -m benchmarks.prediction skyhook --horizons 0 2 4 6
+    python -m benchmarks.prediction --lag-ms 5 10 20 30      # how the horizon scales with tau
+
+Validation roads (seeds 2000 and up): a tool for choosing, not for reporting.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from agents.baselines import Skyhook
+from agents.compensation import StatePredictor
+from agents.evaluate import EVAL_SEED
+from agents.training import one_torch_thread
+from agents.tuning import VALIDATION_SEED
+from mr_suspension_env import QuarterCarParams
+
+from .generalist import DAMPER_CELLS, LABELS, _policies
+from .road_sampling import draws_of, margin, per_road_squares, subset_margins
+
+HORIZONS_MS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10)
+
+
+def damper_cells(lags_ms=()) -> dict[str, dict]:
+    """The damper cells of :mod:`benchmarks.generalist`, the prompt damper, and a Bingham
+    cell for each extra lag (ms)."""
+    out = {**DAMPER_CELLS, "prompt damper": {}}
+    for lag in lags_ms:
+        out[f"{lag:g} ms lag"] = {"params": QuarterCarParams(mr_time_constant=lag * 1e-3)}
+    return out
+
+
+def score(full: np.ndarray, sub: np.ndarray) -> tuple[float, str]:
+    """The smallest margin / sd over the three metrics (larger: safer), and its metric."""
+    z = [(-full[j] / sub[j].std(), lab) for j, lab in enumerate(LABELS)]
+    return min(z)
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("policy", nargs="?", default="shipped",
+                    help="shipped (default), skyhook, a run folder or RUN_DIR@STEPS")  # fmt: skip
+    ap.add_argument("--horizons", type=float, nargs="+", default=list(HORIZONS_MS),
+                    help="prediction horizons, ms (0: none)")  # fmt: skip
+    ap.add_argument("--lag-ms", type=float, nargs="*", default=[],
+                    help="extra Bingham cells with these response lags, ms")  # fmt: skip
+    ap.add_argument("--seed", type=int, default=VALIDATION_SEED, help="first road seed")
+    ap.add_argument("--n-roads", type=int, default=200, help="roads per cell (default 200)")
+    ap.add_argument("--subset", type=int, default=20, help="roads per draw (default 20)")
+    ap.add_argument("--draws", type=int, default=4000, help="random subsets (default 4000)")
+    args = ap.parse_args(argv)
+    if args.seed < 0 or args.seed + args.n_roads > EVAL_SEED:
+        raise SystemExit(f"--seed and --n-roads must keep the roads below {EVAL_SEED}")
+    if args.n_roads < 2:
+        raise SystemExit(f"--n-roads must be >= 2, got {args.n_roads}")
+    if args.draws < 2:
+        raise SystemExit(f"--draws must be >= 2, got {args.draws}")
+    if not 1 <= args.subset < args.n_roads:
+        raise SystemExit(f"--subset must be in [1, --n-roads = {args.n_roads}), got {args.subset}")
+    if any(not 0 <= h <= 100 for h in args.horizons):
+        raise SystemExit("--horizons must be in [0, 100] (ms)")
+    if any(not 0 < lag <= 1000 for lag in args.lag_ms):
+        raise SystemExit("--lag-ms must be in (0, 1000] (ms)")
+    picks = draws_of(args.n_roads, args.subset, args.draws)
+    one_torch_thread()
+    cells = damper_cells(args.lag_ms)
+    chosen = {}
+    for name, base in _policies(args.policy):
+        print(
+            f"\n{name} behind StatePredictor: {args.n_roads} roads (seeds {args.seed}-"
+            f"{args.seed + args.n_roads - 1}), % vs plain sky-hook on the same damper; "
+            f"margin / sd over {args.draws} sets of {args.subset} roads"
+        )
+        for label, kw in cells.items():
+            sky = per_road_squares(Skyhook(), args.n_roads, args.seed, **kw)
+            heads = " | ".join((*LABELS, "smallest margin / sd"))
+            print(f"\n{label}\n\n| horizon (ms) | {heads} |")
+            print("|---:|" + "---:|" * (len(LABELS) + 1))
+            best = None
+            for h in args.horizons:
+                policy = StatePredictor(base, h * 1e-3)
+                mine = per_road_squares(policy, args.n_roads, args.seed, **kw)
+                full = margin(mine, sky)
+                sub = subset_margins(mine, sky, picks)
+                z, metric = score(full, sub)
+                parts = [f"{full[j]:+.2f} ± {sub[j].std():.2f}" for j in range(len(LABELS))]
+                print(f"| {h:g} | " + " | ".join(parts) + f" | {z:.2f} ({metric}) |", flush=True)
+                if best is None or z > best[0]:
+                    best = (z, h)
+            chosen[(name, label)] = best[1]
+            print(f"\nchosen for {label}: {best[1]:g} ms (smallest margin / sd {best[0]:.2f})")
+    return chosen
+
+
+if __name__ == "__main__":
+    main()
