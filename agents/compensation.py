@@ -38,7 +38,15 @@ from mr_suspension_env.params import QuarterCarParams
 
 from .baselines import float32_cap
 
-__all__ = ["LagCompensated", "StatePredictor"]
+__all__ = ["LATE_DAMPER_HORIZON", "LagCompensated", "StatePredictor"]
+
+LATE_DAMPER_HORIZON = 0.006
+"""The prediction horizon (s) for the shipped generalist on a damper that responds late (a
+response lag or the Bouc-Wen damper): ``python -m benchmarks.prediction`` on 200 validation
+roads (seeds 2000-2199), the horizon whose smallest margin against sky-hook, in units of its
+scatter over 20-road sets, is largest over the 15 ms lag and the Bouc-Wen cells together
+(``docs/sim_to_real.md``). It is no worse than sky-hook there with lags of 5 to 30 ms as well.
+On the prompt Bingham damper the shipped generalist runs without prediction."""
 
 
 class LagCompensated:
@@ -108,13 +116,15 @@ class StatePredictor:
     default the nominal one) and ``F`` the observed MR force, and turned back into the
     observation's entries; the MR force entry is the held ``F``. Entries beyond the nine of
     the state (the road preview) are passed on unchanged. ``horizon = 0`` passes the
-    observation on unchanged.
+    observation on unchanged. The default horizon is :data:`LATE_DAMPER_HORIZON`.
 
     The wrapped policy's ``state`` is passed through, so a stateful policy (the generalist's
     running RMS) keeps its memory; its memory then holds the predicted observations.
     """
 
-    def __init__(self, policy, horizon: float, params: QuarterCarParams | None = None) -> None:
+    def __init__(
+        self, policy, horizon: float = LATE_DAMPER_HORIZON, params: QuarterCarParams | None = None
+    ) -> None:
         number = isinstance(horizon, (int, float, np.floating)) and not isinstance(horizon, bool)
         if not (number and math.isfinite(horizon) and 0.0 <= horizon <= 0.1):
             raise ValueError(f"horizon must be a number in [0, 0.1] (s), got {horizon!r}")

@@ -396,6 +396,70 @@ def robustness(
     return rows
 
 
+SIM_TO_REAL = {
+    "bingham": {},
+    "bingham_lag": {"params": QuarterCarParams(mr_time_constant=0.015)},
+    "bouc_wen": {"damper": "bouc_wen"},
+}
+"""The sim-to-real dampers: (a) the Bingham damper every controller was made for, (b) the
+same with a 15 ms first-order lag between command and yield force, (c) the modified
+Bouc-Wen damper (``docs/bouc_wen.md``)."""
+SIM_TO_REAL_LABELS = {
+    "bingham": "(a) Bingham",
+    "bingham_lag": "(b) Bingham, 15 ms lag",
+    "bouc_wen": "(c) Bouc-Wen",
+}
+
+
+def sim_to_real(
+    policies: Mapping[str, Policy], n_roads: int = 20, seed: int = EVAL_SEED, **env_kwargs
+) -> dict[str, list[dict]]:
+    """:func:`compare` of ``policies`` (which must hold ``"passive"`` and ``"skyhook"``, the
+    references of :func:`sim_to_real_table`) on each damper of :data:`SIM_TO_REAL`, the same
+    roads for all."""
+    missing = {"passive", "skyhook"} - set(policies)
+    if missing:
+        raise ValueError(f"policies must include {sorted(missing)} (the table's references)")
+    return {
+        name: compare(policies, n_roads=n_roads, seed=seed, **kw, **env_kwargs)
+        for name, kw in SIM_TO_REAL.items()
+    }
+
+
+_SIM_TO_REAL_METRICS = {
+    "rms_body_acc": ("body acc", 1.0, "m/s²"),
+    "rms_tire_load": ("tire load", 1.0, "N"),
+    "rms_susp_defl": ("travel", 1e3, "mm"),
+}
+
+
+def sim_to_real_table(results: Mapping[str, Sequence[Mapping[str, Any]]]) -> str:
+    """Markdown of :func:`sim_to_real`: per damper and policy the RMS of body acceleration,
+    dynamic tire load and suspension travel, each relative to passive and to sky-hook on the
+    same damper and roads (negative: better)."""
+
+    def pct(value: float, ref: float) -> str:
+        return f"{100.0 * (value / ref - 1.0):+.1f} %"
+
+    head = "| damper | policy | " + " | ".join(
+        f"{label} RMS ({unit}) | vs passive | vs sky-hook"
+        for label, _, unit in _SIM_TO_REAL_METRICS.values()
+    )
+    lines = [head + " |", "|" + "---|" * (2 + 3 * len(_SIM_TO_REAL_METRICS))]
+    for scen, rows in results.items():
+        by = {r["policy"]: r for r in rows}
+        for r in rows:
+            cells = [SIM_TO_REAL_LABELS.get(scen, scen), r["policy"]]
+            for key, (_, scale, _) in _SIM_TO_REAL_METRICS.items():
+                cells += [
+                    f"{scale * r[key]:.4g}",
+                    pct(r[key], by["passive"][key]),
+                    pct(r[key], by["skyhook"][key]),
+                ]
+            lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def _cell(row: Mapping[str, Any], key: str) -> str:
     value = row[key]
     scale = 1e3 if key in _MM else 1.0

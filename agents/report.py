@@ -26,6 +26,11 @@ of the physics:
   MR damper (:class:`mr_suspension_env.dampers.BoucWen`) for the 2.5 Hz, 1.5 cm sine of
   Spencer et al. 1997 at 0, 0.75, 1.5 and 2.25 V;
 - ``animation.gif``: the rendered env (``render_mode="rgb_array"``) driven by the policy.
+
+The report also holds the sim-to-real table (:func:`agents.evaluate.sim_to_real`): every
+baseline and the policy, made for the Bingham damper, on that damper, with a 15 ms response
+lag and on the Bouc-Wen damper, with the policy also behind
+:class:`agents.compensation.StatePredictor` at its horizon for late dampers.
 """
 
 from __future__ import annotations
@@ -61,6 +66,8 @@ from .evaluate import (
     compare,
     format_table,
     run_episode,
+    sim_to_real,
+    sim_to_real_table,
 )
 
 __all__ = [
@@ -222,6 +229,7 @@ def make_report(
     curve_fig = _fig_learning_curves(out, learning)
     gif = _animation(out, policy, budget.gif_seconds)
     loops = _fig_bouc_wen(out)
+    transfer = _sim_to_real(policy, policy_name, bench)
 
     text = _markdown(
         policy_name=policy_name,
@@ -232,6 +240,7 @@ def make_report(
         figures=[bode, timeresp, psd, bars, pareto, bump, curve_fig, loops, gif],
         rows=rows,
         bump_rows=bump_rows,
+        transfer=transfer,
         seed_paragraph=_seed_paragraph(bode, psd, rows, policy_name),
         seconds=time.perf_counter() - start,
     )
@@ -1066,6 +1075,7 @@ def _markdown(
     figures: Sequence[_Figure],
     rows,
     bump_rows,
+    transfer: str,
     seed_paragraph: str,
     seconds: float,
 ) -> str:
@@ -1095,4 +1105,27 @@ def _markdown(
             parts += ["### Benchmark, every controller", *_benchmark_table(rows, policy_name)]
         if fig.file == "bump.png":
             parts += ["### Bump table", format_table(bump_rows, BUMP_METRICS)]
+    parts += ["## Sim-to-real: other dampers", transfer]
     return "\n\n".join(parts) + "\n"
+
+
+def _sim_to_real(policy, policy_name: str, bench: Mapping[str, Any]) -> str:
+    """The sim-to-real table on the report's roads, with a paragraph saying what it holds."""
+    from .compensation import LATE_DAMPER_HORIZON, StatePredictor
+
+    predicted = f"{policy_name}, {LATE_DAMPER_HORIZON * 1e3:g} ms prediction"
+    pols = {**all_baselines(), policy_name: policy, predicted: StatePredictor(policy)}
+    table = sim_to_real_table(sim_to_real(pols, **bench))
+    note = (
+        "Every controller was made for the Bingham damper (a) and runs unchanged on (b) the "
+        "same damper with a 15 ms first-order response lag (`QuarterCarParams("
+        "mr_time_constant=0.015)`) and (c) the modified Bouc-Wen damper of Spencer et al. "
+        '(1997), scaled to this car (`damper="bouc_wen"`, `docs/bouc_wen.md`). The row '
+        f"*{predicted}* is {policy_name} acting on the observation predicted "
+        f"{LATE_DAMPER_HORIZON * 1e3:g} ms ahead by the car's linear model "
+        "(`agents.compensation.StatePredictor`, the shipped generalist's horizon for late "
+        "dampers); on (a) it shows what the prediction costs where the damper is prompt. "
+        "RMS values, and each relative to passive and to sky-hook on the same damper and "
+        "roads (negative: better)."
+    )
+    return note + "\n\n" + table

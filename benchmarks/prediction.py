@@ -5,9 +5,12 @@ prompt Bingham damper for what prediction costs there, and any ``--lag-ms`` lags
 horizon, the policy runs behind the predictor and ``Skyhook()`` (plain, no prediction) on
 the same 200 validation roads. The margins (% vs sky-hook, negative: better) are also
 recomputed on 4000 random sets of 20 of those roads, as :mod:`benchmarks.road_sampling`
-does, and each is divided by its standard deviation over those sets. Per cell the chosen
-horizon is the one whose smallest margin / sd over body acceleration, dynamic tire load and
-suspension travel is largest (the rule that chose the shipped generalist's checkpoint).
+does, and each is divided by its standard deviation over those sets. A horizon's score in a
+cell is its smallest margin / sd over body acceleration, dynamic tire load and suspension
+travel (the rule that chose the shipped generalist's checkpoint). The script prints the best
+horizon per cell and the one for every late damper at once: the largest smallest score over
+the cells with a lag or the Bouc-Wen damper (all but the prompt one). For the shipped
+generalist that is :data:`agents.compensation.LATE_DAMPER_HORIZON`.
 
     python -m benchmarks.prediction                          # the shipped generalist
     python -m benchmarks.prediction skyhook --horizons 0 2 4 6
@@ -80,6 +83,7 @@ def main(argv=None) -> dict:
     cells = damper_cells(args.lag_ms)
     chosen = {}
     for name, base in _policies(args.policy):
+        scores = {}
         print(
             f"\n{name} behind StatePredictor: {args.n_roads} roads (seeds {args.seed}-"
             f"{args.seed + args.n_roads - 1}), % vs plain sky-hook on the same damper; "
@@ -99,10 +103,18 @@ def main(argv=None) -> dict:
                 z, metric = score(full, sub)
                 parts = [f"{full[j]:+.2f} ± {sub[j].std():.2f}" for j in range(len(LABELS))]
                 print(f"| {h:g} | " + " | ".join(parts) + f" | {z:.2f} ({metric}) |", flush=True)
+                scores[label, h] = z
                 if best is None or z > best[0]:
                     best = (z, h)
             chosen[(name, label)] = best[1]
             print(f"\nchosen for {label}: {best[1]:g} ms (smallest margin / sd {best[0]:.2f})")
+        late = [label for label in cells if label != "prompt damper"]
+        joint = max((min(scores[label, h] for label in late), h) for h in args.horizons)
+        chosen[(name, "late dampers")] = joint[1]
+        print(
+            f"\nchosen for every late damper ({', '.join(late)}): {joint[1]:g} ms "
+            f"(smallest margin / sd over them {joint[0]:.2f})"
+        )
     return chosen
 
 

@@ -1,8 +1,9 @@
 """Sim-to-real table: every controller designed or trained on the Bingham damper, on dampers
 it was not designed for.
 
-Scenarios, each on the standard benchmark (ISO 8608 class C at 20 m/s, 20 roads of 10 s,
-evaluation seeds 10000-10019, :func:`agents.evaluate.compare`):
+Scenarios (:data:`agents.evaluate.SIM_TO_REAL`), each on the standard benchmark (ISO 8608
+class C at 20 m/s, 20 roads of 10 s, evaluation seeds 10000-10019,
+:func:`agents.evaluate.sim_to_real`):
 
 * ``bingham``: the Bingham damper the controllers were made for;
 * ``bingham_lag``: the same with a 15 ms first-order lag between command and yield force
@@ -10,8 +11,12 @@ evaluation seeds 10000-10019, :func:`agents.evaluate.compare`):
 * ``bouc_wen``: the modified Bouc-Wen damper (``damper="bouc_wen"``, the car's default scaling,
   see ``docs/bouc_wen.md``): hysteresis, pre-yield stiffness, a 5.3 ms voltage filter.
 
-Policies: every baseline of :func:`agents.all_baselines` with its default gains, and the
-shipped policies (:func:`agents.load_pretrained`: the generalist and the specialist). Each
+Policies: every baseline of :func:`agents.all_baselines` with its default gains, the
+shipped policies (:func:`agents.load_pretrained`: the generalist and the specialist), and
+the generalist behind :class:`agents.compensation.StatePredictor` with its horizon for late
+dampers (:data:`agents.compensation.LATE_DAMPER_HORIZON`, chosen on validation roads by
+``benchmarks.prediction``; on the prompt damper (a) it is meant to run without it, and the
+row shows what prediction would cost there). Each
 metric (RMS body acceleration, dynamic tire load, suspension travel) is shown relative to the
 passive car and to sky-hook on the same roads and damper (negative: better).
 
@@ -27,61 +32,23 @@ import time
 from pathlib import Path
 
 from agents import all_baselines, load_pretrained
-from agents.evaluate import EVAL_SEED, compare
+from agents.compensation import LATE_DAMPER_HORIZON, StatePredictor
+from agents.evaluate import EVAL_SEED, sim_to_real, sim_to_real_table
 from agents.training import one_torch_thread
-from mr_suspension_env import QuarterCarParams
-
-SCENARIOS = {
-    "bingham": {},
-    "bingham_lag": {"params": QuarterCarParams(mr_time_constant=0.015)},
-    "bouc_wen": {"damper": "bouc_wen"},
-}
-LABELS = {
-    "bingham": "(a) Bingham",
-    "bingham_lag": "(b) Bingham, 15 ms lag",
-    "bouc_wen": "(c) Bouc-Wen",
-}
-METRICS = {
-    "rms_body_acc": ("body acc", 1.0, "m/s²"),
-    "rms_tire_load": ("tire load", 1.0, "N"),
-    "rms_susp_defl": ("travel", 1e3, "mm"),
-}
 
 
 def policies() -> dict:
     one_torch_thread()  # SB3 inference on a shared machine
     out = dict(all_baselines())
     out["shipped generalist"] = load_pretrained()
+    horizon_ms = round(LATE_DAMPER_HORIZON * 1e3, 3)
+    out[f"shipped generalist, {horizon_ms:g} ms prediction"] = StatePredictor(load_pretrained())
     out["shipped specialist (SAC)"] = load_pretrained("specialist")
     return out
 
 
 def run(n_roads: int = 20, seed: int = EVAL_SEED) -> dict[str, list[dict]]:
-    pols = policies()
-    return {name: compare(pols, n_roads=n_roads, seed=seed, **kw) for name, kw in SCENARIOS.items()}
-
-
-def _pct(value: float, ref: float) -> str:
-    return f"{100.0 * (value / ref - 1.0):+.1f} %"
-
-
-def to_markdown(results: dict[str, list[dict]]) -> str:
-    head = "| damper | policy | " + " | ".join(
-        f"{label} RMS ({unit}) | vs passive | vs sky-hook" for label, _, unit in METRICS.values()
-    )
-    lines = [head + " |", "|" + "---|" * (2 + 3 * len(METRICS))]
-    for scen, rows in results.items():
-        by = {r["policy"]: r for r in rows}
-        for r in rows:
-            cells = [LABELS[scen], r["policy"]]
-            for key, (_, scale, _) in METRICS.items():
-                cells += [
-                    f"{scale * r[key]:.4g}",
-                    _pct(r[key], by["passive"][key]),
-                    _pct(r[key], by["skyhook"][key]),
-                ]
-            lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+    return sim_to_real(policies(), n_roads=n_roads, seed=seed)
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -91,7 +58,7 @@ def main(argv: list[str] | None = None) -> dict:
     args = ap.parse_args(argv)
     t = time.perf_counter()
     results = run(args.n_roads)
-    md = to_markdown(results)
+    md = sim_to_real_table(results)
     print(md)
     print(f"\n({time.perf_counter() - t:.0f} s)")
     args.out.mkdir(parents=True, exist_ok=True)

@@ -22,6 +22,8 @@ from agents.evaluate import (
     robustness,
     run_episode,
     save_results,
+    sim_to_real,
+    sim_to_real_table,
 )
 
 SHORT = {"episode_seconds": 1.0}
@@ -73,6 +75,24 @@ def test_compare_is_relative_to_passive():
     assert alone["rms_body_acc_vs_passive_pct"] == pytest.approx(sky["rms_body_acc_vs_passive_pct"])
     table = format_table(rows)
     assert table.count("\n") == 3 and "| skyhook |" in table and "%)" in table
+
+
+def test_sim_to_real_runs_every_damper_on_the_same_roads():
+    """Each damper's rows are :func:`compare` with its env settings; the passive car is the
+    same car on the Bingham and the lagging damper (no yield force, nothing to lag), and the
+    Bouc-Wen damper at zero command is the passive dashpot to well under 1 %."""
+    pols = {"passive": Passive(), "skyhook": Skyhook()}
+    res = sim_to_real(pols, n_roads=2, **SHORT)
+    assert list(res) == ["bingham", "bingham_lag", "bouc_wen"]
+    a, b, c = ({r["policy"]: r for r in res[k]} for k in res)
+    assert a["passive"]["rms_body_acc"] == b["passive"]["rms_body_acc"]
+    assert c["passive"]["rms_body_acc"] == pytest.approx(a["passive"]["rms_body_acc"], rel=5e-3)
+    assert a["skyhook"]["rms_susp_defl"] != b["skyhook"]["rms_susp_defl"]  # the lag acts
+    table = sim_to_real_table(res)
+    assert table.count("\n") == 2 + 3 * 2 - 1
+    assert "| (b) Bingham, 15 ms lag | skyhook |" in table
+    with pytest.raises(ValueError, match="skyhook"):
+        sim_to_real({"passive": Passive()}, n_roads=1, **SHORT)
 
 
 def test_bump_test_passive():

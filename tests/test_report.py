@@ -111,6 +111,16 @@ def test_markdown_embeds_every_figure_and_both_tables(report):
     assert not re.search(r"\bnan\b", text, re.IGNORECASE)  # no metric failed to compute
 
 
+def test_the_sim_to_real_table_holds_three_dampers_and_the_predicted_policy(report):
+    text = report.read_text()
+    assert "## Sim-to-real: other dampers" in text
+    for damper in ("(a) Bingham", "(b) Bingham, 15 ms lag", "(c) Bouc-Wen"):
+        for name in ("passive", "skyhook", "clipped_lqr", "learned", "learned, 6 ms prediction"):
+            assert f"| {damper} | {name} |" in text, (damper, name)
+        row = next(line for line in text.splitlines() if line.startswith(f"| {damper} | skyhook |"))
+        assert row.count("+0.0 %") >= 3  # sky-hook against itself, every metric
+
+
 def test_bode_csv_matches_frequency_response(bode):
     f = bode["freq_hz"]
     assert f[0] == pytest.approx(0.1) and f[-1] == pytest.approx(50.0)
