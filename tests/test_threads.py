@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import _thread
 import multiprocessing
+import signal
 import threading
 import time
 
@@ -166,10 +167,16 @@ def test_an_interrupt_while_waiting_leaves_no_stale_result_behind():
         time.sleep(delay if a > 0 else 0.0)
         return (delay, a, b)
 
-    timer = threading.Timer(0.1, _thread.interrupt_main)
-    timer.start()
-    t0 = time.perf_counter()
-    with pytest.raises(KeyboardInterrupt):
-        _threads.run_split(part, (0.5,), [(0, 1), (1, 2)])
+    # interrupt_main does nothing where SIGINT is ignored, as it is for a background job of a
+    # non-interactive shell (`make test &`): Python's own handler for the test's duration
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        timer = threading.Timer(0.1, _thread.interrupt_main)
+        timer.start()
+        t0 = time.perf_counter()
+        with pytest.raises(KeyboardInterrupt):
+            _threads.run_split(part, (0.5,), [(0, 1), (1, 2)])
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert time.perf_counter() - t0 >= 0.45  # it waited for the worker
     assert _threads.run_split(part, (0.0,), [(0, 1), (1, 2)]) == [(0.0, 0, 1), (0.0, 1, 2)]
