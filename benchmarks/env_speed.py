@@ -137,13 +137,24 @@ def bench_scalar(n_steps: int, reps: int) -> dict:
 
 
 # -- 2. vector env ----------------------------------------------------------------------------
-def _vector_run(env_id: str, n: int, n_steps: int, seed: int, threads: int | None = None, **kwargs):
+def _vector_run(
+    env_id: str,
+    n: int,
+    n_steps: int,
+    seed: int,
+    threads: int | None = None,
+    zero_actions: bool = False,
+    **kwargs,
+):
     """A timed run of whole episodes; ``threads``: step our env on at most that many threads
-    (``mr_suspension_env.set_num_threads``) during the run, then restore the setting."""
+    (``mr_suspension_env.set_num_threads``) during the run, then restore the setting;
+    ``zero_actions``: every action 0 instead of ``action_space.sample()``."""
     env = gym.make_vec(env_id, num_envs=n, **kwargs)
     env.action_space.seed(seed)
     # a pool of pre-sampled actions, cycled (all n_steps of them would be GBs at N = 4096)
     pool = [env.action_space.sample() for _ in range(64)]
+    if zero_actions:
+        pool = [np.zeros_like(a) for a in pool]
     env.reset(seed=seed)
     for a in pool:  # warm-up
         env.step(a)
