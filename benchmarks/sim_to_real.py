@@ -12,7 +12,8 @@ class C at 20 m/s, 20 roads of 10 s, evaluation seeds 10000-10019,
   see ``docs/bouc_wen.md``): hysteresis, pre-yield stiffness, a 5.3 ms voltage filter.
 
 Policies: every baseline of :func:`agents.all_baselines` with its default gains, the
-shipped policies (:func:`agents.load_pretrained`: the generalist and the specialist), and
+shipped policies (:func:`agents.load_pretrained`: the generalist, the specialist and the
+preview policy, the last with the road preview it was trained with), and
 the generalist behind :class:`agents.compensation.StatePredictor` with its horizon for late
 dampers (:data:`agents.compensation.LATE_DAMPER_HORIZON`, chosen on validation roads by
 ``benchmarks.prediction``; on the prompt damper (a) it is meant to run without it, and the
@@ -44,6 +45,7 @@ def policies() -> dict:
     horizon_ms = round(LATE_DAMPER_HORIZON * 1e3, 3)
     out[f"shipped generalist, {horizon_ms:g} ms prediction"] = StatePredictor(load_pretrained())
     out["shipped specialist (SAC)"] = load_pretrained("specialist")
+    out["shipped preview policy"] = load_pretrained("preview")  # reads the road 4 m ahead
     return out
 
 
