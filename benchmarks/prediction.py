@@ -22,6 +22,7 @@ Validation roads (seeds 2000 and up): a tool for choosing, not for reporting.
 from __future__ import annotations
 
 import argparse
+import math
 
 import numpy as np
 
@@ -48,9 +49,16 @@ def damper_cells(lags_ms=()) -> dict[str, dict]:
 
 
 def score(full: np.ndarray, sub: np.ndarray) -> tuple[float, str]:
-    """The smallest margin / sd over the three metrics (larger: safer), and its metric."""
-    z = [(-full[j] / sub[j].std(), lab) for j, lab in enumerate(LABELS)]
-    return min(z)
+    """The smallest margin / sd over the three metrics (larger: safer), and its metric. A
+    margin that does not scatter at all counts as 0 when it is 0 (a tie: sky-hook against
+    itself) and as +-inf otherwise."""
+
+    def z(m: float, sd: float) -> float:
+        if sd > 0:
+            return -m / sd
+        return 0.0 if m == 0 else (math.inf if m < 0 else -math.inf)
+
+    return min((z(full[j], sub[j].std()), lab) for j, lab in enumerate(LABELS))
 
 
 def main(argv=None) -> dict:

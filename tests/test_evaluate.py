@@ -141,6 +141,35 @@ def test_command_line(tmp_path, capsys):
     }
 
 
+def test_prediction_benchmark_scores_sky_hook_against_itself_as_a_tie(capsys):
+    """benchmarks.prediction: sky-hook behind a predictor of horizon 0 is sky-hook, so every
+    margin is 0 and every score 0; a horizon moves them; bad flags are refused by name."""
+    from benchmarks import prediction
+
+    chosen = prediction.main(
+        ["skyhook", "--n-roads", "3", "--draws", "5", "--subset", "2", "--horizons", "0", "4"]
+    )
+    out = capsys.readouterr().out
+    assert out.count("| 0 | +0.00 ± 0.00 | +0.00 ± 0.00 | +0.00 ± 0.00 | 0.00") == 3
+    assert "| 4 | +0.00 ± 0.00" not in out
+    assert set(chosen) == {
+        ("skyhook", cell) for cell in ("15 ms lag", "Bouc-Wen", "prompt damper", "late dampers")
+    }
+    sub = np.array([[0.0, 2.0], [0.0, 4.0], [0.0, 6.0]])  # sd 1, 2, 3
+    z, metric = prediction.score(np.array([-1.0, -4.0, 0.3]), sub)
+    assert metric == "travel" and z == pytest.approx(-0.1)
+    z, metric = prediction.score(np.array([-1.0, -4.0, -9.0]), sub)
+    assert metric == "body acc" and z == pytest.approx(1.0)
+    for flags, name in (
+        (["--n-roads", "1"], "--n-roads"),
+        (["--horizons", "-1"], "--horizons"),
+        (["--lag-ms", "0"], "--lag-ms"),
+        (["--subset", "3", "--n-roads", "3"], "--subset"),
+    ):
+        with pytest.raises(SystemExit, match=name):
+            prediction.main(flags)
+
+
 def test_road_sampling_margins_are_the_benchmarks_pooled_rms_ratios():
     """benchmarks.road_sampling: over all roads its margins are compare()'s pooled-RMS ratios;
     a set of roads is scored from those roads alone; the draws are sets without repeats."""
