@@ -22,19 +22,23 @@ Validation roads (seeds 2000 and up): a tool for choosing, not for reporting.
 from __future__ import annotations
 
 import argparse
-import math
 
 import numpy as np
 
 from agents.baselines import Skyhook
 from agents.compensation import StatePredictor
-from agents.evaluate import EVAL_SEED
 from agents.training import one_torch_thread
-from agents.tuning import VALIDATION_SEED
 from mr_suspension_env import QuarterCarParams
 
 from .generalist import DAMPER_CELLS, LABELS, _policies
-from .road_sampling import draws_of, margin, per_road_squares, subset_margins
+from .road_sampling import (
+    add_road_flags,
+    margin,
+    margin_in_sds,
+    per_road_squares,
+    road_draws,
+    subset_margins,
+)
 
 HORIZONS_MS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10)
 
@@ -49,16 +53,9 @@ def damper_cells(lags_ms=()) -> dict[str, dict]:
 
 
 def score(full: np.ndarray, sub: np.ndarray) -> tuple[float, str]:
-    """The smallest margin / sd over the three metrics (larger: safer), and its metric. A
-    margin that does not scatter at all counts as 0 when it is 0 (a tie: sky-hook against
-    itself) and as +-inf otherwise."""
-
-    def z(m: float, sd: float) -> float:
-        if sd > 0:
-            return -m / sd
-        return 0.0 if m == 0 else (math.inf if m < 0 else -math.inf)
-
-    return min((z(full[j], sub[j].std()), lab) for j, lab in enumerate(LABELS))
+    """The smallest margin / sd over the three metrics (larger: safer), and its metric
+    (:func:`benchmarks.road_sampling.margin_in_sds`)."""
+    return min((margin_in_sds(full[j], sub[j].std()), lab) for j, lab in enumerate(LABELS))
 
 
 def main(argv=None) -> dict:
@@ -69,24 +66,13 @@ def main(argv=None) -> dict:
                     help="prediction horizons, ms (0: none)")  # fmt: skip
     ap.add_argument("--lag-ms", type=float, nargs="*", default=[],
                     help="extra Bingham cells with these response lags, ms")  # fmt: skip
-    ap.add_argument("--seed", type=int, default=VALIDATION_SEED, help="first road seed")
-    ap.add_argument("--n-roads", type=int, default=200, help="roads per cell (default 200)")
-    ap.add_argument("--subset", type=int, default=20, help="roads per draw (default 20)")
-    ap.add_argument("--draws", type=int, default=4000, help="random subsets (default 4000)")
+    add_road_flags(ap)
     args = ap.parse_args(argv)
-    if args.seed < 0 or args.seed + args.n_roads > EVAL_SEED:
-        raise SystemExit(f"--seed and --n-roads must keep the roads below {EVAL_SEED}")
-    if args.n_roads < 2:
-        raise SystemExit(f"--n-roads must be >= 2, got {args.n_roads}")
-    if args.draws < 2:
-        raise SystemExit(f"--draws must be >= 2, got {args.draws}")
-    if not 1 <= args.subset < args.n_roads:
-        raise SystemExit(f"--subset must be in [1, --n-roads = {args.n_roads}), got {args.subset}")
+    picks = road_draws(args)
     if any(not 0 <= h <= 100 for h in args.horizons):
         raise SystemExit("--horizons must be in [0, 100] (ms)")
     if any(not 0 < lag <= 1000 for lag in args.lag_ms):
         raise SystemExit("--lag-ms must be in (0, 1000] (ms)")
-    picks = draws_of(args.n_roads, args.subset, args.draws)
     one_torch_thread()
     cells = damper_cells(args.lag_ms)
     chosen = {}

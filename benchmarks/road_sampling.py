@@ -24,6 +24,7 @@ only (seeds 2000 and up): it is a tool for choosing, not for reporting.
 from __future__ import annotations
 
 import argparse
+import math
 
 import numpy as np
 
@@ -79,14 +80,27 @@ def margin(mine: np.ndarray, sky: np.ndarray) -> np.ndarray:
     return 100.0 * (np.sqrt(mine.sum(-1) / sky.sum(-1)) - 1.0)
 
 
-def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("runs", nargs="+", help="RUN_DIR[@STEPS], shipped, specialist or skyhook")
+def margin_in_sds(m: float, sd: float) -> float:
+    """A margin (% vs sky-hook, negative: better) in units of its scatter, signed so that
+    larger is safer. A margin that does not scatter counts as 0 when it is 0 (a tie, e.g.
+    sky-hook against itself) and as +-inf otherwise."""
+    if sd > 0:
+        return -m / sd
+    return 0.0 if m == 0 else (math.inf if m < 0 else -math.inf)
+
+
+def add_road_flags(ap: argparse.ArgumentParser) -> None:
+    """The validation road set and its subsets: ``--seed``, ``--n-roads``, ``--subset``,
+    ``--draws``."""
     ap.add_argument("--seed", type=int, default=VALIDATION_SEED, help="first road seed")
     ap.add_argument("--n-roads", type=int, default=200, help="roads per cell (default 200)")
     ap.add_argument("--subset", type=int, default=20, help="roads per draw (default 20)")
     ap.add_argument("--draws", type=int, default=4000, help="random subsets (default 4000)")
-    args = ap.parse_args(argv)
+
+
+def road_draws(args: argparse.Namespace) -> np.ndarray:
+    """:func:`draws_of` for the flags of :func:`add_road_flags`, refused by name when out of
+    range (validation roads only: below the evaluation seeds)."""
     if args.seed < 0 or args.seed + args.n_roads > EVAL_SEED:
         raise SystemExit(f"--seed and --n-roads must keep the roads below {EVAL_SEED}")
     if args.n_roads < 1:
@@ -95,7 +109,15 @@ def main(argv=None) -> None:
         raise SystemExit(f"--draws must be >= 1, got {args.draws}")
     if not 1 <= args.subset <= args.n_roads:
         raise SystemExit(f"--subset must be in [1, --n-roads = {args.n_roads}], got {args.subset}")
-    picks = draws_of(args.n_roads, args.subset, args.draws)
+    return draws_of(args.n_roads, args.subset, args.draws)
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("runs", nargs="+", help="RUN_DIR[@STEPS], shipped, specialist or skyhook")
+    add_road_flags(ap)
+    args = ap.parse_args(argv)
+    picks = road_draws(args)
     one_torch_thread()
     sky = {label: per_road_squares(Skyhook(), args.n_roads, args.seed, **kw)
            for label, kw in distinct_cells().items()}  # fmt: skip
@@ -121,7 +143,9 @@ def main(argv=None) -> None:
             print(f"| {label} | " + " | ".join(parts) + " |", flush=True)
             if label in DAMPER_CELLS:
                 continue
-            z += [(-full[j] / sub[j].std(), label, lab) for j, lab in enumerate(LABELS)]
+            z += [
+                (margin_in_sds(full[j], sub[j].std()), label, lab) for j, lab in enumerate(LABELS)
+            ]
             worse_any |= (sub > 0).any(axis=0)
         score, cell, metric = min(z)
         print(

@@ -161,10 +161,11 @@ def test_prediction_benchmark_scores_sky_hook_against_itself_as_a_tie(capsys):
     z, metric = prediction.score(np.array([-1.0, -4.0, -9.0]), sub)
     assert metric == "body acc" and z == pytest.approx(1.0)
     for flags, name in (
-        (["--n-roads", "1"], "--n-roads"),
+        (["--n-roads", "0"], "--n-roads"),
+        (["--seed", "9990"], "--seed"),
         (["--horizons", "-1"], "--horizons"),
         (["--lag-ms", "0"], "--lag-ms"),
-        (["--subset", "3", "--n-roads", "3"], "--subset"),
+        (["--subset", "4", "--n-roads", "3"], "--subset"),
     ):
         with pytest.raises(SystemExit, match=name):
             prediction.main(flags)
@@ -199,3 +200,8 @@ def test_road_sampling_margins_are_the_benchmarks_pooled_rms_ratios():
     np.testing.assert_allclose(blocks[:, 1], margin(mine[:, 3:], sky[:, 3:]))
     with pytest.raises(ValueError, match="subset"):
         draws_of(n, n + 1, 5)
+    from benchmarks.road_sampling import margin_in_sds
+
+    assert margin_in_sds(-1.0, 2.0) == 0.5 and margin_in_sds(0.5, 0.25) == -2.0
+    assert margin_in_sds(0.0, 0.0) == 0.0  # a tie: sky-hook against itself
+    assert margin_in_sds(-1.0, 0.0) == math.inf and margin_in_sds(1.0, 0.0) == -math.inf
