@@ -9,12 +9,14 @@ does, and each is divided by its standard deviation over those sets. A horizon's
 cell is its smallest margin / sd over body acceleration, dynamic tire load and suspension
 travel (the rule that chose the shipped generalist's checkpoint). The script prints the best
 horizon per cell and the one for every late damper at once: the largest smallest score over
-the cells with a lag or the Bouc-Wen damper (all but the prompt one). For the shipped
+the two sim-to-real cells (the 15 ms lag and the Bouc-Wen damper on the nominal car; the
+extra cells of ``--lag-ms`` and ``--car-cells`` are shown, not used). For the shipped
 generalist that is :data:`agents.compensation.LATE_DAMPER_HORIZON`.
 
     python -m benchmarks.prediction                          # the shipped generalist
     python -m benchmarks.prediction skyhook --horizons 0 2 4 6
     python -m benchmarks.prediction --lag-ms 5 10 20 30      # how the horizon scales with tau
+    python -m benchmarks.prediction --car-cells --horizons 0 6   # late dampers on other cars
 
 Validation roads (seeds 2000 and up): a tool for choosing, not for reporting.
 """
@@ -22,6 +24,7 @@ Validation roads (seeds 2000 and up): a tool for choosing, not for reporting.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
 import numpy as np
 
@@ -43,12 +46,22 @@ from .road_sampling import (
 HORIZONS_MS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10)
 
 
-def damper_cells(lags_ms=()) -> dict[str, dict]:
-    """The damper cells of :mod:`benchmarks.generalist`, the prompt damper, and a Bingham
-    cell for each extra lag (ms)."""
+def damper_cells(lags_ms=(), car_cells: bool = False) -> dict[str, dict]:
+    """The damper cells of :mod:`benchmarks.generalist`, the prompt damper, a Bingham cell for
+    each extra lag (ms), and with ``car_cells`` the 15 ms lag and the Bouc-Wen damper on the
+    cars of the robustness table (all masses or all stiffnesses x0.8 and x1.2)."""
     out = {**DAMPER_CELLS, "prompt damper": {}}
     for lag in lags_ms:
         out[f"{lag:g} ms lag"] = {"params": QuarterCarParams(mr_time_constant=lag * 1e-3)}
+    if car_cells:
+        nominal = QuarterCarParams()
+        for what in ("mass", "stiffness"):
+            for scale in (0.8, 1.2):
+                car = nominal.scaled(**{what: scale})
+                lagging = dataclasses.replace(car, mr_time_constant=0.015)
+                name = f"{'masses' if what == 'mass' else 'stiffnesses'} x{scale:g}"
+                out[f"{name}, 15 ms lag"] = {"params": lagging}
+                out[f"{name}, Bouc-Wen"] = {"params": car, "damper": "bouc_wen"}
     return out
 
 
@@ -66,6 +79,8 @@ def main(argv=None) -> dict:
                     help="prediction horizons, ms (0: none)")  # fmt: skip
     ap.add_argument("--lag-ms", type=float, nargs="*", default=[],
                     help="extra Bingham cells with these response lags, ms")  # fmt: skip
+    ap.add_argument("--car-cells", action="store_true",
+                    help="also the lag and Bouc-Wen cells on the scaled cars")  # fmt: skip
     add_road_flags(ap)
     args = ap.parse_args(argv)
     picks = road_draws(args)
@@ -74,7 +89,7 @@ def main(argv=None) -> dict:
     if any(not 0 < lag <= 1000 for lag in args.lag_ms):
         raise SystemExit("--lag-ms must be in (0, 1000] (ms)")
     one_torch_thread()
-    cells = damper_cells(args.lag_ms)
+    cells = damper_cells(args.lag_ms, args.car_cells)
     chosen = {}
     for name, base in _policies(args.policy):
         scores = {}
@@ -102,7 +117,7 @@ def main(argv=None) -> dict:
                     best = (z, h)
             chosen[(name, label)] = best[1]
             print(f"\nchosen for {label}: {best[1]:g} ms (smallest margin / sd {best[0]:.2f})")
-        late = [label for label in cells if label != "prompt damper"]
+        late = list(DAMPER_CELLS)
         joint = max((min(scores[label, h] for label in late), h) for h in args.horizons)
         chosen[(name, "late dampers")] = joint[1]
         print(
