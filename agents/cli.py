@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from collections.abc import Sequence
@@ -251,6 +252,14 @@ def _parser() -> argparse.ArgumentParser:
     ex.add_argument("--model", default=None, help=MODEL_HELP)
     ex.add_argument(
         "--out", default="policy.onnx", help="ONNX file to write (default: policy.onnx)"
+    )
+    ex.add_argument(
+        "--horizon-ms",
+        type=float,
+        default=0.0,
+        help="act on the observation predicted this far ahead, ms (agents.compensation."
+        "StatePredictor; 6 for the shipped generalist on a damper that responds late; "
+        "default: 0, none)",
     )
     ex.add_argument(
         "--no-check",
@@ -562,15 +571,19 @@ def _export(args) -> int:
         raise _UsageError(f"--out must name a .onnx file, got {str(out)!r}")
     if not out.parent.is_dir():
         raise _UsageError(f"--out: folder {out.parent} does not exist")
+    if not (math.isfinite(args.horizon_ms) and 0.0 <= args.horizon_ms <= 100.0):
+        raise _UsageError(f"--horizon-ms must be in [0, 100], got {args.horizon_ms}")
+    horizon = args.horizon_ms * 1e-3
     policy = _load(args.model)
-    export_onnx(policy, out)
+    export_onnx(policy, out, horizon=horizon)
     import numpy as np
 
     inputs = onnx_inputs(policy, np.zeros((1, _n_obs(policy))))
     shapes = ", ".join(f"{k} (batch x {v.shape[1]})" for k, v in inputs.items())
-    print(f"wrote {out}: {shapes}, float32 -> yield force (N)")
+    ahead = f", acting {args.horizon_ms:g} ms ahead" if horizon else ""
+    print(f"wrote {out}: {shapes}, float32 -> yield force (N){ahead}")
     if not args.no_check:
-        report = check_export(policy, out)
+        report = check_export(policy, out, horizon=horizon)
         print(
             f"onnxruntime vs predict on {report['n_obs']} observations: max |diff| "
             f"{report['max_abs_diff_n']:.3g} N\n"

@@ -148,7 +148,21 @@ class StatePredictor:
         obs = np.asarray(observation)
         if self.horizon == 0.0:
             return obs
-        o = np.array(obs, dtype=np.float64, ndmin=2)
+        out = self._predicted64(np.array(obs, dtype=np.float64, ndmin=2)).astype(np.float32)
+        return out[0] if obs.ndim == 1 else out
+
+    def matrix(self, width: int = _core.OBS.size) -> np.ndarray:
+        """``(width, width)``: the prediction is linear in the observation, ``predicted(obs)
+        = obs @ matrix().T`` (before the float32 rounding), for observations of ``width``
+        entries (9, or 9 plus a road preview, which passes unchanged). What an exported
+        graph applies first (``agents.export``)."""
+        if not isinstance(width, int) or isinstance(width, bool) or width < _core.OBS.size:
+            raise ValueError(f"width must be an int >= {_core.OBS.size}, got {width!r}")
+        if self.horizon == 0.0:
+            return np.eye(width)  # as predicted(): the observation itself
+        return self._predicted64(np.eye(width)).T
+
+    def _predicted64(self, o: np.ndarray) -> np.ndarray:
         if o.shape[-1] < _core.OBS.size:
             raise ValueError(
                 f"observation must have at least {_core.OBS.size} entries, got {o.shape[-1]}"
@@ -175,8 +189,7 @@ class StatePredictor:
         out[:, k.motor_defl] = x[:, 5] - x[:, 3]
         out[:, k.tire_defl] = x[:, 3]
         out[:, k.body_acc] = x @ self._acc_row + self._acc_force * force
-        out = out.astype(np.float32)
-        return out[0] if obs.ndim == 1 else out
+        return out
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         return self.policy.predict(

@@ -20,6 +20,12 @@ second output ``next_rms_memory``, which the caller feeds back at the next perio
 ``observation: running_rms_command`` that memory has a third column, the yield force
 commanded one period earlier (N), and ``next_rms_memory`` carries the force just commanded.
 
+With ``horizon`` (s, ``train.py export --horizon-ms``), the graph first applies
+:class:`agents.compensation.StatePredictor`'s prediction, a fixed linear map of the
+observation, so the exported policy acts on the observation predicted that far ahead: the
+shipped generalist with its horizon for late dampers (6 ms) is one graph for a damper that
+responds late.
+
 :class:`NumpyPolicy` is the same computation in a few lines of numpy, the reference for a
 hand-written fixed-size implementation on an ECU.
 """
@@ -104,10 +110,20 @@ def _normalisation(policy: LearnedPolicy) -> tuple[np.ndarray, np.ndarray, float
     return policy.obs_mean, np.sqrt(policy.obs_var + policy.epsilon), policy.clip_obs
 
 
-def _graph_module(policy: LearnedPolicy):
+def _prediction(policy, horizon: float) -> np.ndarray | None:
+    """The transposed prediction matrix of :class:`agents.compensation.StatePredictor`, or
+    None for no prediction."""
+    from .compensation import StatePredictor
+
+    predictor = StatePredictor(policy, horizon)  # validates the horizon
+    return None if horizon == 0 else predictor.matrix(_n_obs(policy)).T.copy()
+
+
+def _graph_module(policy: LearnedPolicy, horizon: float = 0.0):
     import torch
     import torch.nn as nn
 
+    prediction = _prediction(policy, horizon)
     layers, squash = _actor(policy)
     mean, std, clip = _normalisation(policy)
     fm: YieldForceMap = policy.force_map
@@ -125,6 +141,8 @@ def _graph_module(policy: LearnedPolicy):
             self.register_buffer("scales", torch.tensor(scales, dtype=torch.float32))
             self.register_buffer("mean", torch.tensor(mean, dtype=torch.float32))
             self.register_buffer("std", torch.tensor(std, dtype=torch.float32))
+            if prediction is not None:
+                self.register_buffer("pred", torch.tensor(prediction, dtype=torch.float32))
             self.net = nn.Sequential(
                 *(
                     m if kind == "linear" else (nn.Tanh() if kind == "tanh" else nn.ReLU())
@@ -133,6 +151,8 @@ def _graph_module(policy: LearnedPolicy):
             )
 
         def forward(self, obs: torch.Tensor, previous: torch.Tensor | None = None):
+            if prediction is not None:  # agents.compensation.StatePredictor
+                obs = obs @ self.pred
             z = torch.cat([obs, previous], dim=1) if command else obs
             if rms_command:
                 z = torch.cat([obs, previous[:, 2:3]], dim=1)
@@ -184,18 +204,21 @@ def _memory(policy) -> tuple[str, int] | None:
     return _MEMORY.get(getattr(policy, "observation", "raw"))
 
 
-def export_onnx(policy: LearnedPolicy, path: str | Path, opset: int = 18) -> Path:
+def export_onnx(
+    policy: LearnedPolicy, path: str | Path, opset: int = 18, horizon: float = 0.0
+) -> Path:
     """Write ``policy`` as one ONNX file: input ``obs`` (batch x 9, float32, raw SI
     observations) and, for a policy that reads its previous command,
     ``previous_yield_force`` (batch x 1, float32, N); output ``yield_force`` (batch x 1,
-    float32, N)."""
+    float32, N). With ``horizon`` (s, > 0) the graph acts on the observation predicted that
+    far ahead (:class:`agents.compensation.StatePredictor`)."""
     import torch
 
     from .training import one_torch_thread
 
     one_torch_thread()
     path = Path(path)
-    module = _graph_module(policy)
+    module = _graph_module(policy, horizon)
     example = (torch.zeros((1, _n_obs(policy)), dtype=torch.float32),)
     names = ["obs"]
     batch = torch.export.Dim("batch", min=1)
@@ -238,9 +261,11 @@ def export_onnx(policy: LearnedPolicy, path: str | Path, opset: int = 18) -> Pat
 class NumpyPolicy:
     """The exported computation in numpy only: raw observations (N, 9) (and the previous
     commands (N,), for a policy that reads them) -> yield force (N, 1) in N, float64
-    throughout."""
+    throughout; with ``horizon`` (s), after the prediction of
+    :class:`agents.compensation.StatePredictor`."""
 
-    def __init__(self, policy: LearnedPolicy) -> None:
+    def __init__(self, policy: LearnedPolicy, horizon: float = 0.0) -> None:
+        self.prediction = _prediction(policy, horizon)
         layers, self.squash = _actor(policy)
         self.layers = [
             (kind, None if m is None else (m.weight.detach().double().numpy().T.copy(),
@@ -253,6 +278,8 @@ class NumpyPolicy:
 
     def __call__(self, obs: np.ndarray, previous: np.ndarray | None = None) -> np.ndarray:
         obs = np.atleast_2d(np.asarray(obs, dtype=np.float64))
+        if self.prediction is not None:
+            obs = obs @ self.prediction
         z = obs
         if self.observation in MEMORY_WIDTH:
             width = MEMORY_WIDTH[self.observation]
@@ -276,8 +303,12 @@ class NumpyPolicy:
         return self.force_map.to_force(z, obs)[:, None]
 
 
-def _observations(policy: LearnedPolicy, n_envs: int = 8, steps: int = 250) -> np.ndarray:
-    """Raw observations the policy meets on class C roads (validation seeds)."""
+def _observations(
+    policy: LearnedPolicy, n_envs: int = 8, steps: int = 250, driver=None
+) -> np.ndarray:
+    """Raw observations the policy meets on class C roads (validation seeds), driven by
+    ``driver`` (the policy behind a predictor, say; default: the policy itself), and the
+    policy's memory before each."""
     import gymnasium as gym
 
     from mr_suspension_env import ENV_ID
@@ -293,7 +324,7 @@ def _observations(policy: LearnedPolicy, n_envs: int = 8, steps: int = 250) -> n
         previous.append(
             np.zeros((n_envs, width)) if state is None else np.reshape(state, (n_envs, width))
         )
-        force, state = policy.predict(obs, state=state)
+        force, state = (driver or policy).predict(obs, state=state)
         obs = env.step(force)[0]
     env.close()
     return np.concatenate(seen).astype(np.float32), np.concatenate(previous)
@@ -322,23 +353,30 @@ def _median_us(fn, x, repeats: int = 2000) -> float:
     return float(np.median(times) * 1e6)
 
 
-def check_export(policy: LearnedPolicy, path: str | Path, repeats: int = 2000) -> dict[str, float]:
-    """Compare onnxruntime on ``path`` with ``policy.predict`` on observations of real
-    episodes, and time one decision (batch 1) with onnxruntime, :class:`NumpyPolicy` and
-    SB3's predict. Returns the largest differences and the median latencies (us)."""
+def check_export(
+    policy: LearnedPolicy, path: str | Path, repeats: int = 2000, horizon: float = 0.0
+) -> dict[str, float]:
+    """Compare onnxruntime on ``path`` with ``policy.predict`` (behind
+    :class:`agents.compensation.StatePredictor` with ``horizon``, as exported) on
+    observations of real episodes, and time one decision (batch 1) with onnxruntime,
+    :class:`NumpyPolicy` and SB3's predict. Returns the largest differences and the median
+    latencies (us)."""
     import onnxruntime as ort
+
+    from .compensation import StatePredictor
 
     opts = ort.SessionOptions()
     opts.intra_op_num_threads = 1  # one decision at a time, as on a control unit
     opts.inter_op_num_threads = 1
     sess = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
-    obs, previous = _observations(policy)
+    reference = StatePredictor(policy, horizon)
+    obs, previous = _observations(policy, driver=reference)
     feeds = onnx_inputs(policy, obs, previous)
     name = (_memory(policy) or (None, 0))[0]
     state = feeds[name].astype(np.float64) if name else None
-    expected = policy.predict(obs, state=state)[0].astype(np.float64)
+    expected = reference.predict(obs, state=state)[0].astype(np.float64)
     got = sess.run(None, feeds)[0].astype(np.float64)
-    numpy_policy = NumpyPolicy(policy)
+    numpy_policy = NumpyPolicy(policy, horizon)
     diff = np.abs(got - expected)
     one = {k: v[:1] for k, v in feeds.items()}
     return {
@@ -349,6 +387,6 @@ def check_export(policy: LearnedPolicy, path: str | Path, repeats: int = 2000) -
         "onnxruntime_us": _median_us(lambda x: sess.run(None, x), one, repeats),
         "numpy_us": _median_us(lambda x: numpy_policy(*x.values()), one, repeats),
         "sb3_predict_us": _median_us(
-            lambda x: policy.predict(x["obs"], state=x.get(name)), one, repeats
+            lambda x: reference.predict(x["obs"], state=x.get(name)), one, repeats
         ),
     }

@@ -94,6 +94,53 @@ def test_onnx_equals_predict_on_real_episodes(tmp_path, damping_ppo, rms_command
             np.testing.assert_allclose(outputs[1], next_state, rtol=1e-5)
 
 
+def test_a_graph_with_a_prediction_horizon_is_the_policy_behind_the_predictor(tmp_path):
+    """``horizon``: the graph acts on the observation predicted that far ahead, equal to the
+    policy behind ``StatePredictor`` (running-RMS memory included), and not to the plain
+    policy; the same for the numpy forward."""
+    import onnxruntime as ort
+
+    from agents.compensation import StatePredictor
+
+    if not (PRETRAINED_DIR / "generalist" / "model.zip").exists():
+        pytest.skip("no shipped generalist")
+    policy = load_policy(PRETRAINED_DIR / "generalist")
+    path = export_onnx(policy, tmp_path / "ahead.onnx", horizon=0.006)
+    report = check_export(policy, path, repeats=5, horizon=0.006)
+    assert report["max_rel_excess"] <= 1.0, report
+    rng = np.random.default_rng(8)
+    obs = (rng.normal(size=(20, 9)) * [0.2, 0.5, 0.5, 0.01, 0.5, 0.01, 0.003, 3, 1000]).astype(
+        np.float32
+    )
+    memory = np.column_stack([rng.uniform(0.2, 5.0, 20), rng.integers(0, 900, 20)])
+    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    got, next_memory = sess.run(None, onnx_inputs(policy, obs, memory))
+    ahead, ahead_memory = StatePredictor(policy, 0.006).predict(obs, state=memory)
+    plain, _ = policy.predict(obs, state=memory)
+    assert _within_tolerance(got, ahead)
+    assert not _within_tolerance(got, plain)  # the prediction is in the graph
+    np.testing.assert_allclose(next_memory, ahead_memory, rtol=1e-5)
+    assert _within_tolerance(NumpyPolicy(policy, 0.006)(obs, memory), ahead)
+    with pytest.raises(ValueError, match="horizon"):
+        export_onnx(policy, tmp_path / "bad.onnx", horizon=-0.001)
+
+
+def test_the_prediction_is_a_linear_map_of_the_observation():
+    from agents.baselines import Passive
+    from agents.compensation import StatePredictor
+
+    pred = StatePredictor(Passive(), 0.008)
+    rng = np.random.default_rng(9)
+    obs = rng.normal(size=(6, 9 + 4)) * 0.1
+    np.testing.assert_allclose(
+        pred.predicted(obs), (obs @ pred.matrix(13).T).astype(np.float32), rtol=1e-6, atol=1e-7
+    )
+    np.testing.assert_array_equal(pred.matrix(13)[9:, 9:], np.eye(4))
+    np.testing.assert_array_equal(StatePredictor(Passive(), 0.0).matrix(), np.eye(9))
+    with pytest.raises(ValueError, match="width"):
+        pred.matrix(5)
+
+
 def test_damping_graph_scales_with_relative_velocity(tmp_path, damping_ppo):
     import onnxruntime as ort
 
@@ -143,6 +190,8 @@ def test_cli_export_reports_check_and_latency(tmp_path, damping_ppo, capsys):
 @pytest.mark.parametrize(
     "args, culprit",
     [
+        (["--out", "p.onnx", "--horizon-ms", "-1"], "--horizon-ms"),
+        (["--out", "p.onnx", "--horizon-ms", "nan"], "--horizon-ms"),
         (["--out", "p.txt"], ".onnx"),
         (["--out", "no/such/folder/p.onnx"], "no/such/folder"),
         (["--model", "no_such_run", "--out", "p.onnx"], "no_such_run"),
