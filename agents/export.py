@@ -11,10 +11,11 @@ The graph needs only an ONNX runtime (no SB3, no torch)::
     sess = ort.InferenceSession("policy.onnx")
     force = sess.run(None, {"obs": obs.astype(np.float32)})[0]   # (batch, 1), N
 
-A policy that reads its own previous command (``observation: scale_free_command``, e.g. the
-shipped generalist) has a second input, ``previous_yield_force`` (batch x 1, N: the force it
-commanded one period earlier, 0 at the start), fed back by the caller. One that divides its
-observation by its running RMS (``observation: running_rms``) has the input ``rms_memory``
+A policy that reads its own previous command (``observation: scale_free_command``) has a
+second input, ``previous_yield_force`` (batch x 1, N: the force it commanded one period
+earlier, 0 at the start), fed back by the caller. One that divides its observation by its
+running RMS (``observation: running_rms``, e.g. the shipped generalist) has the input
+``rms_memory``
 (batch x 2: mean square and count of the episode's observations, zeros at the start) and a
 second output ``next_rms_memory``, which the caller feeds back at the next period. With
 ``observation: running_rms_command`` that memory has a third column, the yield force
