@@ -15,9 +15,9 @@ A policy that reads its own previous command (``observation: scale_free_command`
 second input, ``previous_yield_force`` (batch x 1, N: the force it commanded one period
 earlier, 0 at the start), fed back by the caller. One that divides its observation by its
 running RMS (``observation: running_rms``, e.g. the shipped generalist) has the input
-``rms_memory``
-(batch x 2: mean square and count of the episode's observations, zeros at the start) and a
-second output ``next_rms_memory``, which the caller feeds back at the next period. With
+``rms_memory`` (batch x 2: mean square and count of the episode's observations, zeros at
+the start) and a second output ``next_rms_memory``, which the caller feeds back at the next
+period. With
 ``observation: running_rms_command`` that memory has a third column, the yield force
 commanded one period earlier (N), and ``next_rms_memory`` carries the force just commanded.
 
