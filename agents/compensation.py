@@ -125,7 +125,8 @@ class StatePredictor:
     def __init__(
         self, policy, horizon: float = LATE_DAMPER_HORIZON, params: QuarterCarParams | None = None
     ) -> None:
-        number = isinstance(horizon, (int, float, np.floating)) and not isinstance(horizon, bool)
+        number = isinstance(horizon, (int, float, np.integer, np.floating))
+        number = number and not isinstance(horizon, bool)
         if not (number and math.isfinite(horizon) and 0.0 <= horizon <= 0.1):
             raise ValueError(f"horizon must be a number in [0, 0.1] (s), got {horizon!r}")
         params = QuarterCarParams() if params is None else params

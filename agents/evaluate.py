@@ -420,6 +420,9 @@ def sim_to_real(
     missing = {"passive", "skyhook"} - set(policies)
     if missing:
         raise ValueError(f"policies must include {sorted(missing)} (the table's references)")
+    clash = {"params", "damper"} & set(env_kwargs)
+    if clash:
+        raise ValueError(f"{sorted(clash)} are set per damper by sim_to_real; pass other settings")
     return {
         name: compare(policies, n_roads=n_roads, seed=seed, **kw, **env_kwargs)
         for name, kw in SIM_TO_REAL.items()

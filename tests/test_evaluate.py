@@ -93,6 +93,8 @@ def test_sim_to_real_runs_every_damper_on_the_same_roads():
     assert "| (b) Bingham, 15 ms lag | skyhook |" in table
     with pytest.raises(ValueError, match="skyhook"):
         sim_to_real({"passive": Passive()}, n_roads=1, **SHORT)
+    with pytest.raises(ValueError, match="damper"):
+        sim_to_real(pols, n_roads=1, damper="bouc_wen", **SHORT)
 
 
 def test_bump_test_passive():
