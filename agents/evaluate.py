@@ -441,9 +441,6 @@ def sim_to_real_table(results: Mapping[str, Sequence[Mapping[str, Any]]]) -> str
     dynamic tire load and suspension travel, each relative to passive and to sky-hook on the
     same damper and roads (negative: better)."""
 
-    def pct(value: float, ref: float) -> str:
-        return f"{100.0 * (value / ref - 1.0):+.1f} %"
-
     head = "| damper | policy | " + " | ".join(
         f"{label} RMS ({unit}) | vs passive | vs sky-hook"
         for label, _, unit in _SIM_TO_REAL_METRICS.values()
@@ -456,8 +453,8 @@ def sim_to_real_table(results: Mapping[str, Sequence[Mapping[str, Any]]]) -> str
             for key, (_, scale, _) in _SIM_TO_REAL_METRICS.items():
                 cells += [
                     f"{scale * r[key]:.4g}",
-                    pct(r[key], by["passive"][key]),
-                    pct(r[key], by["skyhook"][key]),
+                    f"{r[f'{key}_vs_passive_pct']:+.1f} %",  # compare()'s, against "passive"
+                    f"{100.0 * (r[key] / by['skyhook'][key] - 1.0):+.1f} %",
                 ]
             lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)

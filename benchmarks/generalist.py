@@ -29,20 +29,17 @@ from pathlib import Path
 
 from agents import load_pretrained
 from agents.baselines import Skyhook
-from agents.evaluate import compare, robustness_scenarios
+from agents.evaluate import SIM_TO_REAL, compare, robustness_scenarios
 from agents.training import load_policy, one_torch_thread
 from agents.tuning import VALIDATION_SEED
-from mr_suspension_env import QuarterCarParams
 
 KEYS = ("rms_body_acc", "rms_tire_load", "rms_susp_defl")
 LABELS = ("body acc", "tire load", "travel")
 
 
-DAMPER_CELLS = {
-    "15 ms lag": {"params": QuarterCarParams(mr_time_constant=0.015)},
-    "Bouc-Wen": {"damper": "bouc_wen"},
-}
-"""The sim-to-real cells: the nominal car on dampers the policies were not made for."""
+DAMPER_CELLS = {"15 ms lag": SIM_TO_REAL["bingham_lag"], "Bouc-Wen": SIM_TO_REAL["bouc_wen"]}
+"""The sim-to-real cells (:data:`agents.evaluate.SIM_TO_REAL` but the Bingham one): the
+nominal car on dampers the policies were not made for."""
 
 
 def cells() -> dict[str, dict]:

@@ -30,6 +30,7 @@ import numpy as np
 
 from agents.baselines import Skyhook
 from agents.compensation import StatePredictor
+from agents.evaluate import robustness_scenarios
 from agents.training import one_torch_thread
 from mr_suspension_env import QuarterCarParams
 
@@ -49,19 +50,19 @@ HORIZONS_MS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10)
 def damper_cells(lags_ms=(), car_cells: bool = False) -> dict[str, dict]:
     """The damper cells of :mod:`benchmarks.generalist`, the prompt damper, a Bingham cell for
     each extra lag (ms), and with ``car_cells`` the 15 ms lag and the Bouc-Wen damper on the
-    cars of the robustness table (all masses or all stiffnesses x0.8 and x1.2)."""
+    scaled cars of the robustness table (all masses or all stiffnesses x0.8 and x1.2)."""
     out = {**DAMPER_CELLS, "prompt damper": {}}
     for lag in lags_ms:
         out[f"{lag:g} ms lag"] = {"params": QuarterCarParams(mr_time_constant=lag * 1e-3)}
     if car_cells:
-        nominal = QuarterCarParams()
-        for what in ("mass", "stiffness"):
-            for scale in (0.8, 1.2):
-                car = nominal.scaled(**{what: scale})
-                lagging = dataclasses.replace(car, mr_time_constant=0.015)
-                name = f"{'masses' if what == 'mass' else 'stiffnesses'} x{scale:g}"
-                out[f"{name}, 15 ms lag"] = {"params": lagging}
-                out[f"{name}, Bouc-Wen"] = {"params": car, "damper": "bouc_wen"}
+        for car_label, kw in robustness_scenarios(road_classes=(), speeds=()).items():
+            car = kw.get("params")
+            if car is None:  # the nominal car: the cells above
+                continue
+            for label, damper in DAMPER_CELLS.items():
+                tau = damper.get("params", QuarterCarParams()).mr_time_constant
+                cell = {**damper, "params": dataclasses.replace(car, mr_time_constant=tau)}
+                out[f"{car_label}, {label}"] = cell
     return out
 
 
