@@ -6,9 +6,10 @@
 At N = 1024 cars with random commands (uniform over the action space, as ``make bench``):
 ns per normal of a road stream, ns per car for a control period of the substep first pass
 (zero command: no event), the share of car-substeps with an event, the cost of one event
-substep (the recorded event substeps replayed), and one Bouc-Wen damper integration over a
-1 ms sample. CPU time of this thread (``time.thread_time``), the best of several repetitions,
-so that other jobs on the machine disturb it little.
+substep (the recorded definite event substeps replayed, each with the end state that the
+first pass hands on), and one Bouc-Wen damper integration over a 1 ms sample. CPU time of
+this thread (``time.thread_time``), the best of several repetitions, so that other jobs on the
+machine disturb it little.
 """
 
 from __future__ import annotations
@@ -70,12 +71,23 @@ def _record_events(c, buf, ring, step_index, n_sub, out, n_out, counts):  # prag
 
 
 @numba.njit
-def _replay_events(c, cases):  # pragma: no cover - compiled
+def _end_states(c, cases, out):  # pragma: no cover - compiled
+    """The substep's end state in its start mode, as the first pass hands it on."""
+    for q in range(cases.shape[0]):
+        x, fy, y0, y1 = cases[q, :6], cases[q, 6], cases[q, 7], cases[q, 8]
+        mode = _core._mode_at(c, x, y0, fy)[0]
+        _core._chunk(c, 0, mode, fy, x, y0, y1, out[q])
+        if mode == _core._STICK:
+            _core._equalise(c, out[q])
+
+
+@numba.njit
+def _replay_events(c, cases, ends):  # pragma: no cover - compiled
     x, tmp, acc = np.empty(6), np.empty(12), 0.0
     for q in range(cases.shape[0]):
         for j in range(6):
             x[j] = cases[q, j]
-        _core._event_substep(c, cases[q, 6], cases[q, 7], cases[q, 8], x, tmp)
+        _core._event_substep(c, cases[q, 6], cases[q, 7], cases[q, 8], x, tmp, ends[q])
         acc += x[0]
     return acc
 
@@ -129,8 +141,10 @@ def main() -> dict:
     cases = cases[:n_cases]
     out["events per car and period (random commands)"] = n_sub * counts[1:].sum() / counts.sum()
     out["  of them definite"] = n_sub * counts[2] / counts.sum()
-    _replay_events(c, cases[:10])
-    out["us per event substep"] = _best(lambda: _replay_events(c, cases)) / len(cases) * 1e6
+    ends = np.empty((len(cases), 6))
+    _end_states(c, cases, ends)
+    _replay_events(c, cases[:10], ends)
+    out["us per event substep"] = _best(lambda: _replay_events(c, cases, ends)) / len(cases) * 1e6
 
     bw = BoucWen()
     t = np.arange(20_000) * 1e-3

@@ -17,8 +17,9 @@ A substep is first taken in the mode its start state is in (all cars of a block 
 SIMD lanes). If the mode ended inside it (slip: the relative velocity changed sign; stick:
 ``|F_c|`` passed ``Fy``) the substep is redone for that car alone (:func:`_event_substep`):
 the event is located by bisection on the precomputed propagators of ``h/2, h/4, ...,
-h/2^LEVELS``, the new mode is chosen by the set-valued Bingham law at the event, and the rest
-of the substep is integrated exactly in it. So stick/slip transitions are placed within
+h/2^LEVELS`` (started from a cubic-Hermite guess of the event's chunk, which skips most
+tries), the new mode is chosen by the set-valued Bingham law at the event, and the rest of
+the substep is integrated exactly in it. So stick/slip transitions are placed within
 ``h / 2^LEVELS`` (about 1 us at the default 1 ms substep), not at substep boundaries.
 
 The mode is a function of the state, not stored: a stuck car has ``x2' == x1'`` exactly (the
@@ -180,6 +181,8 @@ COEF = layout(
     "bw_sub",  # damper substeps per physics substep (dampers.BoucWen.substeps)
     "bw_c2",  # the car's passive damping c2, N s/m: mr_force is the damper force beyond it
     ("bw", BW.size),  # the damper's parameters (layout BW)
+    # dF_c/dt = K_x (A_stick x + b_stick y) + K_y y': [K_x A_stick, K_x b_stick] (event guess)
+    ("stick_fc_rate", 7),
     ("period_phi", 36),  # Phi(h)^n_sub: a whole control period of the passive car
     "period_w",  # then (n_sub + 1) x 6 road weights; the array's length sets n_sub
 )
@@ -463,8 +466,62 @@ def _mode_ended(c, mode, fy, xa, ya, xb, yb, tau):  # pragma: no cover - compile
     return _slip_check(c, mode, fy, xa, ya, xb, yb, tau)
 
 
+_GUESS_MARGIN = 0.2  # of a finest chunk: see _event_guess
+
+
 @numba.njit(cache=True, nogil=True)
-def _event_substep(c, fy, y0, y1, x, tmp):  # pragma: no cover - compiled
+def _event_guess(c, mode, fy, x, xe, y0, y1):  # pragma: no cover - compiled
+    """Where in a substep the mode that ``x`` starts in ends, in finest chunks (0 ...
+    ``_FULL - 1``), given that it has ended by the substep's end state ``xe`` (computed in
+    that mode): the first chunk in which the cubic Hermite interpolant of the mode's margin
+    (slip: the relative velocity signed by the mode; stick: ``Fy - |F_c|`` on the side
+    where ``|F_c|`` leaves) falls below zero. A guess: :func:`_event_substep` checks it."""
+    h = c[COEF.dt]
+    if mode == _STICK:
+        fc0 = _holding_force(c, x, y0)
+        fc1 = _holding_force(c, xe, y1)
+        e = 1.0 if fc1 > 0.0 else -1.0
+        q, ky = COEF.stick_fc_rate, c[COEF.stick_ky] * (y1 - y0)
+        r0 = h * (_dot6(c, q, x[0], x[1], x[2], x[3], x[4], x[5]) + c[q + 6] * y0) + ky
+        r1 = h * (_dot6(c, q, xe[0], xe[1], xe[2], xe[3], xe[4], xe[5]) + c[q + 6] * y1) + ky
+        p0, p1, d0, d1 = fy - e * fc0, fy - e * fc1, -e * r0, -e * r1
+    else:
+        g = mode * c[COEF.rel_gain] * h
+        f = mode * fy
+        p0, p1 = mode * (x[1] - x[0]), mode * (xe[1] - xe[0])
+        d0 = g * (_holding_force(c, x, y0) - f)
+        d1 = g * (_holding_force(c, xe, y1) - f)
+    # The interpolant in powers of s (Horner: a guess needs no care over rounding). The first
+    # of 16 equal parts in which it goes below zero, then the first finest chunk of that.
+    a = 2.0 * (p0 - p1) + d0 + d1
+    b = 3.0 * (p1 - p0) - 2.0 * d0 - d1
+    unit = 1.0 / _FULL
+    fine = _FULL // 16
+    hi = fine
+    while hi < _FULL:
+        t = hi * unit
+        if ((a * t + b) * t + d0) * t + p0 < 0.0:
+            break
+        hi += fine
+    j = hi - fine + 1
+    pa, pb = p0, p0
+    while True:
+        t = (j - 1) * unit
+        pa = ((a * t + b) * t + d0) * t + p0
+        t = j * unit
+        pb = ((a * t + b) * t + d0) * t + p0
+        if pb < 0.0 or j >= hi:
+            break
+        j += 1
+    # The crossing within chunk j - 1 by the secant. One close to the chunk's end may in
+    # truth lie in the next chunk: then that one is guessed (a late guess costs a few
+    # tries; an early one would change the chunks taken before the event).
+    frac = pa / (pa - pb) if pa > pb else 1.0
+    return j - 1 + (1 if frac > 1.0 - _GUESS_MARGIN else 0)
+
+
+@numba.njit(cache=True, nogil=True)
+def _event_substep(c, fy, y0, y1, x, tmp, ended_by=None):  # pragma: no cover - compiled
     """One substep of one car whose mode ends inside it; ``x`` (6,) start state, updated.
 
     Chunks of ``h / 2^l`` aligned on the dyadic grid: the coarsest that fits is tried first;
@@ -472,15 +529,28 @@ def _event_substep(c, fy, y0, y1, x, tmp):  # pragma: no cover - compiled
     Bingham law picks the new mode at the chunk's start (after equalising a relative velocity
     of at most ``|a_rel| h / 2^LEVELS``), and the chunks continue in it. A mode that the law
     re-selects although it ended in the finest chunk (a knife edge) is kept for that chunk.
+
+    ``ended_by``: the substep's end state in its start mode, where the caller knows that the
+    mode ended by then (a definite event of the first pass). The bisection then starts from
+    a guess of the event's chunk (:func:`_event_guess`): it steps straight to that chunk with
+    the aligned chunks that fit before it, and tries it at the finest level, skipping the
+    tries of the chunks that contain the event, which would be rejected. Every chunk is
+    still checked, so the event is located as precisely whatever the guess: if the guess was
+    late (a chunk before it ends the mode) the bisection goes on from there as without one,
+    with the same chunks; if it was early (the finest chunk there does not end the mode) it
+    goes on after that chunk, with other chunks than the plain bisection's before the event
+    (other rounding). The guess is biased late by :data:`_GUESS_MARGIN` for that reason;
+    ``tests/test_core.py`` checks that the result is the plain bisection's bit for bit.
     """
     dy = (y1 - y0) / _FULL
     h = c[COEF.dt]
     mode, _ = _mode_at(c, x, y0, fy)
+    hint = -1 if ended_by is None else _event_guess(c, mode, fy, x, ended_by, y0, y1)
     pos = 0
     reselected = 0
     while pos < _FULL:
         size, level = _FULL, 0
-        while pos % size != 0 or pos + size > _FULL:
+        while pos % size != 0 or pos + size > _FULL or (pos + size > hint >= pos and size > 1):
             size >>= 1
             level += 1
         ya = y0 + dy * pos
@@ -490,6 +560,7 @@ def _event_substep(c, fy, y0, y1, x, tmp):  # pragma: no cover - compiled
             ended = _mode_ended(c, mode, fy, x, ya, tmp, yb, h * size / _FULL)
             if ended == 0:
                 break
+            hint = -1  # (a guess that was late, or one that was used: plain bisection on)
             if level < LEVELS:
                 size >>= 1
                 level += 1
@@ -598,7 +669,10 @@ def _period(c, n_sub, m, src, dst, wfy, wcmd, wev, wy, tmp):  # pragma: no cover
                     mode_k = _mode_at(c, tmp, ya, fy_k)[0]
                     if _slip_check(c, mode_k, fy_k, tmp, ya, tmp[6:], yb, c[COEF.dt]) == 0:
                         continue
-                _event_substep(c, fy_k, ya, yb, tmp, tmp[6:])
+                if wev[k] == 2.0:  # tmp[6:] holds the end state in the start mode
+                    _event_substep(c, fy_k, ya, yb, tmp, tmp[6:], tmp[6:])
+                else:
+                    _event_substep(c, fy_k, ya, yb, tmp, tmp[6:])
                 for j in range(6):
                     dst[j, k] = tmp[j]
         for j in range(6):

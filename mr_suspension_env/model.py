@@ -216,6 +216,7 @@ class Discretization:
         for s in range(n):  # substep s adds Phi^(n-1-s) (g_road0 y[s] + g_road1 y[s+1])
             weights[s] += powers[n - 1 - s] @ self.g_road0
             weights[s + 1] += powers[n - 1 - s] @ self.g_road1
+        put("stick_fc_rate", [k_x @ A_stick, [k_x @ b_stick]])
         put("period_phi", [powers[n]])
         c[L.period_w :] = weights.ravel()
         return c

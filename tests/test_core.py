@@ -187,6 +187,53 @@ def test_a_stuck_pair_moves_as_one():
     assert stuck > 0.9 * sim.n_steps
 
 
+def _definite_events(n_cars=512, periods=6, seed=5):
+    """Substeps in which a car's damper mode certainly ends (code 2 of the first pass): start
+    state, yield force, road at both ends, and the end state in the start mode."""
+    sim = _sim(n_cars, seed=seed, episode_seconds=1.0)
+    c, rng, cases = sim.coef, np.random.default_rng(seed), []
+    h_end = np.empty(6)
+    for _ in range(periods):
+        sim.step(rng.uniform(0.0, 3000.0, n_cars))
+        fys = rng.uniform(0.0, 3000.0, n_cars)
+        for i in range(n_cars):
+            x = sim.buf[:6, i].copy()
+            g = int(sim.step_index[i]) * sim.config.n_sub
+            y0, y1 = sim.ring[g % len(sim.ring), i], sim.ring[(g + 1) % len(sim.ring), i]
+            mode = _core._mode_at(c, x, y0, fys[i])[0]
+            _core._chunk(c, 0, mode, fys[i], x, y0, y1, h_end)
+            if _core._mode_ended(c, mode, fys[i], x, y0, h_end, y1, c[_core.COEF.dt]) == 2:
+                cases.append((x, fys[i], y0, y1, h_end.copy(), mode))
+    return c, cases
+
+
+def test_an_event_is_bisected_from_a_guess_with_the_same_result():
+    """The event substep starts its bisection at a guess of the event's chunk; the result is
+    the plain bisection's bit for bit. The guess is checked against the event located by
+    marching through the substep one finest chunk at a time (the first chunk whose end
+    leaves the mode), and it is that chunk or the next one."""
+    c, cases = _definite_events()
+    assert len(cases) > 300
+    tmp, out = np.empty(6), np.empty(6)
+    near = 0
+    for x, fy, y0, y1, x_end, mode in cases:
+        plain, guided = x.copy(), x.copy()
+        _core._event_substep(c, fy, y0, y1, plain, tmp)
+        _core._event_substep(c, fy, y0, y1, guided, tmp, x_end)
+        np.testing.assert_array_equal(plain, guided)
+        state, dy = x.copy(), (y1 - y0) / _core._FULL
+        for j in range(_core._FULL):
+            ya, yb = y0 + dy * j, y0 + dy * (j + 1)
+            _core._chunk(c, _core.LEVELS, mode, fy, state, ya, yb, out)
+            if _core._mode_ended(c, mode, fy, state, ya, out, yb, 1.0) == 2:
+                break
+            state[:] = out
+            if mode == _core._STICK:
+                _core._equalise(c, state)
+        near += _core._event_guess(c, mode, fy, x, x_end, y0, y1) in (j, j + 1)
+    assert near >= 0.99 * len(cases), (near, len(cases))
+
+
 # -- batches ----------------------------------------------------------------------------------
 def test_a_car_does_not_depend_on_its_batch_or_on_inactive_neighbours():
     """Car 137 of 300 (blocks of 128, with every other car of its block held still) follows
