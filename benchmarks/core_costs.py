@@ -7,9 +7,10 @@ At N = 1024 cars with random commands (uniform over the action space, as ``make 
 ns per normal of a road stream, ns per car for a control period of the substep first pass
 (zero command: no event), the share of car-substeps with an event, the cost of one event
 substep (the recorded definite event substeps replayed, each with the end state that the
-first pass hands on), and one Bouc-Wen damper integration over a 1 ms sample. CPU time of
-this thread (``time.thread_time``), the best of several repetitions, so that other jobs on the
-machine disturb it little.
+first pass hands on), a split step's hand-off to a worker thread and back (with nothing to
+do), and one Bouc-Wen damper integration over a 1 ms sample. CPU time of this thread
+(``time.thread_time``), the best of several repetitions, so that other jobs on the machine
+disturb it little; the hand-off is wall time.
 """
 
 from __future__ import annotations
@@ -21,19 +22,19 @@ import numba
 import numpy as np
 
 import mr_suspension_env  # noqa: F401  (registers MRQuarterCar-v0)
-from mr_suspension_env import _core
+from mr_suspension_env import _core, _threads
 from mr_suspension_env.dampers import BoucWen
 
 N = 1024
 B = _core.BLOCK
 
 
-def _best(fn, reps=5) -> float:
+def _best(fn, reps=5, clock=time.thread_time) -> float:
     times = []
     for _ in range(reps):
-        t = time.thread_time()
+        t = clock()
         fn()
-        times.append(time.thread_time() - t)
+        times.append(clock() - t)
     return min(times)
 
 
@@ -92,6 +93,11 @@ def _replay_events(c, cases, ends):  # pragma: no cover - compiled
     return acc
 
 
+@numba.njit(nogil=True)
+def _nothing(a, b):  # pragma: no cover - compiled
+    return 0
+
+
 @numba.njit
 def _bouc_wen_run(x, v, p, nb):  # pragma: no cover - compiled
     y, z, u, acc = x[0], 0.0, 0.0, 0.0
@@ -145,6 +151,15 @@ def main() -> dict:
     _end_states(c, cases, ends)
     _replay_events(c, cases[:10], ends)
     out["us per event substep"] = _best(lambda: _replay_events(c, cases, ends)) / len(cases) * 1e6
+
+    def hand_offs():
+        for _ in range(200):
+            _threads.run_split(_nothing, (), [(0, 1), (1, 2)])
+
+    hand_offs()
+    out["us per hand-off to a worker thread and back"] = (
+        _best(hand_offs, clock=time.perf_counter) / 200 * 1e6
+    )
 
     bw = BoucWen()
     t = np.arange(20_000) * 1e-3
