@@ -234,6 +234,29 @@ def test_an_event_is_bisected_from_a_guess_with_the_same_result():
     assert near >= 0.99 * len(cases), (near, len(cases))
 
 
+def test_the_holding_force_rate_is_the_derivative_along_the_stuck_motion():
+    """The guess's stick rate ``dF_c/dt = K_x (A_stick x + b_stick y) + K_y y'`` against a
+    central difference of ``F_c`` along the locked car's exact motion (``expm``), road held."""
+    import scipy.linalg
+
+    from mr_suspension_env import model
+
+    p = QuarterCarParams()
+    k_x, k_y, a_stick, b_stick = model.stick_system(p)
+    c = model.discretize(p, 1e-3).period(5)
+    rate = c[_core.COEF.stick_fc_rate : _core.COEF.stick_fc_rate + 7]
+    rng, dt = np.random.default_rng(1), 1e-6
+    for _ in range(5):
+        x, y = rng.normal(0.0, [0.3, 0.3, 0.3, 0.02, 0.02, 0.02]), rng.normal(0.0, 0.02)
+        x[1] = x[0]  # stuck
+        # the motion with the road held at y: x' = A_stick x + b_stick y, from x at t = 0
+        m = np.zeros((7, 7))
+        m[:6, :6], m[:6, 6] = a_stick, b_stick
+        moved = [(scipy.linalg.expm(m * t) @ np.append(x, y))[:6] for t in (-dt, dt)]
+        fd = (k_x @ moved[1] - k_x @ moved[0]) / (2 * dt)  # (K_y y is constant)
+        assert rate[:6] @ x + rate[6] * y == pytest.approx(fd, rel=1e-6)
+
+
 # -- batches ----------------------------------------------------------------------------------
 def test_a_car_does_not_depend_on_its_batch_or_on_inactive_neighbours():
     """Car 137 of 300 (blocks of 128, with every other car of its block held still) follows
