@@ -472,10 +472,11 @@ _GUESS_MARGIN = 0.2  # of a finest chunk: see _event_guess
 @numba.njit(cache=True, nogil=True)
 def _event_guess(c, mode, fy, x, xe, y0, y1):  # pragma: no cover - compiled
     """Where in a substep the mode that ``x`` starts in ends, in finest chunks (0 ...
-    ``_FULL - 1``), given that it has ended by the substep's end state ``xe`` (computed in
-    that mode): the first chunk in which the cubic Hermite interpolant of the mode's margin
-    (slip: the relative velocity signed by the mode; stick: ``Fy - |F_c|`` on the side
-    where ``|F_c|`` leaves) falls below zero. A guess: :func:`_event_substep` checks it."""
+    ``_FULL - 1``; ``_FULL`` leaves the bisection unguided), given that it has ended by the
+    substep's end state ``xe`` (computed in that mode): the first chunk in which the cubic
+    Hermite interpolant of the mode's margin (slip: the relative velocity signed by the mode;
+    stick: ``Fy - |F_c|`` on the side where ``|F_c|`` leaves) falls below zero. A guess:
+    :func:`_event_substep` checks it."""
     h = c[COEF.dt]
     if mode == _STICK:
         fc0 = _holding_force(c, x, y0)
