@@ -445,14 +445,20 @@ def _dips(v0, v1, d0, d1):  # pragma: no cover - compiled
 def _slip_check(c, mode, fy, xa, ya, xb, yb, tau):  # pragma: no cover - compiled
     """A slip chunk from ``xa`` to ``xb``: 2 if its relative velocity changed sign (the mode
     ended), 1 if it may have crossed zero and come back inside (see :func:`_dips`), else 0."""
-    f = mode * fy
     v0, v1 = mode * (xa[1] - xa[0]), mode * (xb[1] - xb[0])
     if v1 < 0.0:
         return 2
-    g = mode * c[COEF.rel_gain] * tau
-    d0 = g * (_holding_force(c, xa, ya) - f)
-    d1 = g * (_holding_force(c, xb, yb) - f)
+    d0, d1 = _slip_rates(c, mode, fy, xa, ya, xb, yb, tau)
     return 1 if _dips(v0, v1, d0, d1) else 0
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _slip_rates(c, mode, fy, xa, ya, xb, yb, tau):  # pragma: no cover - compiled
+    """The rates of a slip chunk's relative velocity (signed by the mode) at its two ends,
+    times the chunk's length ``tau``: ``(F_c - F)(1/m1 + 1/m2)``."""
+    g = mode * c[COEF.rel_gain] * tau
+    f = mode * fy
+    return g * (_holding_force(c, xa, ya) - f), g * (_holding_force(c, xb, yb) - f)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -467,6 +473,11 @@ def _mode_ended(c, mode, fy, xa, ya, xb, yb, tau):  # pragma: no cover - compile
 
 
 _GUESS_MARGIN = 0.2  # of a finest chunk: see _event_guess
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _cubic(t, a, b, c1, c0):  # pragma: no cover - compiled
+    return ((a * t + b) * t + c1) * t + c0
 
 
 @numba.njit(cache=True, nogil=True)
@@ -487,11 +498,8 @@ def _event_guess(c, mode, fy, x, xe, y0, y1):  # pragma: no cover - compiled
         r1 = h * (_dot6(c, q, xe[0], xe[1], xe[2], xe[3], xe[4], xe[5]) + c[q + 6] * y1) + ky
         p0, p1, d0, d1 = fy - e * fc0, fy - e * fc1, -e * r0, -e * r1
     else:
-        g = mode * c[COEF.rel_gain] * h
-        f = mode * fy
         p0, p1 = mode * (x[1] - x[0]), mode * (xe[1] - xe[0])
-        d0 = g * (_holding_force(c, x, y0) - f)
-        d1 = g * (_holding_force(c, xe, y1) - f)
+        d0, d1 = _slip_rates(c, mode, fy, x, y0, xe, y1, h)
     # The interpolant in powers of s (Horner: a guess needs no care over rounding). The first
     # of 16 equal parts in which it goes below zero, then the first finest chunk of that.
     a = 2.0 * (p0 - p1) + d0 + d1
@@ -499,18 +507,11 @@ def _event_guess(c, mode, fy, x, xe, y0, y1):  # pragma: no cover - compiled
     unit = 1.0 / _FULL
     fine = _FULL // 16
     hi = fine
-    while hi < _FULL:
-        t = hi * unit
-        if ((a * t + b) * t + d0) * t + p0 < 0.0:
-            break
+    while hi < _FULL and _cubic(hi * unit, a, b, d0, p0) >= 0.0:
         hi += fine
     j = hi - fine + 1
-    pa, pb = p0, p0
     while True:
-        t = (j - 1) * unit
-        pa = ((a * t + b) * t + d0) * t + p0
-        t = j * unit
-        pb = ((a * t + b) * t + d0) * t + p0
+        pa, pb = _cubic((j - 1) * unit, a, b, d0, p0), _cubic(j * unit, a, b, d0, p0)
         if pb < 0.0 or j >= hi:
             break
         j += 1
