@@ -8,9 +8,10 @@ ns per normal of a road stream, ns per car for a control period of the substep f
 (zero command: no event), the share of car-substeps with an event, the cost of one event
 substep (the recorded definite event substeps replayed, each with the end state that the
 first pass hands on), a split step's hand-off to a worker thread and back (with nothing to
-do), and one Bouc-Wen damper integration over a 1 ms sample. CPU time of this thread
-(``time.thread_time``), the best of several repetitions, so that other jobs on the machine
-disturb it little; the hand-off is wall time.
+do; and, for comparison, a Python call handed to a worker, for which the caller sleeps and
+is woken by the operating system), and one Bouc-Wen damper integration over a 1 ms sample.
+CPU time of this thread (``time.thread_time``), the best of several repetitions, so that
+other jobs on the machine disturb it little; the hand-offs are wall time.
 """
 
 from __future__ import annotations
@@ -152,13 +153,31 @@ def main() -> dict:
     _replay_events(c, cases[:10], ends)
     out["us per event substep"] = _best(lambda: _replay_events(c, cases, ends)) / len(cases) * 1e6
 
-    def hand_offs():
+    # A split step of two blocks of cars that all hold still: the hand-off to a worker and
+    # back, with next to nothing to do. Steps follow each other as in a stepping loop (the
+    # worker spins between them), against Python calls (the worker sleeps on its inbox).
+    idle = gym.make_vec("MRQuarterCar-v0", num_envs=2 * B, vectorization_mode="vector_entry_point")
+    idle.reset(seed=0)
+    isim = idle.sim
+    isim.flags[0] = False
+    arrays = (isim.coef, isim._command, *isim._arrays())
+    halves = [(0, B), (B, 2 * B)]
+
+    def step_hand_offs():
+        for _ in range(200):
+            _threads.run_steps(arrays, isim.n_steps, isim.ahead, halves)
+
+    def python_hand_offs():
         for _ in range(200):
             _threads.run_split(_nothing, (), [(0, 1), (1, 2)])
 
-    hand_offs()
-    out["us per hand-off to a worker thread and back"] = (
-        _best(hand_offs, clock=time.perf_counter) / 200 * 1e6
+    step_hand_offs()
+    python_hand_offs()
+    out["us per split step with nothing to do (worker spinning)"] = (
+        _best(step_hand_offs, clock=time.perf_counter) / 200 * 1e6
+    )
+    out["us per Python call handed to a worker and back"] = (
+        _best(python_hand_offs, clock=time.perf_counter) / 200 * 1e6
     )
 
     bw = BoucWen()

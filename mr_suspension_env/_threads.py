@@ -9,8 +9,11 @@ Why not a library: with ``concurrent.futures.ThreadPoolExecutor`` a 1024-car ste
 instead of 204 us (its futures); numba's ``parallel=True`` ran the same kernel 1.5-1.7x
 slower per car (both measured on 1024 cars with random commands, 2 cores), and its
 default threading layer on Linux (GNU OpenMP) aborts a process that forks after using it.
-The workers here are plain ``threading`` threads, each with an inbox and an outbox. They are
-started on first use, and again in a forked child (threads do not survive a fork).
+The workers here are plain ``threading`` threads, started on first use, and again in a
+forked child (threads do not survive a fork). A step is handed to a worker that spins in
+compiled code between steps (:class:`_Worker`): handing it on through a queue, which wakes
+a sleeping thread and has it take the GIL, cost 24-32 us a step here, about 15 % of a
+1024-car step.
 
 ``set_num_threads(1)`` (or ``MR_SUSPENSION_ENV_THREADS=1`` in the environment) keeps every
 step on the calling thread.
@@ -18,11 +21,17 @@ step on the calling thread.
 
 from __future__ import annotations
 
+import operator
 import os
 import queue
 import threading
+import time
 
-__all__ = ["get_num_threads", "run_split", "set_num_threads", "split"]
+import numpy as np
+
+from . import _core
+
+__all__ = ["get_num_threads", "run_split", "run_steps", "set_num_threads", "split"]
 
 
 def _default_threads() -> int:
@@ -68,36 +77,91 @@ def split(n_cars: int, block: int) -> list[tuple[int, int]]:
 
 
 class _Worker:
-    """A daemon thread that runs the calls put in its inbox, one at a time.
+    """A daemon thread that runs the calls handed to it, one at a time.
 
-    The hand-offs are ``queue.SimpleQueue`` (implemented in C: a hand-off to a worker and
-    back took 22-31 us against 33-53 us with a pair of ``threading.Event``, two runs side by
-    side). The outbox only wakes the caller: the outcome and the count of finished calls are
-    attributes, so a KeyboardInterrupt that arrives as the caller takes the wake-up cannot
-    lose the outcome, and the caller still waits for a worker that is writing its cars."""
+    Two kinds of call. A step call (:meth:`start_step`) runs
+    :func:`mr_suspension_env._core.step_cars` natively on the arrays the worker was last
+    bound to (:meth:`bind`); the worker stays in compiled code from one step call to the
+    next, so it never waits for the GIL. Any other call (:meth:`start`) runs in the worker's
+    Python loop.
+
+    Between calls the worker spins for a while (``_core.handoff_wait_call``: about
+    :data:`WORKER_SPIN` seconds, yielding the CPU at every turn), so that the next call of a
+    stepping loop reaches it within a microsecond; then it sleeps on its inbox, a
+    ``queue.SimpleQueue`` that the caller wakes it through. The caller spins for a step call
+    to finish; it sleeps on the outbox for a Python call. The outbox only wakes the caller:
+    the outcome and the count of finished calls are attributes, so a KeyboardInterrupt that
+    arrives as the caller takes the wake-up cannot lose the outcome, and the caller still
+    waits for a worker that is writing its cars."""
 
     def __init__(self) -> None:
+        self.ctl = np.zeros(_core.HANDOFF.size, dtype=np.int64)  # shared with the worker
         self.inbox: queue.SimpleQueue = queue.SimpleQueue()
         self.outbox: queue.SimpleQueue = queue.SimpleQueue()
+        self.call: tuple | None = None
+        self.bound: tuple = ()  # the arrays step calls run on
         self.started = 0  # calls handed to the worker
-        self.finished = 0  # calls it has finished
         self.outcome: tuple = (True, None)
+        self.turns = _turns(WORKER_SPIN)
         threading.Thread(target=self._loop, name="mr_suspension_env", daemon=True).start()
 
+    @property
+    def finished(self) -> int:
+        return int(self.ctl[_core.HANDOFF.done])
+
     def _loop(self) -> None:
+        taken = False  # a call has been taken and waits to be run
         while True:
-            fn, args = self.inbox.get()
+            if not taken and not _core.handoff_wait_call(self.ctl, self.turns):
+                self.inbox.get()  # asleep until the caller hands it a call
+            taken = True
+            if self.ctl[_core.HANDOFF.call] == _core.CALL_STEP:
+                if not _core.handoff_serve(self.ctl, self.turns, *self.bound):
+                    self.inbox.get()  # it went to sleep; woken with a call taken
+                continue
+            fn, args = self.call
             try:
                 outcome = (True, fn(*args))
             except BaseException as e:  # handed to the caller, which raises it
                 outcome = (False, e)
+            self.call = None
             self.outcome = outcome
-            self.finished += 1
+            _core.handoff_finish(self.ctl)
             self.outbox.put(None)
+            taken = False
+
+    def _post(self, kind: int) -> None:
+        self.started += 1
+        self.ctl[_core.HANDOFF.call] = kind
+        if not _core.handoff_post(self.ctl):  # asleep: wake it
+            _core.handoff_set(self.ctl, _core.EMPTY)
+            self.inbox.put(None)
 
     def start(self, fn, args) -> None:
-        self.started += 1
-        self.inbox.put((fn, args))
+        """Hand ``fn(*args)`` to the worker's Python loop (:meth:`join` waits for it)."""
+        self.call = (fn, args)
+        self._post(_core.CALL_PYTHON)
+
+    def bind(self, arrays: tuple) -> None:
+        """Step calls run on ``arrays`` from now on (``step_cars``'s array arguments)."""
+        if len(arrays) == len(self.bound) and all(map(operator.is_, arrays, self.bound)):
+            return
+        self.start(setattr, (self, "bound", arrays))
+        self.join()
+
+    def start_step(self, n_steps: int, ahead: int, i0: int, i1: int) -> None:
+        """Hand ``step_cars(..., i0, i1)`` on the bound arrays to the worker (wait for it
+        with :meth:`join_step`)."""
+        ctl, h = self.ctl, _core.HANDOFF
+        ctl[h.n_steps], ctl[h.ahead], ctl[h.i0], ctl[h.i1] = n_steps, ahead, i0, i1
+        self._post(_core.CALL_STEP)
+
+    def join_step(self) -> int:
+        """The result of the step call handed on last, once it has finished: the worker
+        runs it natively, so it cannot fail, and it takes as long as the caller's own share,
+        so the caller spins for it (an interrupt is taken after it)."""
+        _core.handoff_wait_done(self.ctl, self.started, 2**62)
+        return int(self.ctl[_core.HANDOFF.result])
 
     def join(self):
         interrupted = None
@@ -114,6 +178,21 @@ class _Worker:
         return value
 
 
+WORKER_SPIN = 5e-4  # s a worker spins after a call before it sleeps
+_turn_seconds: list[float] = []  # one spin turn, timed once per process
+
+
+def _turns(seconds: float) -> int:
+    """About how many turns of a spin loop take ``seconds``."""
+    if not _turn_seconds:
+        _core.handoff_turns(10)  # compiled (or loaded from the cache) first
+        n = 2000
+        t = time.perf_counter()
+        _core.handoff_turns(n)
+        _turn_seconds.append(max((time.perf_counter() - t) / n, 1e-8))
+    return max(1, int(seconds / _turn_seconds[0]))
+
+
 _workers: list[_Worker] = []
 _busy = threading.Lock()  # one split step at a time: the workers serve one caller
 
@@ -121,6 +200,7 @@ _busy = threading.Lock()  # one split step at a time: the workers serve one call
 def _after_fork() -> None:  # a forked child has none of its parent's threads
     global _busy
     _workers.clear()
+    _turn_seconds.clear()
     _busy = threading.Lock()
 
 
@@ -151,5 +231,32 @@ def run_split(fn, args: tuple, ranges: list[tuple[int, int]]) -> list:
             if not ok:
                 raise value
         return out + [value for _, value in outcomes]
+    finally:
+        _busy.release()
+
+
+def run_steps(arrays: tuple, n_steps: int, ahead: int, ranges: list[tuple[int, int]]) -> int:
+    """``sum(step_cars(c, n_steps, ahead, actions, *rest, a, b) for a, b in ranges)`` with
+    ``arrays = (c, actions, *rest)``: the first run on this thread and the others on workers
+    at the same time, natively (see :class:`_Worker`). One after another here instead while
+    another thread is using the workers."""
+    c, actions, *rest = arrays
+    if len(ranges) < 2 or not _busy.acquire(blocking=False):
+        return sum(_core.step_cars(c, n_steps, ahead, actions, *rest, a, b) for a, b in ranges)
+    try:
+        while len(_workers) < len(ranges) - 1:
+            _workers.append(_Worker())
+        workers = _workers[: len(ranges) - 1]
+        for w in workers:
+            w.bind(arrays)
+        for w, (a, b) in zip(workers, ranges[1:], strict=True):
+            w.start_step(n_steps, ahead, a, b)
+        total = 0
+        try:
+            total += _core.step_cars(c, n_steps, ahead, actions, *rest, *ranges[0])
+        finally:  # every worker is waited for (it is writing its cars)
+            for w in workers:
+                total += w.join_step()
+        return total
     finally:
         _busy.release()

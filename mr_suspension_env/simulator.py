@@ -271,6 +271,7 @@ class Simulator:
         # no episode yet: stepping raises ResetNeeded until a reset
         self.step_index = np.full(self.n, self.n_steps, dtype=np.int64)
         self.flags = np.ones((2, self.n), dtype=bool)  # [active, truncated] of _core.step
+        self._command = np.zeros(self.n)  # a split step's commands (_step_split)
         self.obs = np.zeros((self.n, OBS.size + config.n_preview), dtype=np.float32)
         self.info = _rows(INFO.size, self.n)
         self.seeded = False
@@ -420,14 +421,17 @@ class Simulator:
 
     def _step_split(self, command: np.ndarray) -> int:
         """:meth:`step` on runs of whole blocks of cars, one run per thread."""
-        args = (self.coef, self.n_steps, self.ahead, command, *self._arrays())
         ranges = self._thread_ranges()
         if len(ranges) < 2:
-            return _core.step(*args)
+            return _core.step(self.coef, self.n_steps, self.ahead, command, *self._arrays())
         status = _core.check_step(self.n_steps, command, self.step_index, self.flags[0])
         if status != 0:
             return status
-        return sum(_threads.run_split(_core.step_cars, args, ranges))
+        # The workers step on arrays they hold from one step to the next: the command goes
+        # into one of this simulator's own (float64 holds a float32 exactly).
+        self._command[:] = command
+        arrays = (self.coef, self._command, *self._arrays())
+        return _threads.run_steps(arrays, self.n_steps, self.ahead, ranges)
 
     def _thread_ranges(self) -> list[tuple[int, int]]:
         """:func:`_threads.split` of this batch, kept until the thread count changes."""

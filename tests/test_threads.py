@@ -30,15 +30,19 @@ def threads():
     mr_suspension_env.set_num_threads(before)
 
 
-def _trajectory(n_threads, mode="NextStep", n_steps=150, **kwargs):
+def _trajectory(n_threads, mode="NextStep", n_steps=150, dtype=np.float64, pause=0.0, **kwargs):
     """obs, rewards, truncations and info of a vector env under fixed commands, with car 5
-    restarted at step 20 (so episodes end at different steps)."""
+    restarted at step 20 (so episodes end at different steps); ``pause`` s between steps
+    from step 30 on."""
     mr_suspension_env.set_num_threads(n_threads)
     env = MRQuarterCarVectorEnv(num_envs=N, autoreset_mode=mode, **KW, **kwargs)
     obs, _ = env.reset(seed=11)
-    actions = np.random.default_rng(3).uniform(-200.0, 3200.0, size=(n_steps, N, 1))
+    rng = np.random.default_rng(3)
+    actions = rng.uniform(-200.0, 3200.0, size=(n_steps, N, 1)).astype(dtype)
     out = [obs.copy()]
     for t, a in enumerate(actions):
+        if t >= 30 and pause > 0.0:
+            time.sleep(pause)
         if t == 20:
             mask = np.zeros(N, dtype=bool)
             mask[5] = True
@@ -58,6 +62,47 @@ def test_threaded_steps_are_the_single_threaded_ones_bit_for_bit(threads, mode):
     assert len(one) == len(two) == len(three)
     for a, b, c in zip(one, two, three, strict=True):
         assert np.array_equal(a, b) and np.array_equal(a, c)
+
+
+def test_float32_actions_and_sleeping_workers_give_the_same_steps(threads):
+    """A split step copies the command into the simulator's own float64 array (exact for
+    float32); a worker that went to sleep between steps (pauses longer than its spin) is
+    woken through its inbox and steps the same cars."""
+    assert 2 * _threads.WORKER_SPIN < 0.01
+    one = _trajectory(1, n_steps=40, dtype=np.float32)
+    two = _trajectory(2, n_steps=40, dtype=np.float32, pause=0.01)
+    for a, b in zip(one, two, strict=True):
+        assert np.array_equal(a, b)
+
+
+def _observations(envs, actions):
+    out = [[] for _ in envs]
+    for a in actions:
+        for k, env in enumerate(envs):
+            out[k].append(env.step(a)[0].copy())
+    return out
+
+
+def test_a_worker_sleeps_when_idle_and_serves_each_env_it_is_handed(threads):
+    """Idle, a worker stops spinning (it would hold a CPU); two envs stepped in turn on one
+    thread each get their own results (the worker is bound to each one's arrays in turn)."""
+    actions = np.random.default_rng(3).uniform(-200.0, 3200.0, size=(30, N, 1))
+    threads(1)
+    alone = MRQuarterCarVectorEnv(num_envs=N, **KW)
+    alone.reset(seed=11)
+    (expected,) = _observations([alone], actions)
+    threads(2)
+    envs = [MRQuarterCarVectorEnv(num_envs=N, **KW) for _ in range(2)]
+    for env in envs:
+        env.reset(seed=11)
+    outs = _observations(envs, actions)
+    for out in outs:
+        for a, b in zip(expected, out, strict=True):
+            assert np.array_equal(a, b)
+    time.sleep(0.05)
+    worker = _threads._workers[0]
+    assert worker.ctl[_core.HANDOFF.state] == _core.PARKED
+    assert worker.finished == worker.started
 
 
 def test_threaded_preview_matches_single_threaded(threads):
