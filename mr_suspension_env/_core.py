@@ -1363,9 +1363,9 @@ def _observe(buf, rng, envk, cars, obs, info, ring, step_index, i0, i1):  # prag
 
 # -- hand-offs between a caller and its worker threads (mr_suspension_env._threads) -----------
 # A worker waits for a call by spinning on a word of a shared int64 array (``HANDOFF``)
-# instead of sleeping in the operating system: waking a sleeping thread took 20-30 us here,
-# a spinning one reacts within a microsecond. The loads and stores are atomic (acquire and
-# release), so that LLVM neither hoists a load out of a spin loop nor reorders the writes of a
+# instead of sleeping in the operating system: a hand-off that wakes a sleeping thread took
+# 22-36 us here (benchmarks.core_costs), a spinning one reacts within a microsecond or so.
+# The loads and stores are atomic (acquire and release), so that LLVM neither hoists a load out of a spin loop nor reorders the writes of a
 # call around its hand-off. Each turn of a spin loop yields the CPU (``sched_yield``) to any
 # other thread that is ready to run, so a spinning worker costs the machine's other work
 # little; after a bounded number of turns it stops spinning and sleeps (``PARKED``).

@@ -12,8 +12,8 @@ default threading layer on Linux (GNU OpenMP) aborts a process that forks after 
 The workers here are plain ``threading`` threads, started on first use, and again in a
 forked child (threads do not survive a fork). A step is handed to a worker that spins in
 compiled code between steps (:class:`_Worker`): handing it on through a queue, which wakes
-a sleeping thread and has it take the GIL, cost 24-32 us a step here, about 15 % of a
-1024-car step.
+a sleeping thread and has it take the GIL, cost 22-36 us a split step here
+(``python -m benchmarks.core_costs``), about a tenth of a 1024-car step.
 
 ``set_num_threads(1)`` (or ``MR_SUSPENSION_ENV_THREADS=1`` in the environment) keeps every
 step on the calling thread.
@@ -82,8 +82,10 @@ class _Worker:
     Two kinds of call. A step call (:meth:`start_step`) runs
     :func:`mr_suspension_env._core.step_cars` natively on the arrays the worker was last
     bound to (:meth:`bind`); the worker stays in compiled code from one step call to the
-    next, so it never waits for the GIL. Any other call (:meth:`start`) runs in the worker's
-    Python loop.
+    next, so it never waits for the GIL. Binding is a call of the other kind, which costs a
+    wake-up through the operating system: stepping two large envs in turn rebinds at every
+    step. The worker holds the arrays it is bound to until it is bound to others. Any other
+    call (:meth:`start`) runs in the worker's Python loop.
 
     Between calls the worker spins for a while (``_core.handoff_wait_call``: about
     :data:`WORKER_SPIN` seconds, yielding the CPU at every turn), so that the next call of a
@@ -116,7 +118,15 @@ class _Worker:
                 self.inbox.get()  # asleep until the caller hands it a call
             taken = True
             if self.ctl[_core.HANDOFF.call] == _core.CALL_STEP:
-                if not _core.handoff_serve(self.ctl, self.turns, *self.bound):
+                try:
+                    serving = _core.handoff_serve(self.ctl, self.turns, *self.bound)
+                except BaseException as e:  # not compiled for these arrays: the caller raises
+                    self.outcome = (False, e)
+                    self.ctl[_core.HANDOFF.result] = _FAILED
+                    _core.handoff_finish(self.ctl)
+                    taken = False
+                    continue
+                if not serving:
                     self.inbox.get()  # it went to sleep; woken with a call taken
                 continue
             fn, args = self.call
@@ -157,11 +167,15 @@ class _Worker:
         self._post(_core.CALL_STEP)
 
     def join_step(self) -> int:
-        """The result of the step call handed on last, once it has finished: the worker
-        runs it natively, so it cannot fail, and it takes as long as the caller's own share,
-        so the caller spins for it (an interrupt is taken after it)."""
+        """The result of the step call handed on last, once it has finished. The worker runs
+        it natively and it takes about as long as the caller's own share, so the caller spins
+        for it (an interrupt is taken after it). Raises what the worker raised if the step
+        could not be called on the bound arrays."""
         _core.handoff_wait_done(self.ctl, self.started, 2**62)
-        return int(self.ctl[_core.HANDOFF.result])
+        result = int(self.ctl[_core.HANDOFF.result])
+        if result == _FAILED:
+            raise self.outcome[1]
+        return result
 
     def join(self):
         interrupted = None
@@ -179,6 +193,7 @@ class _Worker:
 
 
 WORKER_SPIN = 5e-4  # s a worker spins after a call before it sleeps
+_FAILED = -(2**62)  # HANDOFF.result of a step call the worker could not make
 _turn_seconds: list[float] = []  # one spin turn, timed once per process
 
 
@@ -251,12 +266,17 @@ def run_steps(arrays: tuple, n_steps: int, ahead: int, ranges: list[tuple[int, i
             w.bind(arrays)
         for w, (a, b) in zip(workers, ranges[1:], strict=True):
             w.start_step(n_steps, ahead, a, b)
-        total = 0
+        total, failed = 0, None
         try:
             total += _core.step_cars(c, n_steps, ahead, actions, *rest, *ranges[0])
-        finally:  # every worker is waited for (it is writing its cars)
+        finally:  # every worker is waited for (it is writing its cars) before a raise
             for w in workers:
-                total += w.join_step()
+                try:
+                    total += w.join_step()
+                except BaseException as e:
+                    failed = failed or e
+        if failed is not None:
+            raise failed
         return total
     finally:
         _busy.release()

@@ -11,6 +11,7 @@ import signal
 import threading
 import time
 
+import numba
 import numpy as np
 import pytest
 
@@ -225,3 +226,27 @@ def test_an_interrupt_while_waiting_leaves_no_stale_result_behind():
         signal.signal(signal.SIGINT, previous)
     assert time.perf_counter() - t0 >= 0.45  # it waited for the worker
     assert _threads.run_split(part, (0.0,), [(0, 1), (1, 2)]) == [(0.0, 0, 1), (0.0, 1, 2)]
+
+
+def test_a_step_the_worker_cannot_make_is_raised_and_the_worker_goes_on(threads):
+    """Arrays the compiled step does not take: the caller raises numba's typing error (its
+    own or the worker's) instead of waiting for ever, and the worker steps the next good
+    batch."""
+    threads(2)
+    env = MRQuarterCarVectorEnv(num_envs=N, **KW)
+    env.reset(seed=11)
+    sim = env.sim
+    b = _core.BLOCK
+    good = (sim.coef, sim._command, *sim._arrays())
+    bad = (sim.coef, sim._command, "not an array", *sim._arrays()[1:])
+    with pytest.raises(numba.core.errors.TypingError):
+        _threads.run_steps(bad, sim.n_steps, sim.ahead, [(0, b), (b, N)])
+    worker = _threads._workers[0]
+    assert worker.finished == worker.started
+    sim._command[:] = 500.0
+    assert _threads.run_steps(good, sim.n_steps, sim.ahead, [(0, b), (b, N)]) == 0
+    threads(1)
+    alone = MRQuarterCarVectorEnv(num_envs=N, **KW)
+    alone.reset(seed=11)
+    expected = alone.step(np.full((N, 1), 500.0))[0]
+    assert np.array_equal(sim.obs, expected)
