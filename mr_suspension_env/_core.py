@@ -1365,10 +1365,11 @@ def _observe(buf, rng, envk, cars, obs, info, ring, step_index, i0, i1):  # prag
 # A worker waits for a call by spinning on a word of a shared int64 array (``HANDOFF``)
 # instead of sleeping in the operating system: a hand-off that wakes a sleeping thread took
 # 22-36 us here (benchmarks.core_costs), a spinning one reacts within a microsecond or so.
-# The loads and stores are atomic (acquire and release), so that LLVM neither hoists a load out of a spin loop nor reorders the writes of a
-# call around its hand-off. Each turn of a spin loop yields the CPU (``sched_yield``) to any
-# other thread that is ready to run, so a spinning worker costs the machine's other work
-# little; after a bounded number of turns it stops spinning and sleeps (``PARKED``).
+# The loads and stores are atomic (acquire and release), so that LLVM neither hoists a load
+# out of a spin loop nor reorders the writes of a call around its hand-off. Each turn of a
+# spin loop yields the CPU (``sched_yield``) to any other thread that is ready to run, so a
+# spinning worker costs the machine's other work little; after a bounded number of turns it
+# stops spinning and sleeps (``PARKED``).
 HANDOFF = layout(
     "state",  # EMPTY, POSTED or PARKED
     "done",  # calls the worker has finished
@@ -1484,30 +1485,18 @@ def handoff_wait_done(ctl, calls, turns):  # pragma: no cover - compiled
 
 @numba.njit(cache=True, nogil=True)
 def handoff_serve(
-    ctl, turns, c, actions, buf, step_index, rng, ring, replay, flags, envk, obs, info
+    ctl, turns, c, cmd, buf, step_index, rng, ring, replay, flags, envk, obs, info
 ):  # pragma: no cover - compiled
     """The worker, having taken a ``CALL_STEP``: run it (:func:`step_cars` on these arrays,
-    with the arguments and result in ``ctl``), then every step call that follows, without
-    going back to Python (a thread that needs the GIL back waits for the operating system to
-    wake it). Returns True when it has taken a ``CALL_PYTHON``, False when it went to sleep."""
+    ``cmd`` the commands, with the other arguments and the result in ``ctl``), then every
+    step call that follows, without going back to Python (a thread that needs the GIL back
+    waits for the operating system to wake it). Returns True when it has taken a
+    ``CALL_PYTHON``, False when it went to sleep."""
     while True:
-        ctl[HANDOFF.result] = _step_range(
-            c,
-            ctl[HANDOFF.n_steps],
-            ctl[HANDOFF.ahead],
-            actions,
-            buf,
-            step_index,
-            rng,
-            ring,
-            replay,
-            flags,
-            envk,
-            obs,
-            info,
-            ctl[HANDOFF.i0],
-            ctl[HANDOFF.i1],
-        )
+        n_steps, ahead = ctl[HANDOFF.n_steps], ctl[HANDOFF.ahead]
+        i0, i1 = ctl[HANDOFF.i0], ctl[HANDOFF.i1]
+        arrays = (buf, step_index, rng, ring, replay, flags, envk, obs, info)
+        ctl[HANDOFF.result] = step_cars(c, n_steps, ahead, cmd, *arrays, i0, i1)
         handoff_finish(ctl)
         if not handoff_wait_call(ctl, turns):
             return False
