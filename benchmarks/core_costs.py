@@ -160,7 +160,7 @@ def main() -> dict:
     idle.reset(seed=0)
     isim = idle.sim
     isim.flags[0] = False
-    arrays = (isim.coef, isim._command, *isim._arrays())
+    arrays = isim._split_arrays()
     halves = [(0, B), (B, 2 * B)]
 
     def step_hand_offs():

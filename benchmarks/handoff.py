@@ -83,8 +83,7 @@ def halves(reps: int) -> dict:
 
     def both(k):
         sim._command[:] = pool[k % 64]
-        arrays = (sim.coef, sim._command, *sim._arrays())
-        _threads.run_steps(arrays, sim.n_steps, sim.ahead, [(0, h), (h, n)])
+        _threads.run_steps(sim._split_arrays(), sim.n_steps, sim.ahead, [(0, h), (h, n)])
 
     times = {"one half, one thread": [], "both halves, two threads": []}
     for _ in range(reps):

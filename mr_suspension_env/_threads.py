@@ -222,6 +222,13 @@ def _after_fork() -> None:  # a forked child has none of its parent's threads
 os.register_at_fork(after_in_child=_after_fork)
 
 
+def _hire(n: int) -> list[_Worker]:
+    """The first ``n`` workers, started as needed (call with ``_busy`` held)."""
+    while len(_workers) < n:
+        _workers.append(_Worker())
+    return _workers[:n]
+
+
 def run_split(fn, args: tuple, ranges: list[tuple[int, int]]) -> list:
     """``[fn(*args, a, b) for a, b in ranges]``, the first on this thread and the others on
     workers at the same time. Runs them one after another here instead while another thread
@@ -229,15 +236,14 @@ def run_split(fn, args: tuple, ranges: list[tuple[int, int]]) -> list:
     if len(ranges) < 2 or not _busy.acquire(blocking=False):
         return [fn(*args, a, b) for a, b in ranges]
     try:
-        while len(_workers) < len(ranges) - 1:
-            _workers.append(_Worker())
-        for w, (a, b) in zip(_workers, ranges[1:], strict=False):
+        workers = _hire(len(ranges) - 1)
+        for w, (a, b) in zip(workers, ranges[1:], strict=True):
             w.start(fn, (*args, a, b))
         outcomes = []
         try:
             out = [fn(*args, *ranges[0])]
         finally:  # every worker is waited for, whatever failed, before anything is raised
-            for w in _workers[: len(ranges) - 1]:
+            for w in workers:
                 try:
                     outcomes.append((True, w.join()))
                 except BaseException as e:
@@ -259,9 +265,7 @@ def run_steps(arrays: tuple, n_steps: int, ahead: int, ranges: list[tuple[int, i
     if len(ranges) < 2 or not _busy.acquire(blocking=False):
         return sum(_core.step_cars(c, n_steps, ahead, actions, *rest, a, b) for a, b in ranges)
     try:
-        while len(_workers) < len(ranges) - 1:
-            _workers.append(_Worker())
-        workers = _workers[: len(ranges) - 1]
+        workers = _hire(len(ranges) - 1)
         for w in workers:
             w.bind(arrays)
         for w, (a, b) in zip(workers, ranges[1:], strict=True):

@@ -427,11 +427,14 @@ class Simulator:
         status = _core.check_step(self.n_steps, command, self.step_index, self.flags[0])
         if status != 0:
             return status
-        # The workers step on arrays they hold from one step to the next: the command goes
-        # into one of this simulator's own (float64 holds a float32 exactly).
         self._command[:] = command
-        arrays = (self.coef, self._command, *self._arrays())
-        return _threads.run_steps(arrays, self.n_steps, self.ahead, ranges)
+        return _threads.run_steps(self._split_arrays(), self.n_steps, self.ahead, ranges)
+
+    def _split_arrays(self) -> tuple:
+        """The arrays a split step's workers are bound to (:func:`_threads.run_steps`): they
+        hold them from one step to the next, so the command goes into one of this
+        simulator's own (float64 holds a float32 exactly)."""
+        return (self.coef, self._command, *self._arrays())
 
     def _thread_ranges(self) -> list[tuple[int, int]]:
         """:func:`_threads.split` of this batch, kept until the thread count changes."""

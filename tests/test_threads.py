@@ -100,8 +100,10 @@ def test_a_worker_sleeps_when_idle_and_serves_each_env_it_is_handed(threads):
     for out in outs:
         for a, b in zip(expected, out, strict=True):
             assert np.array_equal(a, b)
-    time.sleep(0.05)
     worker = _threads._workers[0]
+    deadline = time.monotonic() + 30.0  # its spin is about WORKER_SPIN, longer under load
+    while worker.ctl[_core.HANDOFF.state] != _core.PARKED and time.monotonic() < deadline:
+        time.sleep(0.01)
     assert worker.ctl[_core.HANDOFF.state] == _core.PARKED
     assert worker.finished == worker.started
 
@@ -237,8 +239,8 @@ def test_a_step_the_worker_cannot_make_is_raised_and_the_worker_goes_on(threads)
     env.reset(seed=11)
     sim = env.sim
     b = _core.BLOCK
-    good = (sim.coef, sim._command, *sim._arrays())
-    bad = (sim.coef, sim._command, "not an array", *sim._arrays()[1:])
+    good = sim._split_arrays()
+    bad = (*good[:2], "not an array", *good[3:])
     with pytest.raises(numba.core.errors.TypingError):
         _threads.run_steps(bad, sim.n_steps, sim.ahead, [(0, b), (b, N)])
     worker = _threads._workers[0]
