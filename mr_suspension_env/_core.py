@@ -36,17 +36,11 @@ grow with the episode. Replayed profiles are copied from the stored profile into
 from __future__ import annotations
 
 import math
-import platform
-import sys
 from collections import namedtuple
 
 import llvmlite.binding
 import numba
 import numpy as np
-from llvmlite import ir
-from numba import types
-from numba.core import cgutils
-from numba.extending import intrinsic
 
 # The first pass of a substep (see _period) reads a dozen rows of workspace arrays that LLVM
 # cannot tell apart, so vectorising it needs more runtime alias checks than LLVM's default
@@ -66,13 +60,7 @@ __all__ = [
     "STREAM",
     "BLOCK",
     "BW",
-    "CALL_PYTHON",
-    "CALL_STEP",
-    "EMPTY",
-    "HANDOFF",
     "MAX_REFINE",
-    "PARKED",
-    "POSTED",
     "Z_STEP",
     "advance_given_road",
     "bouc_wen_force",
@@ -80,13 +68,6 @@ __all__ = [
     "bouc_wen_voltage",
     "bouc_wen_yield_force",
     "check_step",
-    "handoff_finish",
-    "handoff_post",
-    "handoff_serve",
-    "handoff_set",
-    "handoff_turns",
-    "handoff_wait_call",
-    "handoff_wait_done",
     "normals",
     "observe",
     "reset_cars",
@@ -1359,153 +1340,3 @@ def _observe(buf, rng, envk, cars, obs, info, ring, step_index, i0, i1):  # prag
                 for j in range(_N_OBS):
                     if envk[ENVK.noise + j] > 0.0:
                         obs[i, j] += envk[ENVK.noise + j] * _normal(rng, STREAM.noise, i)
-
-
-# -- hand-offs between a caller and its worker threads (mr_suspension_env._threads) -----------
-# A worker waits for a call by spinning on a word of a shared int64 array (``HANDOFF``)
-# instead of sleeping in the operating system: a hand-off that wakes a sleeping thread took
-# 22-36 us here (benchmarks.core_costs), a spinning one reacts within a microsecond or so.
-# The loads and stores are atomic (acquire and release), so that LLVM neither hoists a load
-# out of a spin loop nor reorders the writes of a call around its hand-off. Each turn of a
-# spin loop yields the CPU (``sched_yield``) to any other thread that is ready to run, so a
-# spinning worker costs the machine's other work little; after a bounded number of turns it
-# stops spinning and sleeps (``PARKED``).
-HANDOFF = layout(
-    "state",  # EMPTY, POSTED or PARKED
-    "done",  # calls the worker has finished
-    "call",  # the waiting call's kind: CALL_STEP or CALL_PYTHON
-    "n_steps",  # a step call's arguments (step_cars), and its result
-    "ahead",
-    "i0",
-    "i1",
-    "result",
-)
-EMPTY, POSTED, PARKED = 0, 1, 2  # HANDOFF.state: no call waiting, a call waiting, asleep
-CALL_PYTHON, CALL_STEP = 0, 1  # HANDOFF.call: run by the worker's Python loop, or natively
-
-_MACHINE = platform.machine().lower()
-
-
-def _element(context, builder, signature, args):
-    """A pointer to element ``args[1]`` of the int64 array ``args[0]``."""
-    ary = context.make_array(signature.args[0])(context, builder, args[0])
-    return builder.gep(ary.data, [args[1]])
-
-
-@intrinsic
-def _atomic_load(typingctx, arr, index):
-    def codegen(context, builder, signature, args):
-        return builder.load_atomic(_element(context, builder, signature, args), "acquire", 8)
-
-    return types.int64(arr, index), codegen
-
-
-@intrinsic
-def _atomic_store(typingctx, arr, index, value):
-    def codegen(context, builder, signature, args):
-        ptr = _element(context, builder, signature, args)
-        builder.store_atomic(args[2], ptr, "release", 8)
-        return context.get_dummy_value()
-
-    return types.void(arr, index, value), codegen
-
-
-@intrinsic
-def _atomic_swap_if(typingctx, arr, index, old, new):
-    """``arr[index] = new`` if it holds ``old``, atomically; returns whether it did."""
-
-    def codegen(context, builder, signature, args):
-        ptr = _element(context, builder, signature, args)
-        res = builder.cmpxchg(ptr, args[2], args[3], "acq_rel", "acquire")
-        return builder.extract_value(res, 1)
-
-    return types.boolean(arr, index, old, new), codegen
-
-
-@intrinsic
-def _relax(typingctx):
-    """One turn of a spin loop: the CPU's spin-wait hint, then ``sched_yield`` (called by its
-    symbol, which numba's cache can keep, unlike a ctypes pointer). Neither on Windows."""
-
-    def codegen(context, builder, signature, args):
-        void = ir.FunctionType(ir.VoidType(), [])
-        if _MACHINE in ("x86_64", "amd64", "i386", "i686"):
-            builder.call(builder.module.declare_intrinsic("llvm.x86.sse2.pause", fnty=void), [])
-        if sys.platform != "win32":
-            fnty = ir.FunctionType(ir.IntType(32), [])
-            builder.call(cgutils.get_or_insert_function(builder.module, fnty, "sched_yield"), [])
-        return context.get_dummy_value()
-
-    return types.void(), codegen
-
-
-@numba.njit(cache=True, nogil=True)
-def handoff_post(ctl):  # pragma: no cover - compiled
-    """The caller: a call is waiting. False if the worker sleeps (``PARKED``): then the caller
-    sets the state to ``EMPTY`` (:func:`handoff_set`) and wakes it through its inbox."""
-    return _atomic_swap_if(ctl, HANDOFF.state, EMPTY, POSTED)
-
-
-@numba.njit(cache=True, nogil=True)
-def handoff_set(ctl, state):  # pragma: no cover - compiled
-    _atomic_store(ctl, HANDOFF.state, state)
-
-
-@numba.njit(cache=True, nogil=True)
-def handoff_wait_call(ctl, turns):  # pragma: no cover - compiled
-    """The worker: spin until a call waits (True; the state is ``EMPTY`` again) or, after
-    ``turns`` turns, go to sleep (False; the state is ``PARKED``) unless a call came."""
-    n = 0
-    while True:
-        if _atomic_load(ctl, HANDOFF.state) == POSTED:
-            _atomic_store(ctl, HANDOFF.state, EMPTY)
-            return True
-        n += 1
-        if n > turns and _atomic_swap_if(ctl, HANDOFF.state, EMPTY, PARKED):
-            return False
-        _relax()
-
-
-@numba.njit(cache=True, nogil=True)
-def handoff_finish(ctl):  # pragma: no cover - compiled
-    """The worker: one more call finished (after everything the caller reads is written)."""
-    _atomic_store(ctl, HANDOFF.done, _atomic_load(ctl, HANDOFF.done) + 1)
-
-
-@numba.njit(cache=True, nogil=True)
-def handoff_wait_done(ctl, calls, turns):  # pragma: no cover - compiled
-    """The caller: spin until the worker has finished ``calls`` calls (True) or ``turns``
-    turns have passed (False)."""
-    for _ in range(turns):
-        if _atomic_load(ctl, HANDOFF.done) >= calls:
-            return True
-        _relax()
-    return _atomic_load(ctl, HANDOFF.done) >= calls
-
-
-@numba.njit(cache=True, nogil=True)
-def handoff_serve(
-    ctl, turns, c, cmd, buf, step_index, rng, ring, replay, flags, envk, obs, info
-):  # pragma: no cover - compiled
-    """The worker, having taken a ``CALL_STEP``: run it (:func:`step_cars` on these arrays,
-    ``cmd`` the commands, with the other arguments and the result in ``ctl``), then every
-    step call that follows, without going back to Python (a thread that needs the GIL back
-    waits for the operating system to wake it). Returns True when it has taken a
-    ``CALL_PYTHON``, False when it went to sleep."""
-    while True:
-        n_steps, ahead = ctl[HANDOFF.n_steps], ctl[HANDOFF.ahead]
-        i0, i1 = ctl[HANDOFF.i0], ctl[HANDOFF.i1]
-        arrays = (buf, step_index, rng, ring, replay, flags, envk, obs, info)
-        ctl[HANDOFF.result] = step_cars(c, n_steps, ahead, cmd, *arrays, i0, i1)
-        handoff_finish(ctl)
-        if not handoff_wait_call(ctl, turns):
-            return False
-        if ctl[HANDOFF.call] != CALL_STEP:
-            return True
-
-
-@numba.njit(cache=True, nogil=True)
-def handoff_turns(n):  # pragma: no cover - compiled
-    """``n`` turns of a spin loop (to time one)."""
-    for _ in range(n):
-        _relax()

@@ -3,9 +3,9 @@
 :class:`EnvConfig` is the validated configuration (car, road, timing, reward, noise);
 :class:`Simulator` holds a batch of cars, their random streams and their road rings, and
 steps them with one compiled call (:func:`mr_suspension_env._core.step`; a large batch with
-one call per thread, :func:`mr_suspension_env._core.step_cars`). It knows nothing of
-Gymnasium's spaces or wrappers: :mod:`mr_suspension_env.env` builds both the scalar env
-(N = 1) and the vector env on it, so they cannot diverge.
+threads opted in, one call per thread, :func:`mr_suspension_env._core.step_cars`). It knows
+nothing of Gymnasium's spaces or wrappers: :mod:`mr_suspension_env.env` builds both the
+scalar env (N = 1) and the vector env on it, so they cannot diverge.
 """
 
 from __future__ import annotations
@@ -389,9 +389,9 @@ class Simulator:
         """Hold the yield-force ``command`` (N,) for one control period on the cars marked in
         ``flags[0]`` (the others hold still); updates ``obs`` and ``info``; returns the number
         of episodes that just ended (marked in ``flags[1]``). Commands are clipped to the
-        damper's range ``[0, Fy_max]``. A batch of several blocks of cars is split into runs
-        stepped on several threads (:func:`mr_suspension_env.set_num_threads`), with the
-        same result bit for bit."""
+        damper's range ``[0, Fy_max]``. With threads opted in
+        (:func:`mr_suspension_env.set_num_threads`), a batch of several blocks of cars is
+        split into runs stepped on several threads, with the same result bit for bit."""
         if self.n < 2 * _core.BLOCK:  # one run (_threads.split): the scalar env's fast path
             status = _core.step(self.coef, self.n_steps, self.ahead, command, *self._arrays())
         else:
@@ -427,14 +427,11 @@ class Simulator:
         status = _core.check_step(self.n_steps, command, self.step_index, self.flags[0])
         if status != 0:
             return status
+        # one compiled signature of step_cars whatever the command's dtype and layout
+        # (float64 holds a float32 exactly)
         self._command[:] = command
-        return _threads.run_steps(self._split_arrays(), self.n_steps, self.ahead, ranges)
-
-    def _split_arrays(self) -> tuple:
-        """The arrays a split step's workers are bound to (:func:`_threads.run_steps`): they
-        hold them from one step to the next, so the command goes into one of this
-        simulator's own (float64 holds a float32 exactly)."""
-        return (self.coef, self._command, *self._arrays())
+        arrays = (self.coef, self._command, *self._arrays())
+        return _threads.run_steps(arrays, self.n_steps, self.ahead, ranges)
 
     def _thread_ranges(self) -> list[tuple[int, int]]:
         """:func:`_threads.split` of this batch, kept until the thread count changes."""
