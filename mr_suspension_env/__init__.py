@@ -10,9 +10,9 @@ from __future__ import annotations
 import gymnasium as gym
 
 from ._threads import get_num_threads, set_num_threads
+from .config import EnvConfig
 from .dampers import BoucWen
 from .params import GRAVITY, ISO8608_G0, QuarterCarParams, RoadParams
-from .simulator import EnvConfig
 
 __all__ = [
     "ENV_ID",

@@ -1,7 +1,7 @@
 """Frequency responses of the quarter car (paper eqs. 11-15).
 
 The paper treats sky-hook as an ideal linear force ``-C_sky x2'`` on the body (eqs. 8-10). Here
-that is the state-space model of :func:`mr_suspension_env.model.state_space` with ``C_sky``
+that is the state-space model of :func:`mr_suspension_env.linalg.state_space` with ``C_sky``
 added to the body's absolute damping, so the responses cannot disagree with the simulator.
 (The paper's eq. 11 misprints ``(c3 + k3)`` for ``(c3 S + k3)``.)
 """
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .model import state_space
+from .linalg import state_space
 from .params import QuarterCarParams
 
 __all__ = ["frequency_response", "skyhook_system"]

@@ -1,7 +1,7 @@
 """Gymnasium environments: ``MRQuarterCar-v0`` (scalar) and its native vector version.
 
 Both are thin shells over :class:`mr_suspension_env.simulator.Simulator`, configured by one
-:class:`mr_suspension_env.simulator.EnvConfig`; the scalar env is the batch of one, so scalar
+:class:`mr_suspension_env.config.EnvConfig`; the scalar env is the batch of one, so scalar
 and vector cannot disagree.
 """
 
@@ -19,8 +19,9 @@ from gymnasium.vector.utils import batch_space
 
 from . import _core
 from ._validation import choice, finite_array, integer
+from .config import DEFAULT_REWARD_WEIGHTS, EnvConfig
 from .params import RoadParams
-from .simulator import DEFAULT_REWARD_WEIGHTS, EnvConfig, Simulator
+from .simulator import Simulator
 
 __all__ = [
     "DEFAULT_REWARD_WEIGHTS",
@@ -173,7 +174,7 @@ class MRQuarterCarEnv(_Shared, gym.Env):
     ``ResetNeeded``.
 
     ## Arguments
-    ``config`` (:class:`mr_suspension_env.simulator.EnvConfig`) or its fields as keywords:
+    ``config`` (:class:`mr_suspension_env.config.EnvConfig`) or its fields as keywords:
     ``params`` (QuarterCarParams), ``road_class`` ("A"-"H", default "C"), ``speed`` (m/s,
     in (0, 1000], 20), ``control_dt`` (s, in (0, 1], 0.005), ``physics_dt`` (s, 0.001; must
     divide ``control_dt`` into at most 10 000 substeps and be at most 1/8 of the car's

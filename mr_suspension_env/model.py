@@ -30,6 +30,7 @@ import numpy as np
 import scipy.linalg
 
 from . import _core
+from .linalg import road_augmented_system, state_space
 from .params import QuarterCarParams
 
 __all__ = [
@@ -52,54 +53,6 @@ __all__ = [
 
 STATE_NAMES = _core.STATE_NAMES
 OUTPUT_NAMES = _core.OUT._fields  # rows of C x + D [F, y]
-
-
-def state_space(params: QuarterCarParams) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``(A, B, C, D)`` of paper eq. 6 (with the print's misprints fixed).
-
-    ``dX/dt = A X + B U``, ``Y = C X + D U`` with ``X = [x1', x2', x3', x1, x2, x3]``,
-    ``U = [F, y]`` and ``Y = [x2'', x1'', x2 - x1, x1 - y]`` (body acceleration, unsprung
-    acceleration, suspension deflection, tire deflection).
-    """
-    p = params
-    m1, m2, m3 = p.m1, p.m2, p.m3
-    A = np.zeros((6, 6))
-    A[0, :] = [
-        -(p.c2 + p.c3) / m1,
-        p.c2 / m1,
-        p.c3 / m1,
-        -(p.k1 + p.k2 + p.k3) / m1,
-        p.k2 / m1,
-        p.k3 / m1,
-    ]
-    A[1, :] = [p.c2 / m2, -p.c2 / m2, 0.0, p.k2 / m2, -p.k2 / m2, 0.0]
-    A[2, :] = [p.c3 / m3, 0.0, -p.c3 / m3, p.k3 / m3, 0.0, -p.k3 / m3]
-    A[3:, :3] = np.eye(3)
-    B = np.zeros((6, 2))
-    B[0] = [1.0 / m1, p.k1 / m1]
-    B[1] = [-1.0 / m2, 0.0]
-    C = np.zeros((4, 6))
-    D = np.zeros((4, 2))
-    C[0], D[0] = A[1], B[1]
-    C[1], D[1] = A[0], B[0]
-    C[2, 3], C[2, 4] = -1.0, 1.0
-    C[3, 3], D[3, 1] = 1.0, -1.0
-    return A, B, C, D
-
-
-def road_augmented_system(
-    params: QuarterCarParams, decay_rate: float, diffusion: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Passive car driven by the road filter of paper eq. 1: ``(A_aug, G)`` of the 7-state SDE
-    ``d[X; y] = A_aug [X; y] dt + G dW``."""
-    A, B, _, _ = state_space(params)
-    A_aug = np.zeros((7, 7))
-    A_aug[:6, :6] = A
-    A_aug[:6, 6] = B[:, 1]
-    A_aug[6, 6] = -decay_rate
-    G = np.zeros((7, 1))
-    G[6, 0] = diffusion
-    return A_aug, G
 
 
 def energy(params: QuarterCarParams, state: np.ndarray, road: np.ndarray | float = 0.0):

@@ -15,6 +15,7 @@ import numpy as np
 import scipy.linalg
 
 from ._validation import real
+from .linalg import road_augmented_system, state_space
 
 __all__ = [
     "GRAVITY",
@@ -327,11 +328,9 @@ def _passive_analysis(p: QuarterCarParams) -> tuple[np.ndarray, np.ndarray, np.n
     """``(A, eigenvalues, P)`` of the passive car, or a ``ValueError`` naming the condition
     that fails. ``P`` is the stationary covariance (7x7) of ``[X; y]`` on the standard road.
 
-    ``A`` is :func:`mr_suspension_env.model.state_space`'s (eq. 6 of the paper).
+    ``A`` is :func:`mr_suspension_env.linalg.state_space`'s (eq. 6 of the paper).
     """
-    from . import model  # (model imports this module: the state space lives there, once)
-
-    A = model.state_space(p)[0]
+    A = state_space(p)[0]
     if not np.isfinite(A).all():  # pragma: no cover - the field ranges exclude it
         raise ValueError(f"the passive car's state matrix is not finite for {p!r}")
     lam = np.linalg.eigvals(A)
@@ -344,7 +343,7 @@ def _passive_analysis(p: QuarterCarParams) -> tuple[np.ndarray, np.ndarray, np.n
             "N s/m (an undamped car, c2 = c3 = 0, is refused)"
         )
     road = RoadParams()
-    A_aug, G = model.road_augmented_system(p, road.decay_rate, road.diffusion)
+    A_aug, G = road_augmented_system(p, road.decay_rate, road.diffusion)
     GGt = G @ G.T
     with warnings.catch_warnings():
         # scipy warns and perturbs when lambda_i + lambda_j is near 0: judged below instead

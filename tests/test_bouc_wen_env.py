@@ -9,11 +9,10 @@ import numpy as np
 import pytest
 
 import mr_suspension_env  # noqa: F401  (registers the env)
-from mr_suspension_env import QuarterCarParams, model, road
+from mr_suspension_env import EnvConfig, QuarterCarParams, model, road
 from mr_suspension_env._core import CAR
 from mr_suspension_env.dampers import BoucWen
 from mr_suspension_env.env import INFO_KEYS, MRQuarterCarEnv, MRQuarterCarVectorEnv
-from mr_suspension_env.simulator import EnvConfig
 
 P = QuarterCarParams()
 FY_MAX = P.max_yield_force

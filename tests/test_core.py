@@ -13,8 +13,9 @@ import scipy.signal
 import scipy.stats
 
 from mr_suspension_env import QuarterCarParams, RoadParams, _core, road
+from mr_suspension_env.config import EnvConfig
 from mr_suspension_env.env import INFO_KEYS, OBSERVATION_NAMES
-from mr_suspension_env.simulator import EnvConfig, Simulator
+from mr_suspension_env.simulator import Simulator
 
 
 def _sim(n, seed=0, **kwargs) -> Simulator:

@@ -115,3 +115,21 @@ def test_discretize_rejects_bad_step():
         model.discretize(QuarterCarParams(), 0.0)
     with pytest.raises(ValueError, match="physics_dt"):
         model.discretize(QuarterCarParams(), float("nan"))
+
+
+def test_the_linear_algebra_imports_nothing_of_the_package():
+    """params and model both build on mr_suspension_env.linalg: it must not import either
+    (nor anything else of the package), or the import circle is back."""
+    import ast
+    from pathlib import Path
+
+    import mr_suspension_env.linalg as linalg
+
+    tree = ast.parse(Path(linalg.__file__).read_text())
+    imported = [
+        (node.level, node.module or "") if isinstance(node, ast.ImportFrom) else (0, a.name)
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Import | ast.ImportFrom)
+        for a in node.names
+    ]
+    assert all(level == 0 and not name.startswith("mr_suspension_env") for level, name in imported)

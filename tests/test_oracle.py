@@ -12,7 +12,7 @@ import mr_suspension_env
 from agents import Skyhook, all_baselines, evaluate
 from agents.evaluate import compare, run_episode
 from agents.oracle import ReplayPolicy, TorchCar, bound, bound_rows, episode_roads
-from mr_suspension_env.simulator import EnvConfig
+from mr_suspension_env import EnvConfig
 
 SHORT = {"episode_seconds": 0.5}  # 100 control periods
 SEED = 2000  # validation seeds
