@@ -38,15 +38,8 @@ from __future__ import annotations
 import math
 from collections import namedtuple
 
-import llvmlite.binding
 import numba
 import numpy as np
-
-# The first pass of a substep (see _period) reads a dozen rows of workspace arrays that LLVM
-# cannot tell apart, so vectorising it needs more runtime alias checks than LLVM's default
-# budget (128): raise the budget (a process-wide LLVM option; it only lets LLVM version more
-# loops). Set before anything is compiled; numba's on-disk cache keeps the result.
-llvmlite.binding.set_option("mr_suspension_env", "-vectorize-memory-check-threshold=1024")
 
 __all__ = [
     "CAR",

@@ -80,7 +80,8 @@ def run_steps(arrays: tuple, n_steps: int, ahead: int, ranges: list[tuple[int, i
     ``arrays = (c, actions, *rest)``: the first run on this thread and the others on the
     pool's workers at the same time."""
     c, actions, *rest = arrays
-    pool = _workers(_num_threads - 1)  # one pool for every batch size
+    # one pool for every batch size (and enough workers should the count change meanwhile)
+    pool = _workers(max(_num_threads, len(ranges)) - 1)
     futures = [
         pool.submit(_core.step_cars, c, n_steps, ahead, actions, *rest, a, b) for a, b in ranges[1:]
     ]
