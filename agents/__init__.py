@@ -1,8 +1,6 @@
 """Controllers for ``MRQuarterCar-v0`` behind one protocol (SB3's ``predict``) and the
 standard benchmark that scores them all on the same roads."""
 
-import warnings
-
 from .baselines import (
     ADD,
     SHADD,
@@ -16,19 +14,14 @@ from .baselines import (
 )
 from .evaluate import EVAL_SEED, all_baselines, bump_test, compare, evaluate, robustness
 
-# ``python -m agents.evaluate`` runs a module this package has already imported; runpy warns
-# about that after the import, harmlessly (the command line only calls the module's functions).
-warnings.filterwarnings(
-    "ignore", message="'agents.evaluate' found in sys.modules", category=RuntimeWarning
-)
-
 
 def load_pretrained(name: str = "generalist"):
     """A shipped trained policy (``agents/pretrained/<name>``: ``"generalist"``, the
     default, or ``"specialist"``) behind the ``predict`` protocol: raw env observations in,
     yield forces in newtons out (normalisation inside); ``policy.env_kwargs`` holds the env
-    settings it needs. See :func:`agents.training.load_pretrained`."""
-    from .training import load_pretrained as _load
+    settings it needs. See :func:`agents.runs.load_pretrained`; imported on call, as it pulls
+    in torch."""
+    from .runs import load_pretrained as _load
 
     return _load(name)
 

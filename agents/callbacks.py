@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import csv
 import math
-import os
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -24,7 +23,9 @@ from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.type_aliases import TrainFrequencyUnit
 from tqdm.auto import tqdm
 
-from .evaluate import EVAL_SEED, evaluate
+from . import seeds
+from .evaluate import CORE_METRICS, evaluate
+from .runs import atomic_write
 from .sb3 import OBSERVATIONS, LearnedPolicy, YieldForceMap
 
 __all__ = [
@@ -37,12 +38,7 @@ __all__ = [
 ]
 
 # The benchmark metrics the curve tracks, and the short names of their "% vs sky-hook" columns.
-_TRACKED = {
-    "mean_return": "return",
-    "rms_body_acc": "body_acc",
-    "rms_tire_load": "tire_load",
-    "rms_susp_defl": "susp_defl",
-}
+_TRACKED = {"mean_return": "return", **{key: key.removeprefix("rms_") for key in CORE_METRICS}}
 # what goes to TensorBoard: the metrics and their % vs sky-hook
 _LOGGED = (*_TRACKED, *(f"{short}_vs_skyhook_pct" for short in _TRACKED.values()))
 CURVE_COLUMNS = (
@@ -156,8 +152,8 @@ class BenchmarkCallback(BaseCallback):
     n_roads : int
         Validation roads per evaluation (>= 1).
     seed : int
-        First road's seed; the roads must stay below the evaluation seeds
-        (``seed + n_roads <= EVAL_SEED``). Default: the validation seeds.
+        First road's seed; all ``n_roads`` roads must be validation roads
+        (:func:`agents.seeds.check`). Default: the first validation road.
     env_kwargs : mapping, optional
         Scenario of the evaluations (``evaluate``'s ``env_kwargs``); default the standard one.
         Leave out training-only reward weights: the curve is on the env's default reward.
@@ -173,24 +169,17 @@ class BenchmarkCallback(BaseCallback):
         eval_freq: int,
         force_map: YieldForceMap,
         n_roads: int = 4,
-        seed: int | None = None,
+        seed: int = seeds.VALIDATION_SEED,
         env_kwargs: Mapping[str, Any] | None = None,
         csv_path: str | Path | None = None,
         observation: str = "raw",
     ) -> None:
-        from .tuning import VALIDATION_SEED
-
         super().__init__(verbose=0)
-        seed = VALIDATION_SEED if seed is None else seed
         if int(eval_freq) != eval_freq or eval_freq < 1:
             raise ValueError(f"eval_freq must be an integer >= 1 step, got {eval_freq!r}")
         if int(n_roads) != n_roads or n_roads < 1:
             raise ValueError(f"n_roads must be an integer >= 1, got {n_roads!r}")
-        if int(seed) != seed or not 0 <= seed <= EVAL_SEED - n_roads:
-            raise ValueError(
-                f"seed must be an integer in [0, {EVAL_SEED - int(n_roads)}] so that the "
-                f"{n_roads} roads stay below the evaluation seeds ({EVAL_SEED}+), got {seed!r}"
-            )
+        seeds.check("validation", seed, n_roads)
         if observation not in OBSERVATIONS:
             raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
         self.eval_freq = int(eval_freq)
@@ -262,16 +251,13 @@ class BenchmarkCallback(BaseCallback):
 
 
 def _write_rows(path: Path, rows: list[Mapping[str, float]]) -> None:
-    # a kill while writing leaves the previous file: write aside, then rename over it
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
+    def write(tmp: Path) -> None:
         with open(tmp, "w", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=CURVE_COLUMNS)
             writer.writeheader()
             writer.writerows(rows)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+
+    atomic_write(path, write)  # a kill while writing leaves the previous curve
 
 
 def read_learning_curve(path: str | Path) -> list[dict[str, float]]:

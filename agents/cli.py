@@ -1,10 +1,14 @@
-"""The ``train.py`` command line: train / evaluate / report / tune / export.
+"""The ``train.py`` command line, the project's only one: train / evaluate / baselines /
+report / tune / export.
 
 Safety rules: options are never matched by prefix (``--timestep`` is an error, not
 ``--timesteps``); training never writes into a run folder that exists unless ``--resume``
-(continue it, from its own ``config.yml``) or ``--overwrite`` (replace it) is given; a user
-mistake ends in one line on stderr naming the culprit and the accepted choices, exit status 2,
-and no folder left behind.
+(continue it, from its own ``config.yml``) or ``--overwrite`` (replace it) is given, and without
+``--run-dir`` each run gets a fresh numbered folder; a user mistake ends in one line on stderr
+naming the culprit and the accepted choices, exit status 2, and no folder left behind.
+
+Seed hygiene: training ends with a benchmark on validation roads; only ``evaluate`` and
+``report`` read the evaluation roads (:mod:`agents.seeds`).
 """
 
 from __future__ import annotations
@@ -18,17 +22,16 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["main", "parse_env_kwargs"]
+from . import seeds
+from .errors import UserError
+
+__all__ = ["main", "parse_env_kwargs", "parse_set"]
 
 PROG = "train.py"
 EXIT_USAGE = 2
 MODEL_HELP = (
     "run folder, or a shipped policy's name: generalist, specialist, preview (default: generalist)"
 )
-
-
-class _UsageError(Exception):
-    """Raised for mistakes found before any heavy import (training module not loaded yet)."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -52,14 +55,14 @@ def parse_env_kwargs(text: str | None) -> dict[str, Any]:
         try:
             value = json.loads(text)
         except json.JSONDecodeError as e:
-            raise _UsageError(f"--env-kwargs: invalid JSON ({e})") from e
+            raise UserError(f"--env-kwargs: invalid JSON ({e})") from e
         if not isinstance(value, dict):
-            raise _UsageError("--env-kwargs: JSON must be an object")
+            raise UserError("--env-kwargs: JSON must be an object")
         return value
     out: dict[str, Any] = {}
     for item in text.split(","):
         if "=" not in item:
-            raise _UsageError(f"--env-kwargs: expected key=value, got {item!r}")
+            raise UserError(f"--env-kwargs: expected key=value, got {item!r}")
         key, raw = item.split("=", 1)
         try:
             out[key.strip()] = json.loads(raw)
@@ -68,11 +71,13 @@ def parse_env_kwargs(text: str | None) -> dict[str, Any]:
     return out
 
 
-def _parse_set(items: list[str] | None) -> list[tuple[list[str], Any]]:
+def parse_set(items: list[str] | None) -> list[tuple[list[str], Any]]:
+    """``--set KEY=VALUE`` items as (dotted key split into its parts, value parsed as JSON
+    when it parses)."""
     out = []
     for item in items or []:
         if "=" not in item:
-            raise _UsageError(f"--set: expected KEY=VALUE, got {item!r}")
+            raise UserError(f"--set: expected KEY=VALUE, got {item!r}")
         key, raw = item.split("=", 1)
         try:
             value = json.loads(raw)
@@ -82,9 +87,9 @@ def _parse_set(items: list[str] | None) -> list[tuple[list[str], Any]]:
     return out
 
 
-def _add_benchmark_flags(p: argparse.ArgumentParser) -> None:
+def _add_benchmark_flags(p: argparse.ArgumentParser, roads: str = "evaluation") -> None:
     p.add_argument(
-        "--n-roads", type=int, default=20, help="evaluation roads of the benchmark (default: 20)"
+        "--n-roads", type=int, default=20, help=f"{roads} roads of the benchmark (default: 20)"
     )
     p.add_argument(
         "--no-robustness", action="store_true", help="skip the robustness table (default: off)"
@@ -106,7 +111,11 @@ def _add_train_flags(p: argparse.ArgumentParser) -> None:
         "none), e.g. hyperparams/ppo_bc.yml",
     )
     p.add_argument(
-        "--seed", type=int, default=None, help="training seed, 0 <= seed < 10000 (default: 0)"
+        "--seed",
+        type=int,
+        default=None,
+        help=f"training seed; car i trains on road seed + i, so seed + n_envs <= "
+        f"{seeds.TRAINING_SEED_LIMIT} (default: 0)",
     )
     p.add_argument(
         "--timesteps",
@@ -121,12 +130,15 @@ def _add_train_flags(p: argparse.ArgumentParser) -> None:
         help="env constructor arguments, JSON or key=value,key=value (default: none)",
     )
     p.add_argument(
-        "--run-dir", default=None, help="run folder (default: results/<algo>-seed<seed>)"
+        "--run-dir",
+        default=None,
+        help="run folder (default: a fresh results/<algo>-seed<seed>_N, N one more than the "
+        "highest there)",
     )
     p.add_argument(
         "--resume",
         action="store_true",
-        help="continue the run in --run-dir from its config.yml and newest valid "
+        help="continue the run in --run-dir (required) from its config.yml and newest valid "
         "checkpoint (default: off)",
     )
     p.add_argument(
@@ -144,7 +156,7 @@ def _add_train_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--no-benchmark",
         action="store_true",
-        help="train only, skip the benchmark afterwards (default: off)",
+        help="train only, skip the validation-road benchmark afterwards (default: off)",
     )
     p.add_argument(
         "--set",
@@ -154,7 +166,7 @@ def _add_train_flags(p: argparse.ArgumentParser) -> None:
         help="override a hyperparameter (dotted keys, JSON values), e.g. "
         "pretrain.samples=2000; repeatable (default: none)",
     )
-    _add_benchmark_flags(p)
+    _add_benchmark_flags(p, "validation")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -163,7 +175,9 @@ def _parser() -> argparse.ArgumentParser:
         description="MR damper control on MRQuarterCar-v0 with SB3. Without a command: train.",
     )
     sub = parser.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
-    tr = sub.add_parser("train", help="train a policy, then run the standard benchmark (default)")
+    tr = sub.add_parser(
+        "train", help="train a policy, then benchmark it on validation roads (default)"
+    )
     _add_train_flags(parser)
     _add_train_flags(tr)
 
@@ -179,6 +193,12 @@ def _parser() -> argparse.ArgumentParser:
         help="add the clairvoyant bound as a row and the share of the sky-hook -> bound gap "
         "closed as a column (minutes the first time; cached in results/oracle) (default: off)",
     )
+
+    bl = sub.add_parser("baselines", help="standard benchmark of the eight baselines alone")
+    bl.add_argument(
+        "--out", default="results/baselines", help="output folder (default: results/baselines)"
+    )
+    _add_benchmark_flags(bl)
 
     rp = sub.add_parser("report", help="figures and report (results/report/report.md)")
     rp.add_argument("--model", default=None, help=MODEL_HELP)
@@ -224,7 +244,8 @@ def _parser() -> argparse.ArgumentParser:
         "--seed",
         type=int,
         default=0,
-        help="base training seed; trial k trains with seed + k (default: 0)",
+        help="base training seed; trial k trains with seed + k, wrapped so that its cars stay "
+        f"below {seeds.TRAINING_SEED_LIMIT} (default: 0)",
     )
     tu.add_argument(
         "--sampler-seed",
@@ -234,7 +255,10 @@ def _parser() -> argparse.ArgumentParser:
         "drawn at random, so that workers explore different points)",
     )
     tu.add_argument(
-        "--n-roads", type=int, default=20, help="validation roads per trial (default: 20)"
+        "--n-roads",
+        type=int,
+        default=20,
+        help=f"validation roads per trial, seeds {seeds.VALIDATION_SEED}+ (default: 20)",
     )
     tu.add_argument(
         "--env-kwargs", default=None, help="fixed env arguments for every trial (default: none)"
@@ -274,7 +298,8 @@ def _teacher_of(run_dir: Path | None) -> dict[str, Any]:
     shows what the learned policy started from."""
     import yaml
 
-    from .training import PRETRAINED_DIR, _teacher
+    from .cloning import make_teacher
+    from .runs import PRETRAINED_DIR
 
     cfg_path = (run_dir or PRETRAINED_DIR / "generalist") / "config.yml"
     if not cfg_path.exists():
@@ -282,105 +307,26 @@ def _teacher_of(run_dir: Path | None) -> dict[str, Any]:
     pre = (yaml.safe_load(cfg_path.read_text()) or {}).get("pretrain") or {}
     if not pre:
         return {}
-    return {"bc_teacher": _teacher(pre["teacher"], dict(pre.get("teacher_kwargs") or {}))}
+    return {"bc_teacher": make_teacher(pre["teacher"], dict(pre.get("teacher_kwargs") or {}))}
 
 
-def _benchmark(
-    policy,
-    name: str,
-    out_dir: Path,
-    n_roads: int,
-    robustness: bool,
-    extra: dict[str, Any] | None = None,
-    with_bound: bool = False,
-) -> list[dict]:
-    from .evaluate import (
-        BENCHMARK_METRICS,
-        BUMP_METRICS,
-        all_baselines,
-        bump_table,
-        compare,
-        format_pivot,
-        format_table,
-        save_results,
-    )
-    from .evaluate import robustness as robustness_table
+def _benchmark(policy, name: str, out_dir: Path, args, roads: str, extra, extend=None) -> None:
+    """The benchmark tables of ``policy`` as ``name`` among the baselines and ``extra``."""
+    from .evaluate import all_baselines, benchmark
 
-    policies = dict(all_baselines())
-    policies.update(extra or {})
-    policies[name] = policy
-    rows = compare(policies, n_roads=n_roads)
-    columns = BENCHMARK_METRICS
-    if with_bound:
-        from .oracle import GAP_COLUMN, bound, bound_rows
-
-        rows = bound_rows(rows, bound(n_roads))
-        columns = {**BENCHMARK_METRICS, **GAP_COLUMN}
-    out_dir.mkdir(parents=True, exist_ok=True)
-    save_results(rows, out_dir, "benchmark")
-    print("\n## Standard benchmark (ISO 8608 C, 20 m/s, 20 held-out roads)\n")
-    print(format_table(rows, columns))
-    verdict = _verdict(rows, name)
-    print("\n" + verdict)
-    (out_dir / "verdict.txt").write_text(verdict + "\n")
-    bumps = bump_table(policies)
-    save_results(bumps, out_dir, "bump")
-    print("\n## Bump (5 cm x 0.5 m, 1-cos)\n")
-    print(format_table(bumps, BUMP_METRICS))
-    if robustness:
-        chosen = {k: policies[k] for k in ("passive", "skyhook", name)}
-        rob = robustness_table(chosen, n_roads=n_roads)
-        save_results(rob, out_dir, "robustness")
-        print(f"\n## Robustness (relative to passive on the same {n_roads} roads, %)\n")
-        for metric in ("rms_body_acc", "rms_tire_load", "rms_susp_defl"):
-            print(f"\n### {metric}\n")
-            print(format_pivot(rob, metric))
-    return rows
-
-
-def _verdict(rows: list[dict], name: str) -> str:
-    """Pareto check against sky-hook (no metric worse) and the return ranking against the
-    eight baselines; a behaviour-cloning teacher is compared on its own line."""
-    from .evaluate import all_baselines
-
-    by = {r["policy"]: r for r in rows}
-    me, sky = by[name], by["skyhook"]
-    keys = ("rms_body_acc", "rms_tire_load", "rms_susp_defl")
-    no_worse = all(me[k] <= sky[k] for k in keys)
-    better = any(me[k] < sky[k] for k in keys)
-    baselines = [by[b] for b in all_baselines() if b in by]
-    best = max(baselines, key=lambda r: r["mean_return"])
-    higher = me["mean_return"] > best["mean_return"]
-    lines = [
-        f"{name} vs skyhook: "
-        + ", ".join(f"{k} {100 * (me[k] / sky[k] - 1):+.2f} %" for k in keys)
-        + f" -> {'Pareto-dominates' if no_worse and better else 'does NOT Pareto-dominate'}",
-        f"{name} mean return {me['mean_return']:.1f}; best of the {len(baselines)} baselines "
-        f"{best['policy']} {best['mean_return']:.1f} -> "
-        + ("higher than every baseline" if higher else "NOT higher than every baseline"),
-        f"{name} vs passive: body acc {me['rms_body_acc_vs_passive_pct']:+.2f} %, "
-        f"susp. defl. {me['rms_susp_defl_vs_passive_pct']:+.2f} % (skyhook "
-        f"{sky['rms_susp_defl_vs_passive_pct']:+.2f} %)",
-    ]
-    if "bc_teacher" in by:
-        t = by["bc_teacher"]
-        lines.append(
-            f"{name} vs its behaviour-cloning teacher: cost (-return) "
-            f"{100 * (me['mean_return'] / t['mean_return'] - 1):+.2f} %, "
-            + ", ".join(f"{k} {100 * (me[k] / t[k] - 1):+.2f} %" for k in keys)
-        )
-    return "\n".join(lines)
+    policies = {**all_baselines(), **extra, name: policy}
+    benchmark(policies, name, out_dir, args.n_roads, not args.no_robustness, roads, extend)
 
 
 def _positive(name: str, value: int | None) -> None:
     if value is not None and value < 1:
-        raise _UsageError(f"{name} must be >= 1, got {value}")
+        raise UserError(f"{name} must be >= 1, got {value}")
 
 
 def _overrides(algo: str, items: list[tuple[list[str], Any]], conf=None) -> dict[str, Any]:
     """Top-level hyperparameter overrides from ``--set a.b=value`` (nested keys merged into
     the YAML entry)."""
-    from .training import load_hyperparams
+    from .config import load_hyperparams
 
     base = load_hyperparams(algo, path=conf)
     out: dict[str, Any] = {}
@@ -392,7 +338,7 @@ def _overrides(algo: str, items: list[tuple[list[str], Any]], conf=None) -> dict
             out[top] = value
             continue
         if out[top] is not None and not isinstance(out[top], dict):
-            raise _UsageError(f"--set {'.'.join(path)}: {top!r} is not a mapping")
+            raise UserError(f"--set {'.'.join(path)}: {top!r} is not a mapping")
         node = out[top] = dict(out[top] or {})
         for part in path[1:-1]:
             node[part] = dict(node.get(part) or {})
@@ -409,24 +355,33 @@ def _nested(items: list[tuple[list[str], Any]]) -> dict[str, Any]:
         node = out
         for part in path[:-1]:
             if not isinstance(node.get(part, {}), dict):
-                raise _UsageError(f"--set {'.'.join(path)}: {part!r} is not a mapping")
+                raise UserError(f"--set {'.'.join(path)}: {part!r} is not a mapping")
             node = node.setdefault(part, {})
         node[path[-1]] = value
     return out
 
 
 def _train(args) -> int:
-    from .training import load_run_config, resolve_config, train
+    from .config import load_run_config, resolve_config
+    from .runs import fresh_run_dir
+    from .training import train
 
-    sets = _parse_set(args.set)
+    sets = parse_set(args.set)
     env_kwargs = parse_env_kwargs(args.env_kwargs)
     _positive("--timesteps", args.timesteps)
+    _positive("--n-roads", args.n_roads)
     algo = args.algo or "ppo"
     seed = 0 if args.seed is None else args.seed
-    run_dir = Path(args.run_dir or f"results/{algo}-seed{seed}")
     if args.resume and args.overwrite:
-        raise _UsageError("--resume and --overwrite exclude each other")
+        raise UserError("--resume and --overwrite exclude each other")
+    if args.resume and args.run_dir is None:
+        raise UserError("--resume needs --run-dir, the run folder to continue")
+    if args.overwrite and args.run_dir is None:
+        raise UserError("--overwrite needs --run-dir (without it each run gets a fresh folder)")
+    if not args.no_benchmark:  # before training: a bad --n-roads must not cost a run
+        seeds.check("validation", seeds.VALIDATION_SEED, args.n_roads, name="--n-roads")
     if args.resume:
+        run_dir = Path(args.run_dir)
         given = [
             flag
             for flag, on in (
@@ -437,7 +392,7 @@ def _train(args) -> int:
             if on
         ]
         if given:
-            raise _UsageError(
+            raise UserError(
                 f"--resume continues the run's own {run_dir}/config.yml; only --timesteps "
                 f"(to extend n_timesteps) may change it, not {', '.join(given)}"
             )
@@ -447,10 +402,10 @@ def _train(args) -> int:
             ("--seed", args.seed, config["seed"]),
         ):
             if mine is not None and mine != theirs:
-                raise _UsageError(f"{flag} {mine} differs from {run_dir}/config.yml ({theirs})")
+                raise UserError(f"{flag} {mine} differs from {run_dir}/config.yml ({theirs})")
         if args.timesteps is not None:
             if args.timesteps < config["n_timesteps"]:
-                raise _UsageError(
+                raise UserError(
                     f"--timesteps {args.timesteps} is below the run's n_timesteps "
                     f"{config['n_timesteps']}; with --resume it may only extend the run"
                 )
@@ -470,6 +425,7 @@ def _train(args) -> int:
         config = resolve_config(
             algo, seed, args.timesteps, env_kwargs, overrides, conf=args.conf_file
         )
+        run_dir = Path(args.run_dir or fresh_run_dir(f"results/{algo}-seed{seed}"))
         print(f"training {algo} for {config['n_timesteps']} steps into {run_dir}")
     start = time.perf_counter()
     policy, seconds = train(
@@ -481,21 +437,15 @@ def _train(args) -> int:
     )
     print(f"trained in {seconds:.0f} s")
     if not args.no_benchmark:
-        _benchmark(
-            policy,
-            config["algo"],
-            run_dir,
-            args.n_roads,
-            not args.no_robustness,
-            _teacher_of(run_dir),
-        )
+        _benchmark(policy, config["algo"], run_dir, args, "validation", _teacher_of(run_dir))
     print(f"\nresults in {run_dir}/ (total {time.perf_counter() - start:.0f} s)")
     return 0
 
 
 def _load(model: str | None):
     """``--model``: a run folder, a shipped policy's name, or (``None``) the generalist."""
-    from .training import SHIPPED, load_policy, load_pretrained, one_torch_thread
+    from .runs import SHIPPED, load_policy, load_pretrained
+    from .training import one_torch_thread
 
     one_torch_thread()
     if model is None or model in SHIPPED:
@@ -508,16 +458,26 @@ def _evaluate(args) -> int:
     policy = _load(args.model)  # first: a bad --model leaves no output folder
     out = Path(args.out)
     model_dir = None if args.model is None else Path(args.model)
-    _benchmark(
-        policy,
-        "learned",
-        out,
-        args.n_roads,
-        not args.no_robustness,
-        _teacher_of(model_dir),
-        with_bound=args.bound,
-    )
+    extend = None
+    if args.bound:
+        from .evaluate import BENCHMARK_METRICS
+        from .oracle import GAP_COLUMN, bound, bound_rows
+
+        def extend(rows):
+            return bound_rows(rows, bound(args.n_roads)), {**BENCHMARK_METRICS, **GAP_COLUMN}
+
+    _benchmark(policy, "learned", out, args, "evaluation", _teacher_of(model_dir), extend)
     print(f"\nresults in {out}/")
+    return 0
+
+
+def _baselines(args) -> int:
+    from .evaluate import all_baselines, benchmark
+
+    _positive("--n-roads", args.n_roads)
+    start = time.perf_counter()
+    benchmark(all_baselines(), None, args.out, args.n_roads, not args.no_robustness)
+    print(f"\nresults in {args.out}/ ({time.perf_counter() - start:.1f} s)")
     return 0
 
 
@@ -548,7 +508,7 @@ def _tune(args) -> int:
     _positive("--trials", args.trials)
     _positive("--trial-timesteps", args.trial_timesteps)
     _positive("--n-roads", args.n_roads)
-    fixed = _nested(_parse_set(args.set))
+    fixed = _nested(parse_set(args.set))
     tune(
         args.trials,
         args.storage,
@@ -564,21 +524,21 @@ def _tune(args) -> int:
 
 
 def _export(args) -> int:
-    from .export import _n_obs, check_export, export_onnx, onnx_inputs
+    from .export import check_export, export_onnx, n_obs, onnx_inputs
 
     out = Path(args.out)
     if out.suffix != ".onnx":
-        raise _UsageError(f"--out must name a .onnx file, got {str(out)!r}")
+        raise UserError(f"--out must name a .onnx file, got {str(out)!r}")
     if not out.parent.is_dir():
-        raise _UsageError(f"--out: folder {out.parent} does not exist")
+        raise UserError(f"--out: folder {out.parent} does not exist")
     if not (math.isfinite(args.horizon_ms) and 0.0 <= args.horizon_ms <= 100.0):
-        raise _UsageError(f"--horizon-ms must be in [0, 100], got {args.horizon_ms}")
+        raise UserError(f"--horizon-ms must be in [0, 100], got {args.horizon_ms}")
     horizon = args.horizon_ms * 1e-3
     policy = _load(args.model)
     export_onnx(policy, out, horizon=horizon)
     import numpy as np
 
-    inputs = onnx_inputs(policy, np.zeros((1, _n_obs(policy))))
+    inputs = onnx_inputs(policy, np.zeros((1, n_obs(policy))))
     shapes = ", ".join(f"{k} (batch x {v.shape[1]})" for k, v in inputs.items())
     ahead = f", acting {args.horizon_ms:g} ms ahead" if horizon else ""
     print(f"wrote {out}: {shapes}, float32 -> yield force (N){ahead}")
@@ -631,19 +591,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     handler = {
         "train": _train,
         "evaluate": _evaluate,
+        "baselines": _baselines,
         "report": _report,
         "tune": _tune,
         "export": _export,
     }[command]
     try:
         return handler(args)
-    except _UsageError as e:
-        message = str(e)
-    except Exception as e:
-        from .training import UserError  # imported here: the module pulls in torch
-
-        if not isinstance(e, UserError):
-            raise
+    except UserError as e:
         message = str(e)
     print(f"{PROG} {command}: error: {' '.join(message.split())}", file=sys.stderr)
     return EXIT_USAGE

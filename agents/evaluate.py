@@ -2,9 +2,9 @@
 
 Scenario: ISO 8608 class C at 20 m/s, ``n_roads = 20`` road realisations of 10 s, control period
 5 ms (the env's defaults). Car ``i`` of the batch is reset with seed ``EVAL_SEED + i``, so every
-policy meets exactly the same roads (and the same settled initial state). **Training and tuning
-code must use seeds below** ``EVAL_SEED = 10_000``; the evaluation seeds are
-``EVAL_SEED, ..., EVAL_SEED + n_roads - 1``.
+policy meets exactly the same roads (and the same settled initial state). The evaluation seeds
+are ``EVAL_SEED, ..., EVAL_SEED + n_roads - 1``; training and selection keep to their own
+ranges (:mod:`agents.seeds`).
 
 Metrics (SI units) pool all samples of all roads: ``rms_x = sqrt(mean over roads and steps of
 x^2)``, one sample per control period after each step (the reset instant is not counted). The
@@ -12,18 +12,15 @@ x^2)``, one sample per control period after each step (the reset instant is not 
 anything with SB3's ``predict(obs, state, episode_start, deterministic) -> (action, state)``
 that takes a batch ``(N, 9)`` of raw observations and returns yield forces in N, ``(N, 1)``.
 
-Command line::
-
-    python -m agents.evaluate [--n-roads 20] [--out results/baselines] [--no-robustness]
+:func:`benchmark` prints and saves the tables of ``train.py evaluate``, ``train.py baselines``
+and the validation benchmark that ends a training run.
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import math
-import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -35,6 +32,7 @@ import mr_suspension_env
 from mr_suspension_env import metrics, road
 from mr_suspension_env.params import QuarterCarParams
 
+from . import seeds
 from .baselines import (
     ADD,
     SHADD,
@@ -49,9 +47,10 @@ from .baselines import (
 __all__ = [
     "BENCHMARK_METRICS",
     "BUMP_METRICS",
-    "ROBUSTNESS_METRICS",
+    "CORE_METRICS",
     "EVAL_SEED",
     "all_baselines",
+    "benchmark",
     "bump_table",
     "bump_test",
     "bump_trace",
@@ -59,16 +58,19 @@ __all__ = [
     "evaluate",
     "format_pivot",
     "format_table",
-    "main",
+    "pareto_dominates",
     "relative_to",
     "robustness",
     "robustness_scenarios",
     "run_episode",
     "save_results",
+    "verdict",
 ]
 
-EVAL_SEED = 10_000
-"""First evaluation seed; evaluation uses ``EVAL_SEED + i`` for road ``i``. Train below it."""
+EVAL_SEED = seeds.EVAL_SEED
+# The three costs a controller trades against each other (comfort, road holding, travel): the
+# Pareto test, the robustness pivots and the sim-to-real table are over these.
+CORE_METRICS = ("rms_body_acc", "rms_tire_load", "rms_susp_defl")
 
 # metric key -> column label (with unit) of the benchmark table
 BENCHMARK_METRICS = {
@@ -355,9 +357,6 @@ def bump_table(policies: Mapping[str, Policy], **bump_kwargs) -> list[dict]:
     )
 
 
-ROBUSTNESS_METRICS = ("rms_body_acc", "rms_tire_load", "rms_susp_defl")
-
-
 def robustness_scenarios(
     road_classes: Sequence[str] = ("A", "B", "C", "D", "E"),
     speeds: Sequence[float] = (10.0, 20.0, 30.0),
@@ -429,11 +428,13 @@ def sim_to_real(
     }
 
 
-_SIM_TO_REAL_METRICS = {
-    "rms_body_acc": ("body acc", 1.0, "m/s²"),
-    "rms_tire_load": ("tire load", 1.0, "N"),
-    "rms_susp_defl": ("travel", 1e3, "mm"),
-}
+_SIM_TO_REAL_METRICS = dict(
+    zip(
+        CORE_METRICS,
+        (("body acc", 1.0, "m/s²"), ("tire load", 1.0, "N"), ("travel", 1e3, "mm")),
+        strict=True,
+    )
+)
 
 
 def sim_to_real_table(results: Mapping[str, Sequence[Mapping[str, Any]]]) -> str:
@@ -526,31 +527,89 @@ def _json_value(v):
     return None if isinstance(v, float) and not math.isfinite(v) else v
 
 
-def main(argv: Sequence[str] | None = None) -> None:
-    """Command line: the benchmark, bump and robustness tables for all baselines."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--n-roads", type=int, default=20, help="road realisations (20)")
-    parser.add_argument("--out", default="results/baselines", help="directory for CSV/JSON")
-    parser.add_argument("--no-robustness", action="store_true", help="skip the robustness run")
-    args = parser.parse_args(argv)
-    t0 = time.perf_counter()
-    policies = all_baselines()
-    rows = compare(policies, n_roads=args.n_roads)
-    print(f"## Benchmark: class C, 20 m/s, {args.n_roads} roads x 10 s (seeds {EVAL_SEED}+i)\n")
-    print(format_table(rows) + "\n")
+def pareto_dominates(row: Mapping[str, float], other: Mapping[str, float]) -> bool:
+    """Whether ``row`` is no worse than ``other`` on every :data:`CORE_METRICS` cost and
+    better on at least one."""
+    return all(row[k] <= other[k] for k in CORE_METRICS) and any(
+        row[k] < other[k] for k in CORE_METRICS
+    )
+
+
+def verdict(rows: Sequence[Mapping[str, Any]], name: str) -> str:
+    """Pareto check of ``name`` against sky-hook and the return ranking against the baselines
+    among ``rows``; a behaviour-cloning teacher (row ``"bc_teacher"``) on its own line."""
+    by = {r["policy"]: r for r in rows}
+    me, sky = by[name], by["skyhook"]
+    baselines = [by[b] for b in all_baselines() if b in by]
+    best = max(baselines, key=lambda r: r["mean_return"])
+    higher = me["mean_return"] > best["mean_return"]
+    dominates = pareto_dominates(me, sky)
+    lines = [
+        f"{name} vs skyhook: "
+        + ", ".join(f"{k} {100 * (me[k] / sky[k] - 1):+.2f} %" for k in CORE_METRICS)
+        + f" -> {'Pareto-dominates' if dominates else 'does NOT Pareto-dominate'}",
+        f"{name} mean return {me['mean_return']:.1f}; best of the {len(baselines)} baselines "
+        f"{best['policy']} {best['mean_return']:.1f} -> "
+        + ("higher than every baseline" if higher else "NOT higher than every baseline"),
+        f"{name} vs passive: body acc {me['rms_body_acc_vs_passive_pct']:+.2f} %, "
+        f"susp. defl. {me['rms_susp_defl_vs_passive_pct']:+.2f} % (skyhook "
+        f"{sky['rms_susp_defl_vs_passive_pct']:+.2f} %)",
+    ]
+    if "bc_teacher" in by:
+        t = by["bc_teacher"]
+        lines.append(
+            f"{name} vs its behaviour-cloning teacher: cost (-return) "
+            f"{100 * (me['mean_return'] / t['mean_return'] - 1):+.2f} %, "
+            + ", ".join(f"{k} {100 * (me[k] / t[k] - 1):+.2f} %" for k in CORE_METRICS)
+        )
+    return "\n".join(lines)
+
+
+def benchmark(
+    policies: Mapping[str, Policy],
+    name: str | None,
+    out_dir: str | Path,
+    n_roads: int = 20,
+    with_robustness: bool = True,
+    roads: str = "evaluation",
+    extend: Callable[[list[dict]], tuple[list[dict], Mapping[str, str]]] | None = None,
+) -> list[dict]:
+    """Print and save (CSV and JSON in ``out_dir``) the benchmark table of ``policies`` on
+    ``n_roads`` roads of the ``roads`` seed range (``"evaluation"``: the reported numbers;
+    ``"validation"``: the check that ends a training run, its files prefixed
+    ``validation_``), the bump table and, with ``with_robustness``, the robustness pivots of
+    passive, sky-hook and ``name`` (of every policy when ``name`` is None). With a policy
+    ``name``, its :func:`verdict` is printed and saved as ``verdict.txt``. ``extend`` maps
+    the benchmark rows to (rows, table columns) before they are shown (the clairvoyant
+    bound's row and gap column). Returns the rows."""
+    seed = seeds.check(roads, seeds.RANGES[roads][0], n_roads, name="n_roads")
+    prefix = "" if roads == "evaluation" else f"{roads}_"
+    out_dir = Path(out_dir)
+    rows = compare(policies, n_roads=n_roads, seed=seed)
+    columns: Mapping[str, str] = BENCHMARK_METRICS
+    if extend is not None:
+        rows, columns = extend(rows)
+    save_results(rows, out_dir, f"{prefix}benchmark")
+    where = "held-out" if roads == "evaluation" else f"{roads}, seeds {seed}+"
+    print(f"\n## Standard benchmark (ISO 8608 C, 20 m/s, {n_roads} {where} roads)\n")
+    print(format_table(rows, columns))
+    if name is not None:
+        text = verdict(rows, name)
+        print("\n" + text)
+        (out_dir / f"{prefix}verdict.txt").write_text(text + "\n")
     bumps = bump_table(policies)
-    print("## Bump: 5 cm x 0.5 m cosine bump at 10 m/s\n")
-    print(format_table(bumps) + "\n")
-    save_results(rows, args.out, "benchmark")
-    save_results(bumps, args.out, "bump")
-    if not args.no_robustness:
-        rob = robustness(policies, n_roads=args.n_roads)
-        print("## Robustness (gains fixed; each cell vs passive in the same scenario)\n")
-        for metric in ROBUSTNESS_METRICS:
-            print(format_pivot(rob, metric) + "\n")
-        save_results(rob, args.out, "robustness")
-    print(f"results written to {args.out} ({time.perf_counter() - t0:.1f} s)")
-
-
-if __name__ == "__main__":
-    main()
+    save_results(bumps, out_dir, f"{prefix}bump")
+    print("\n## Bump (5 cm x 0.5 m, 1-cos)\n")
+    print(format_table(bumps, BUMP_METRICS))
+    if with_robustness:
+        # a policy's robustness is read against the two references; baselines alone: all
+        chosen = (
+            policies if name is None else {k: policies[k] for k in ("passive", "skyhook", name)}
+        )
+        rob = robustness(chosen, n_roads=n_roads, seed=seed)
+        save_results(rob, out_dir, f"{prefix}robustness")
+        print(f"\n## Robustness (relative to passive on the same {n_roads} roads, %)\n")
+        for metric in CORE_METRICS:
+            print(f"\n### {metric}\n")
+            print(format_pivot(rob, metric))
+    return rows

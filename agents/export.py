@@ -53,12 +53,12 @@ from .sb3 import (
     network_input,
 )
 
-__all__ = ["NumpyPolicy", "check_export", "export_onnx", "onnx_inputs"]
+__all__ = ["NumpyPolicy", "check_export", "export_onnx", "n_obs", "onnx_inputs"]
 
 N_OBS = 9  # the env's own observation; a road preview adds entries after it
 
 
-def _n_obs(policy) -> int:
+def n_obs(policy) -> int:
     """Width of the raw observation the policy reads (9, or 9 + preview points)."""
     from mr_suspension_env import EnvConfig
 
@@ -106,7 +106,7 @@ def _actor(policy: LearnedPolicy) -> tuple[list[tuple[str, Any]], bool]:
 
 def _normalisation(policy: LearnedPolicy) -> tuple[np.ndarray, np.ndarray, float]:
     if policy.obs_mean is None:
-        n = _n_obs(policy) + (getattr(policy, "observation", "raw") in _COMMAND)
+        n = n_obs(policy) + (getattr(policy, "observation", "raw") in _COMMAND)
         return np.zeros(n), np.ones(n), np.inf
     return policy.obs_mean, np.sqrt(policy.obs_var + policy.epsilon), policy.clip_obs
 
@@ -117,7 +117,7 @@ def _prediction(policy, horizon: float) -> np.ndarray | None:
     from .compensation import StatePredictor
 
     predictor = StatePredictor(policy, horizon)  # validates the horizon
-    return None if horizon == 0 else predictor.matrix(_n_obs(policy)).T.copy()
+    return None if horizon == 0 else predictor.matrix(n_obs(policy)).T.copy()
 
 
 def _graph_module(policy: LearnedPolicy, horizon: float = 0.0):
@@ -133,7 +133,7 @@ def _graph_module(policy: LearnedPolicy, horizon: float = 0.0):
     command = observation == "scale_free_command"
     rms = observation.startswith("running_rms")
     rms_command = observation == "running_rms_command"
-    n_in = _n_obs(policy) + (observation in _COMMAND)
+    n_in = n_obs(policy) + (observation in _COMMAND)
 
     class Graph(nn.Module):
         def __init__(self) -> None:
@@ -220,7 +220,7 @@ def export_onnx(
     one_torch_thread()
     path = Path(path)
     module = _graph_module(policy, horizon)
-    example = (torch.zeros((1, _n_obs(policy)), dtype=torch.float32),)
+    example = (torch.zeros((1, n_obs(policy)), dtype=torch.float32),)
     names = ["obs"]
     batch = torch.export.Dim("batch", min=1)
     shapes = {"obs": {0: batch}}
@@ -314,7 +314,7 @@ def _observations(
 
     from mr_suspension_env import ENV_ID
 
-    from .tuning import VALIDATION_SEED
+    from .seeds import VALIDATION_SEED
 
     env = gym.make_vec(ENV_ID, num_envs=n_envs, **(getattr(policy, "env_kwargs", None) or {}))
     obs, _ = env.reset(seed=VALIDATION_SEED)

@@ -1,13 +1,13 @@
 """Optuna search over PPO hyperparameters, the teacher's gains and the training reward weights.
 
 The objective is always the mean return under the env's *default* reward on validation roads
-(seeds ``VALIDATION_SEED`` …, disjoint from training seeds' use and from the evaluation seeds),
-so trials that train with other reward weights are still compared on one scale.
+(seeds ``VALIDATION_SEED`` …, :mod:`agents.seeds`), so trials that train with other reward
+weights are still compared on one scale.
 
 Several workers (processes or machines) share one study by pointing at one storage URL. Each
 worker draws its own sampler seed (recorded in its trials), and trial ``k`` trains with seed
-``seed + k``, so N workers of k trials add N·k distinct trials instead of repeating one
-worker's.
+``seed + k`` (wrapped to stay a training seed, :func:`trial_seed`), so N workers of k trials
+add N·k distinct trials instead of repeating one worker's.
 """
 
 from __future__ import annotations
@@ -21,13 +21,31 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .evaluate import EVAL_SEED, evaluate
-from .training import TRAINING_SEED_LIMIT, UserError, resolve_config, train
+from . import seeds
+from .config import resolve_config
+from .errors import UserError
+from .evaluate import CORE_METRICS, evaluate
+from .seeds import VALIDATION_SEED
+from .training import train
 
-__all__ = ["VALIDATION_SEED", "open_study", "sample_overrides", "storage_url", "tune"]
+# VALIDATION_SEED is re-exported: selection scripts import it from agents.tuning
+__all__ = [
+    "VALIDATION_SEED",
+    "open_study",
+    "sample_overrides",
+    "storage_url",
+    "trial_seed",
+    "tune",
+]
 
-VALIDATION_SEED = 2_000
-assert VALIDATION_SEED + 1_000 < EVAL_SEED
+
+def trial_seed(seed: int, trial: int, n_envs: int) -> int:
+    """The training seed of trial ``trial``: ``seed + trial``, wrapped so that the trial's
+    ``n_envs`` cars stay on training roads however many trials a shared study runs."""
+    first = seeds.check("training", seed, n_envs)
+    return seeds.check(
+        "training", (first + trial) % (seeds.TRAINING_SEED_LIMIT - n_envs + 1), n_envs
+    )
 
 
 def sample_overrides(trial) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -77,18 +95,18 @@ def _objective(trial, timesteps, seed, n_roads, fixed, fixed_env) -> float:
     hp, env_kwargs = sample_overrides(trial)
     hp = _merge(hp, fixed)
     env_kwargs = _merge(env_kwargs, fixed_env)
-    train_seed = (seed + trial.number) % TRAINING_SEED_LIMIT
-    trial.set_user_attr("train_seed", train_seed)
     config = resolve_config(
-        "ppo", seed=train_seed, timesteps=timesteps, env_kwargs=env_kwargs, overrides=hp
+        "ppo", seed=seed, timesteps=timesteps, env_kwargs=env_kwargs, overrides=hp
     )
+    config["seed"] = trial_seed(seed, trial.number, config["n_envs"])
+    trial.set_user_attr("train_seed", config["seed"])
     with tempfile.TemporaryDirectory() as tmp:
         policy, _ = train(config, Path(tmp), progress_bar=False, tensorboard=False)
         # default reward, validation roads: the same yardstick for every trial (fixed env
         # settings such as the episode length apply, fixed reward weights do not)
         scenario = {k: v for k, v in fixed_env.items() if k != "reward_weights"}
         score = evaluate(policy, n_roads=n_roads, seed=VALIDATION_SEED, **scenario)
-    for key in ("rms_body_acc", "rms_tire_load", "rms_susp_defl"):
+    for key in CORE_METRICS:
         trial.set_user_attr(key, score[key])
     return score["mean_return"]
 
@@ -179,7 +197,9 @@ def tune(
         sampler_seed = int.from_bytes(os.urandom(4), "little") % (2**31)
     worker = f"{socket.gethostname()}:{os.getpid()}"
     fixed, env_kwargs = dict(fixed or {}), dict(env_kwargs or {})
-    # refuse unknown fixed keys before any trial is created in a shared study
+    # refuse unknown fixed keys and seeds outside their ranges before any trial is created in
+    # a shared study
+    seeds.check("validation", VALIDATION_SEED, n_roads, name="n_roads")
     resolve_config(
         "ppo", seed=seed, timesteps=trial_timesteps, env_kwargs=env_kwargs, overrides=fixed
     )

@@ -14,7 +14,7 @@ from agents.callbacks import CURVE_COLUMNS, BenchmarkCallback, read_learning_cur
 from agents.evaluate import evaluate
 from agents.sb3 import YieldForceMap
 from agents.training import UserError, load_policy, resolve_config, train
-from agents.tuning import VALIDATION_SEED
+from agents.seeds import VALIDATION_SEED
 
 SHORT = {"episode_seconds": 0.5}
 TINY = {"n_envs": 4, "n_steps": 64, "batch_size": 128, "checkpoint_freq": 512}
@@ -129,7 +129,9 @@ def test_eval_freq_zero_writes_no_curve_and_bad_values_are_refused(tmp_path):
     [
         ({"eval_freq": 0}, "eval_freq"),
         ({"n_roads": 0}, "n_roads"),
-        ({"seed": 9_997}, "evaluation seeds"),  # roads 9997-10000 would reach them
+        ({"seed": 9_997}, "validation range"),  # roads 9997-10000 reach the evaluation roads
+        ({"seed": 1_999}, "validation range"),  # road 1999 is a training road
+        ({"seed": 2_000, "n_roads": 8_001}, "validation range"),
         ({"seed": -1}, "seed"),
         ({"observation": "pixels"}, "observation"),
     ],

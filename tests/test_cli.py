@@ -1,13 +1,16 @@
 """The command line protects work: no prefix matching, no writing into an existing run folder
-without --resume/--overwrite, user mistakes end in one line naming the culprit and the
-accepted choices, exit status 2, nothing left behind; every flag documents its default."""
+without --resume/--overwrite (a run without --run-dir gets a fresh numbered folder), user
+mistakes end in one line naming the culprit and the accepted choices, exit status 2, nothing
+left behind; every flag documents its default; training reads validation roads only."""
 
 from __future__ import annotations
 
 import argparse
+import importlib
 
 import pytest
 
+from agents import seeds
 from agents.cli import _parser, main
 
 TINY = ["--set", "n_envs=4", "--set", "n_steps=64", "--set", "batch_size=128",
@@ -50,7 +53,7 @@ def test_every_flag_has_help_with_its_default():
         if isinstance(action, argparse._SubParsersAction):
             parsers += list(action.choices.values())
     assert {p.prog.split()[-1] for p in parsers[1:]} == {
-        "train", "evaluate", "report", "tune", "export"
+        "train", "evaluate", "baselines", "report", "tune", "export"
     }  # fmt: skip
     for p in parsers:
         assert p.allow_abbrev is False
@@ -70,6 +73,13 @@ def test_every_flag_has_help_with_its_default():
         (["--set", "pretrain.sample=10"], ["pretrain.'sample'", "samples"]),
         (["--set", "force_map.mode=torque"], ["mode", "force", "damping"]),
         (["--seed", "10000"], ["seed", "10000"]),
+        # cars 1990-2005 of a 16-car env would drive validation roads 2000-2005
+        (["--seed", "1990"], ["seed", "1990", "[0, 1984]", "training"]),
+        (["--seed", "9990"], ["seed", "9990", "training"]),  # and evaluation roads 10000+
+        (["--n-roads", "8001"], ["--n-roads", "validation"]),
+        (["tune", "--seed", "1990"], ["seed", "1990", "training"]),
+        (["tune", "--n-roads", "8001"], ["n_roads", "validation"]),
+        (["--resume"], ["--resume", "--run-dir"]),
         (["--timesteps", "0"], ["--timesteps"]),
         (["--algo", "dqn"], ["dqn", "ppo", "sac"]),
         (["--env-kwargs", "{bad json"], ["--env-kwargs"]),
@@ -89,10 +99,10 @@ def test_user_mistakes_give_one_line_exit_2_and_leave_nothing(cwd, capsys, argv,
 
 
 def test_existing_run_folder_is_refused_without_resume_or_overwrite(cwd, capsys):
-    run = cwd / "results" / "ppo-seed0"  # the default run folder
+    run = cwd / "results" / "ppo-seed0"
     run.mkdir(parents=True)
     (run / "model.zip").write_bytes(b"precious")
-    code, err = _run(["--timesteps", "64"], capsys)
+    code, err = _run(["--timesteps", "64", "--run-dir", "results/ppo-seed0"], capsys)
     line = _one_line(err)
     assert code == 2 and str(run.relative_to(cwd)) in line
     assert "--resume" in line and "--overwrite" in line
@@ -130,3 +140,41 @@ def test_overwrite_replaces_a_run_folder(cwd, capsys):
     assert code == 2
     assert main(["--timesteps", "256", "--run-dir", "run", "--overwrite", *TINY]) == 0
     assert not stale.exists() and (run / "model.zip").is_file()
+
+
+def test_without_run_dir_each_run_gets_a_fresh_numbered_folder(cwd, capsys):
+    earlier = cwd / "results" / "ppo-seed0_1"
+    earlier.mkdir(parents=True)
+    (earlier / "model.zip").write_bytes(b"precious")
+    (cwd / "results" / "ppo-seed0_best").mkdir()  # not a number: not counted
+    for _ in range(2):  # make run, twice in one checkout
+        assert main(["--timesteps", "256", *TINY]) == 0
+    assert sorted(p.name for p in (cwd / "results").iterdir()) == [
+        "ppo-seed0_1", "ppo-seed0_2", "ppo-seed0_3", "ppo-seed0_best"
+    ]  # fmt: skip
+    assert (cwd / "results" / "ppo-seed0_3" / "model.zip").is_file()
+    assert (earlier / "model.zip").read_bytes() == b"precious"
+
+
+def test_training_reads_validation_roads_and_evaluate_the_evaluation_roads(cwd, monkeypatch):
+    seen = []
+    evaluation = importlib.import_module("agents.evaluate")  # agents.evaluate is the function
+    real = evaluation.run_episode
+
+    def spy(policy, n_cars, seed, *args, **kwargs):
+        seen.append((seed, n_cars))
+        return real(policy, n_cars, seed, *args, **kwargs)
+
+    monkeypatch.setattr(evaluation, "run_episode", spy)
+    argv = [*(a for a in TINY if a != "--no-benchmark"), "--set", "eval_freq=128"]
+    assert main(["--timesteps", "256", "--run-dir", "run", "--n-roads", "2", *argv]) == 0
+    roads = [s for s in seen if s[0] is not None]  # None: the bump, a replayed profile
+    assert roads and all(seed >= seeds.VALIDATION_SEED for seed, _ in roads)
+    assert all(seed + n <= seeds.EVAL_SEED for seed, n in roads)
+    assert (cwd / "run" / "validation_benchmark.json").is_file()
+    assert not (cwd / "run" / "benchmark.json").exists()
+    seen.clear()
+    common = ["--model", "run", "--out", "run", "--n-roads", "2", "--no-robustness"]
+    assert main(["evaluate", *common]) == 0
+    assert {seed for seed, _ in seen if seed is not None} == {seeds.EVAL_SEED}
+    assert (cwd / "run" / "benchmark.json").is_file()

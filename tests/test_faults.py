@@ -17,7 +17,9 @@ import yaml
 from stable_baselines3 import PPO
 
 from agents.cli import main
-from agents.training import _atomic_write, load_run_config, resolve_config, train
+from agents.config import load_run_config, resolve_config
+from agents.runs import atomic_write
+from agents.training import train
 
 ROOT = Path(__file__).resolve().parent.parent
 SHORT = {"episode_seconds": 0.5}
@@ -142,10 +144,10 @@ def test_atomic_write_keeps_the_old_file_when_writing_fails(tmp_path):
         raise OSError("disk full")
 
     with pytest.raises(OSError, match="disk full"):
-        _atomic_write(target, fail)
+        atomic_write(target, fail)
     assert target.read_bytes() == b"old and complete"
     assert [p.name for p in tmp_path.iterdir()] == ["model.zip"]  # no temp file left
-    _atomic_write(target, lambda tmp: tmp.write_bytes(b"new"))
+    atomic_write(target, lambda tmp: tmp.write_bytes(b"new"))
     assert target.read_bytes() == b"new"
 
 

@@ -1,0 +1,342 @@
+"""Run configurations: the hyperparameter files (``hyperparams/<algo>.yml``, in
+rl-baselines3-zoo's format, so the zoo loads the same file), their checks, and the resolved
+config a run saves beside its model as ``config.yml``.
+
+The project's own settings, which the zoo does not know (checkpointing, the validation learning
+curve, the behaviour-cloning warm start), sit under the file's ``project:`` key.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import difflib
+import inspect
+import math
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from mr_suspension_env import ENV_ID
+
+from . import seeds
+from .cloning import behaviour_clone
+from .errors import UserError, one_line
+from .sb3 import OBSERVATIONS, Randomization, YieldForceMap
+
+__all__ = [
+    "ALGOS",
+    "DEFAULT_CHECKPOINT_SECONDS",
+    "DEFAULT_EVAL_ROADS",
+    "HYPERPARAMS_DIR",
+    "REPO_ROOT",
+    "SCHEDULES",
+    "algo_class",
+    "check_env_kwargs",
+    "check_hyperparams",
+    "load_hyperparams",
+    "load_run_config",
+    "resolve_config",
+    "schedule",
+]
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+HYPERPARAMS_DIR = REPO_ROOT / "hyperparams"
+ALGOS = ("ppo", "sac")
+# The zoo's wrapper entries train.py understands, and the map each one means.
+_WRAPPER_MODES = {
+    "mr_suspension_env.wrappers.ForceMapAction": "force",
+    "mr_suspension_env.wrappers.DampingMapAction": "damping",
+    "mr_suspension_env.wrappers.SkyhookMapAction": "skyhook",
+    "mr_suspension_env.wrappers.YieldForceAction": None,
+}
+_OBS_WRAPPERS = {"mr_suspension_env.wrappers.ScaleFreeObservation": "scale_free"}
+# Keys of a hyperparameter entry that are not the algorithm's constructor arguments.
+_PIPELINE_KEYS = (
+    "policy",
+    "n_timesteps",
+    "n_envs",
+    "normalize",
+    "force_map",
+    "checkpoint_freq",
+    "checkpoint_seconds",
+    "eval_freq",
+    "eval_roads",
+    "randomize",
+    "observation",
+    "pretrain",
+    "env_kwargs",
+)
+# Wall-clock interval between checkpoints whatever checkpoint_freq says, so that a killed run
+# loses at most this much work.
+DEFAULT_CHECKPOINT_SECONDS = 120.0
+# Validation roads of each learning-curve evaluation: few, so that an evaluation costs about a
+# second (4 roads x 10 s) against minutes of training between two of them.
+DEFAULT_EVAL_ROADS = 4
+
+
+# Hyperparameters that may be rl-baselines3-zoo's ``lin_<value>`` string: a value annealed
+# linearly from <value> at the start of the run to 0 at its end.
+SCHEDULES = ("learning_rate", "clip_range", "clip_range_vf")
+
+
+def schedule(key: str, value: Any):
+    """``value``, or the :class:`LinearSchedule` that ``"lin_<value>"`` names (the zoo's
+    spelling); :class:`UserError` naming ``key`` for any other string."""
+    if not isinstance(value, str):
+        return value
+    from stable_baselines3.common.utils import LinearSchedule
+
+    head, _, tail = value.partition("_")
+    try:
+        start = float(tail)
+    except ValueError:
+        start = float("nan")
+    if head != "lin" or not (math.isfinite(start) and start > 0.0):
+        try:
+            float(value)
+            hint = " (YAML reads 3e-4 as a string: write 3.0e-4)"
+        except ValueError:
+            hint = ""
+        raise UserError(
+            f"{key} must be a number or 'lin_<value>' with a finite value > 0 (linear "
+            f"annealing to 0 over the run), got {value!r}{hint}"
+        )
+    return LinearSchedule(start, 0.0, 1.0)
+
+
+def algo_class(algo: str):
+    from stable_baselines3 import PPO, SAC
+
+    return {"ppo": PPO, "sac": SAC}[algo]
+
+
+def _suggest(name: str, choices) -> str:
+    close = difflib.get_close_matches(name, list(choices), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def _from_wrappers(spec: Any, source: str) -> tuple[dict[str, Any], str]:
+    """``(force_map, observation)`` of a zoo ``env_wrapper:`` entry: one of the package's
+    action maps, optionally followed by its observation wrapper."""
+    items = spec if isinstance(spec, list) else [spec]
+    named = []
+    for item in items:
+        name, kwargs = next(iter(item.items())) if isinstance(item, dict) else (item, {})
+        named.append((name, dict(kwargs or {})))
+    actions = [(n, k) for n, k in named if n in _WRAPPER_MODES]
+    observations = [(n, k) for n, k in named if n in _OBS_WRAPPERS]
+    unknown = [n for n, _ in named if n not in _WRAPPER_MODES and n not in _OBS_WRAPPERS]
+    if unknown:
+        raise UserError(
+            f"{source}: env_wrapper {unknown[0]!r} is not a wrapper train.py knows; "
+            f"accepted: {sorted(_WRAPPER_MODES)} and then {sorted(_OBS_WRAPPERS)}"
+        )
+    if len(actions) != 1 or len(observations) > 1:
+        raise UserError(
+            f"{source}: env_wrapper must hold exactly one action-map wrapper and at most one "
+            "observation wrapper"
+        )
+    if observations and named[0][0] in _OBS_WRAPPERS:
+        raise UserError(
+            f"{source}: env_wrapper: the observation wrapper must come after the action map "
+            "(the map reads the raw relative velocity)"
+        )
+    name, fm = actions[0]
+    if _WRAPPER_MODES[name] is not None:
+        fm["mode"] = _WRAPPER_MODES[name]
+    try:
+        force_map = YieldForceMap(**fm).as_dict()
+    except TypeError as e:
+        raise UserError(f"{source}: env_wrapper {name}: {e}") from e
+    if not observations:
+        return force_map, "raw"
+    name, kwargs = observations[0]
+    unknown = sorted(set(kwargs) - {"command"})
+    if unknown:
+        raise UserError(f"{source}: env_wrapper {name}: unknown argument(s) {unknown}")
+    observation = _OBS_WRAPPERS[name]
+    return force_map, observation + "_command" if kwargs.get("command") else observation
+
+
+def load_hyperparams(
+    algo: str, env_id: str = ENV_ID, path: str | Path | None = None
+) -> dict[str, Any]:
+    """``hyperparams/<algo>.yml[env_id]`` (or ``path``'s) merged with its ``project:``
+    settings; the zoo's ``env_wrapper`` entry becomes ``force_map`` (the pipeline applies the
+    same map on its batched env)."""
+    if algo not in ALGOS:
+        raise UserError(f"algo must be one of {ALGOS}, got {algo!r}")
+    path = HYPERPARAMS_DIR / f"{algo}.yml" if path is None else Path(path)
+    try:
+        with open(path) as f:
+            table = yaml.safe_load(f)
+    except OSError as e:
+        raise UserError(f"hyperparameter file {path}: {e.strerror}") from e
+    except yaml.YAMLError as e:
+        raise UserError(f"hyperparameter file {path} is not valid YAML") from e
+    if not isinstance(table, dict):
+        raise UserError(f"hyperparameter file {path} must map env ids to settings")
+    if env_id not in table:
+        raise UserError(f"no hyperparameters for {env_id!r} in {path}")
+    hp = copy.deepcopy(table[env_id])
+    if "env_wrapper" in hp:
+        hp["force_map"], hp["observation"] = _from_wrappers(hp.pop("env_wrapper"), str(path))
+    hp.update(copy.deepcopy(((table.get("project") or {}).get(env_id)) or {}))
+    return hp
+
+
+def _algo_keys(algo: str) -> set[str]:
+    params = inspect.signature(algo_class(algo).__init__).parameters
+    # the pipeline sets these itself (seed from --seed, cpu, quiet, its own log folder)
+    own = (
+        "self",
+        "env",
+        "policy",
+        "_init_setup_model",
+        "seed",
+        "device",
+        "verbose",
+        "tensorboard_log",
+    )
+    return {k for k in params if k not in own}
+
+
+def check_hyperparams(algo: str, hp: dict[str, Any]) -> None:
+    """Refuse keys the pipeline and the algorithm do not know, naming the accepted ones."""
+    accepted = _algo_keys(algo) | set(_PIPELINE_KEYS)
+    for key in hp:
+        if key not in accepted:
+            raise UserError(
+                f"unknown hyperparameter {key!r} for {algo}{_suggest(key, accepted)}; "
+                f"accepted: {', '.join(sorted(accepted))}"
+            )
+    nested = {
+        "pretrain": set(inspect.signature(behaviour_clone).parameters)
+        - {"model", "venv", "force_map", "progress"},
+        "force_map": {"cap", "exponent", "mode"},
+        "randomize": {f.name for f in dataclasses.fields(Randomization)},
+    }
+    for top, keys in nested.items():
+        value = hp.get(top) or {}
+        if top == "randomize" and value is True:
+            continue
+        if not isinstance(value, dict):
+            raise UserError(f"hyperparameter {top!r} must be a mapping, got {value!r}")
+        for key in value:
+            if key not in keys:
+                raise UserError(
+                    f"unknown hyperparameter {top}.{key!r}{_suggest(key, keys)}; "
+                    f"accepted: {', '.join(sorted(keys))}"
+                )
+
+
+def check_env_kwargs(env_kwargs: dict[str, Any]) -> None:
+    """Refuse unknown env kwargs (naming the accepted ones) and values the env refuses."""
+    import gymnasium as gym
+
+    from mr_suspension_env.env import EnvConfig
+
+    accepted = {f.name for f in dataclasses.fields(EnvConfig)}
+    for key in env_kwargs:
+        if key not in accepted:
+            raise UserError(
+                f"unknown env kwarg {key!r}{_suggest(key, accepted)}; "
+                f"accepted: {', '.join(sorted(accepted))}"
+            )
+    try:
+        gym.make(ENV_ID, **env_kwargs).close()
+    except (TypeError, ValueError) as e:
+        raise UserError(f"env kwargs {env_kwargs}: {e}") from e
+
+
+def resolve_config(
+    algo: str = "ppo",
+    seed: int = 0,
+    timesteps: int | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    overrides: dict[str, Any] | None = None,
+    conf: str | Path | None = None,
+) -> dict[str, Any]:
+    """Everything a run needs, as plain data (saved beside the model as ``config.yml``);
+    hyperparameters from ``conf`` (default ``hyperparams/<algo>.yml``).
+
+    Raises :class:`UserError` for unknown hyperparameters or env kwargs and bad values, and
+    for a ``seed`` whose cars ``seed ... seed + n_envs - 1`` leave the training seeds.
+    """
+    hp = load_hyperparams(algo, path=conf)
+    hp.update(overrides or {})
+    check_hyperparams(algo, hp)
+    n_envs = hp.pop("n_envs")
+    if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
+        raise UserError(f"n_envs must be an integer >= 1, got {n_envs!r}")
+    seeds.check("training", seed, n_envs)
+    for key in SCHEDULES:
+        if key in hp:
+            schedule(key, hp[key])
+    if timesteps is not None:
+        if int(timesteps) < 1:
+            raise UserError(f"timesteps must be >= 1, got {timesteps!r}")
+        hp["n_timesteps"] = int(timesteps)
+    env_kw = dict(hp.pop("env_kwargs", {}) or {})
+    env_kw.update(env_kwargs or {})
+    check_env_kwargs(env_kw)
+    force_map = dict(hp.pop("force_map", {}) or {})
+    try:
+        YieldForceMap(**force_map)
+    except (TypeError, ValueError) as e:
+        raise UserError(f"force_map {force_map}: {e}") from e
+    checkpoint_freq = int(hp.pop("checkpoint_freq", 100_000))
+    eval_freq = hp.pop("eval_freq", checkpoint_freq)
+    eval_roads = hp.pop("eval_roads", DEFAULT_EVAL_ROADS)
+    for key, value, low in (("eval_freq", eval_freq, 0), ("eval_roads", eval_roads, 1)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            raise UserError(f"{key} must be an integer >= {low}, got {value!r}")
+    observation = hp.pop("observation", "raw")
+    if observation not in OBSERVATIONS:
+        raise UserError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
+    randomize = hp.pop("randomize", False)
+    try:
+        Randomization.from_config(randomize)
+    except (TypeError, ValueError) as e:
+        raise UserError(f"randomize {randomize}: {e}") from e
+    return {
+        "env_id": ENV_ID,
+        "algo": algo,
+        "seed": int(seed),
+        "n_timesteps": int(hp.pop("n_timesteps")),
+        "n_envs": n_envs,
+        "normalize": bool(hp.pop("normalize", True)),
+        "force_map": force_map,
+        "checkpoint_freq": checkpoint_freq,
+        "checkpoint_seconds": float(hp.pop("checkpoint_seconds", DEFAULT_CHECKPOINT_SECONDS)),
+        "eval_freq": eval_freq,
+        "eval_roads": eval_roads,
+        "randomize": randomize if isinstance(randomize, dict) else bool(randomize),
+        "observation": observation,
+        "pretrain": dict(hp.pop("pretrain", {}) or {}),
+        "env_kwargs": env_kw,
+        "algo_kwargs": hp,
+    }
+
+
+def load_run_config(run_dir: str | Path) -> dict[str, Any]:
+    """A run's ``config.yml``, checked; :class:`UserError` naming the file if it is missing,
+    truncated or not a run config."""
+    path = Path(run_dir) / "config.yml"
+    if not Path(run_dir).is_dir():
+        raise UserError(f"run folder {run_dir} does not exist")
+    if not path.is_file():
+        raise UserError(f"{path} is missing: {run_dir} is not a run folder")
+    try:
+        config = yaml.safe_load(path.read_text())
+    except (yaml.YAMLError, UnicodeDecodeError) as e:
+        raise UserError(f"{path} is corrupt: {type(e).__name__}: {one_line(e)}") from e
+    required = ("algo", "seed", "n_timesteps", "n_envs", "force_map", "algo_kwargs")
+    missing = [k for k in required if not isinstance(config, dict) or k not in config]
+    if missing:
+        raise UserError(f"{path} is not a run config (missing {', '.join(missing)})")
+    if config["algo"] not in ALGOS:
+        raise UserError(f"{path}: algo must be one of {ALGOS}, got {config['algo']!r}")
+    return config
