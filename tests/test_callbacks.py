@@ -13,8 +13,8 @@ from agents.baselines import Passive, Skyhook
 from agents.callbacks import CURVE_COLUMNS, BenchmarkCallback, read_learning_curve
 from agents.evaluate import evaluate
 from agents.sb3 import YieldForceMap
-from agents.training import UserError, load_policy, resolve_config, train
 from agents.seeds import VALIDATION_SEED
+from agents.training import UserError, load_policy, resolve_config, train
 
 SHORT = {"episode_seconds": 0.5}
 TINY = {"n_envs": 4, "n_steps": 64, "batch_size": 128, "checkpoint_freq": 512}

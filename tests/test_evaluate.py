@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from agents.baselines import ADD, Passive, Skyhook
+from agents.cli import main
 from agents.evaluate import (
     BENCHMARK_METRICS,
     EVAL_SEED,
@@ -18,12 +19,13 @@ from agents.evaluate import (
     evaluate,
     format_pivot,
     format_table,
-    main,
+    pareto_dominates,
     robustness,
     run_episode,
     save_results,
     sim_to_real,
     sim_to_real_table,
+    verdict,
 )
 
 SHORT = {"episode_seconds": 1.0}
@@ -131,8 +133,8 @@ def test_save_results_roundtrip(tmp_path):
     assert data[0]["settling_time"] is None and data[1]["x"] == 2.0
 
 
-def test_command_line(tmp_path, capsys):
-    main(["--n-roads", "1", "--out", str(tmp_path), "--no-robustness"])
+def test_baselines_command_line(tmp_path, capsys):
+    assert main(["baselines", "--n-roads", "1", "--out", str(tmp_path), "--no-robustness"]) == 0
     printed = capsys.readouterr().out
     assert "| clipped_lqr |" in printed and "settling time" in printed
     assert {p.name for p in tmp_path.iterdir()} == {
@@ -207,3 +209,21 @@ def test_road_sampling_margins_are_the_benchmarks_pooled_rms_ratios():
     assert margin_in_sds(-1.0, 2.0) == 0.5 and margin_in_sds(0.5, 0.25) == -2.0
     assert margin_in_sds(0.0, 0.0) == 0.0  # a tie: sky-hook against itself
     assert margin_in_sds(-1.0, 0.0) == math.inf and margin_in_sds(1.0, 0.0) == -math.inf
+
+
+def test_pareto_dominates_needs_no_worse_on_all_three_and_better_on_one():
+    sky = {"rms_body_acc": 1.0, "rms_tire_load": 100.0, "rms_susp_defl": 0.01}
+    assert not pareto_dominates(sky, sky)  # a tie dominates nothing
+    assert pareto_dominates({**sky, "rms_tire_load": 99.0}, sky)
+    assert not pareto_dominates({**sky, "rms_body_acc": 0.9, "rms_susp_defl": 0.011}, sky)
+
+
+def test_verdict_says_whether_the_policy_pareto_dominates_sky_hook():
+    rows = compare(
+        {"passive": Passive(), "skyhook": Skyhook(), "soft": Skyhook(1000.0)}, n_roads=1, **SHORT
+    )
+    text = verdict(rows, "soft")
+    by = {r["policy"]: r for r in rows}
+    said = "Pareto-dominates" in text and "NOT Pareto" not in text
+    assert said == pareto_dominates(by["soft"], by["skyhook"])
+    assert "best of the 2 baselines" in text

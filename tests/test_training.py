@@ -11,8 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from agents.config import resolve_config
 from agents.evaluate import evaluate
-from agents.training import PRETRAINED_DIR, load_policy, load_pretrained, resolve_config, train
+from agents.runs import PRETRAINED_DIR, load_policy, load_pretrained
+from agents.training import train
 from mr_suspension_env import QuarterCarParams
 from mr_suspension_env.wrappers import observation_scales
 
@@ -62,10 +64,13 @@ def test_cli_smoke_run_writes_results(tmp_path, recipe):
     ]  # fmt: skip
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert out.returncode == 0, out.stderr[-3000:]
-    assert "Standard benchmark" in out.stdout and "ppo vs skyhook" in out.stdout
-    for name in ("model.zip", "vecnormalize.pkl", "config.yml", "benchmark.csv", "benchmark.json"):
+    assert "Standard benchmark" in out.stdout and "validation, seeds 2000+" in out.stdout
+    assert "ppo vs skyhook" in out.stdout
+    files = ("model.zip", "vecnormalize.pkl", "config.yml", "validation_benchmark.csv")
+    for name in (*files, "validation_benchmark.json"):
         assert (run / name).exists(), name
-    rows = json.loads((run / "benchmark.json").read_text())
+    assert not (run / "benchmark.json").exists()  # the evaluation roads: train.py evaluate's
+    rows = json.loads((run / "validation_benchmark.json").read_text())
     assert {r["policy"] for r in rows} >= {"passive", "skyhook", "clipped_lqr", "ppo"}
     assert any((run / "tb").rglob("events.out.tfevents.*"))
 

@@ -1,0 +1,95 @@
+"""Seed hygiene by construction: the training, validation and evaluation road seeds are
+disjoint ranges, every block of roads a run touches is checked against its range, and the
+check loads no learning library."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from agents import seeds
+from agents.errors import UserError
+
+
+def test_the_ranges_are_disjoint_and_ordered():
+    (t0, t1), (v0, v1), (e0, e1) = (
+        seeds.RANGES[k] for k in ("training", "validation", "evaluation")
+    )
+    assert t0 == 0 and t1 == v0 == seeds.VALIDATION_SEED and v1 == e0 == seeds.EVAL_SEED
+    assert e1 is None and t1 == seeds.TRAINING_SEED_LIMIT
+
+
+@pytest.mark.parametrize(
+    ("kind", "first", "count"),
+    [
+        ("training", 1984, 16),  # cars 1984-1999: the last training block of 16
+        ("training", 0, 1),
+        ("validation", 2000, 20),
+        ("validation", 9980, 20),  # roads 9980-9999
+        ("evaluation", 10_000, 20),
+        ("evaluation", 123_456, 1_000),
+    ],
+)
+def test_blocks_inside_their_range_pass(kind, first, count):
+    assert seeds.check(kind, first, count) == first
+
+
+@pytest.mark.parametrize(
+    ("kind", "first", "count", "words"),
+    [
+        ("training", 1985, 16, ["seed", "[0, 1984]", "1985..2000", "training"]),  # car 15: 2000
+        ("training", 9990, 16, ["[0, 1984]", "training"]),  # cars 10000-10005 were evaluation
+        ("training", -1, 1, ["[0, 1999]"]),
+        ("validation", 1999, 4, ["[2000, 9996]", "validation"]),
+        ("validation", 9997, 4, ["[2000, 9996]", "9997..10000"]),
+        ("validation", 2000, 8001, ["8001 seeds", "validation"]),
+        ("evaluation", 9999, 20, [">= 10000", "evaluation"]),
+        ("training", 0, 0, ["at least one"]),
+        ("training", 1.5, 1, ["integer"]),
+    ],
+)
+def test_blocks_leaving_their_range_are_refused_naming_the_range(kind, first, count, words):
+    with pytest.raises(UserError) as e:
+        seeds.check(kind, first, count)
+    for word in words:
+        assert word in str(e.value), (word, str(e.value))
+
+
+def test_the_error_names_the_parameter():
+    with pytest.raises(UserError, match="--n-roads"):
+        seeds.check("validation", 2000, 9000, name="--n-roads")
+
+
+def test_importing_the_seeds_loads_no_learning_library():
+    code = (
+        "import sys, agents.seeds\n"
+        "print(sorted(m for m in ('torch', 'stable_baselines3', 'optuna') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
+def test_tuning_trial_seeds_keep_every_car_on_training_roads():
+    from agents.tuning import trial_seed
+
+    limit = seeds.TRAINING_SEED_LIMIT
+    assert [trial_seed(0, k, 16) for k in range(3)] == [0, 1, 2]  # seed + k, as before
+    for trial in (0, 1, limit - 16, limit, 10 * limit + 7):
+        first = trial_seed(5, trial, 16)
+        assert first >= 0 and first + 16 <= limit
+    assert trial_seed(1984, 1, 16) == 0  # wraps instead of reaching validation road 2000
+    with pytest.raises(UserError, match="training"):
+        trial_seed(1990, 0, 16)
+
+
+def test_training_refuses_a_config_whose_cars_leave_the_training_roads(tmp_path):
+    from agents.config import resolve_config
+    from agents.training import train
+
+    config = resolve_config("ppo", seed=0, timesteps=64, overrides={"n_envs": 4})
+    config["seed"] = 1998  # a hand-made config skips resolve_config's check
+    with pytest.raises(UserError, match="training"):
+        train(config, tmp_path / "run", progress_bar=False, tensorboard=False)
+    assert not (tmp_path / "run").exists()
