@@ -12,8 +12,12 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install -e '.[dev]'
 	touch $(STAMP)
 
+# Training ends on validation roads; the benchmark it prints last, on the evaluation roads, is
+# train.py evaluate's, on a fresh folder each time so that a second run does not meet the first.
 run: $(STAMP)
-	$(BIN)/python train.py
+	dir=$$($(BIN)/python -c 'from agents.runs import fresh_run_dir; print(fresh_run_dir("results/ppo-seed0"))') && \
+	$(BIN)/python train.py --run-dir $$dir && \
+	$(BIN)/python train.py evaluate --model $$dir --out $$dir
 
 test: $(STAMP)
 	$(BIN)/python -m ruff check .

@@ -26,7 +26,7 @@ from tqdm.auto import tqdm
 from . import seeds
 from .evaluate import CORE_METRICS, evaluate
 from .runs import atomic_write
-from .sb3 import OBSERVATIONS, LearnedPolicy, YieldForceMap
+from .sb3 import LearnedPolicy, Observation, YieldForceMap
 
 __all__ = [
     "CURVE_COLUMNS",
@@ -180,11 +180,9 @@ class BenchmarkCallback(BaseCallback):
         if int(n_roads) != n_roads or n_roads < 1:
             raise ValueError(f"n_roads must be an integer >= 1, got {n_roads!r}")
         seeds.check("validation", seed, n_roads)
-        if observation not in OBSERVATIONS:
-            raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
         self.eval_freq = int(eval_freq)
         self.force_map = force_map
-        self.observation = observation
+        self.observation = Observation.parse(observation)
         self.n_roads = int(n_roads)
         self.seed = int(seed)
         self.env_kwargs = dict(env_kwargs or {})

@@ -23,7 +23,7 @@ from mr_suspension_env import ENV_ID
 from . import seeds
 from .cloning import behaviour_clone
 from .errors import UserError, one_line
-from .sb3 import OBSERVATIONS, Randomization, YieldForceMap
+from .sb3 import Observation, Randomization, YieldForceMap
 
 __all__ = [
     "ALGOS",
@@ -293,9 +293,10 @@ def resolve_config(
     for key, value, low in (("eval_freq", eval_freq, 0), ("eval_roads", eval_roads, 1)):
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise UserError(f"{key} must be an integer >= {low}, got {value!r}")
-    observation = hp.pop("observation", "raw")
-    if observation not in OBSERVATIONS:
-        raise UserError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
+    try:  # config.yml keeps the name
+        observation = Observation.parse(hp.pop("observation", "raw")).value
+    except ValueError as e:
+        raise UserError(str(e)) from e
     randomize = hp.pop("randomize", False)
     try:
         Randomization.from_config(randomize)

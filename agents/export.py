@@ -44,11 +44,9 @@ import numpy as np
 from mr_suspension_env.wrappers import BODY_VEL_INDEX, SUSP_VEL_INDEX, YieldForceMap, scale_free
 
 from .sb3 import (
-    _COMMAND,
-    MEMORY_WIDTH,
     RMS_WINDOW,
     LearnedPolicy,
-    _input_scales,
+    Observation,
     memory_step,
     network_input,
 )
@@ -106,7 +104,7 @@ def _actor(policy: LearnedPolicy) -> tuple[list[tuple[str, Any]], bool]:
 
 def _normalisation(policy: LearnedPolicy) -> tuple[np.ndarray, np.ndarray, float]:
     if policy.obs_mean is None:
-        n = n_obs(policy) + (getattr(policy, "observation", "raw") in _COMMAND)
+        n = n_obs(policy) + _observation(policy).reads_command
         return np.zeros(n), np.ones(n), np.inf
     return policy.obs_mean, np.sqrt(policy.obs_var + policy.epsilon), policy.clip_obs
 
@@ -128,17 +126,16 @@ def _graph_module(policy: LearnedPolicy, horizon: float = 0.0):
     layers, squash = _actor(policy)
     mean, std, clip = _normalisation(policy)
     fm: YieldForceMap = policy.force_map
-    observation = getattr(policy, "observation", "raw")
-    free = observation.startswith("scale_free")
-    command = observation == "scale_free_command"
-    rms = observation.startswith("running_rms")
-    rms_command = observation == "running_rms_command"
-    n_in = n_obs(policy) + (observation in _COMMAND)
+    observation = _observation(policy)
+    free, rms = observation.scale_free, observation.running_rms
+    command = free and observation.reads_command
+    rms_command = rms and observation.reads_command
+    n_in = n_obs(policy) + observation.reads_command
 
     class Graph(nn.Module):
         def __init__(self) -> None:
             super().__init__()
-            scales = _input_scales(n_in, observation) if free or rms else np.ones(n_in)
+            scales = observation.input_scales(n_in) if free or rms else np.ones(n_in)
             self.register_buffer("scales", torch.tensor(scales, dtype=torch.float32))
             self.register_buffer("mean", torch.tensor(mean, dtype=torch.float32))
             self.register_buffer("std", torch.tensor(std, dtype=torch.float32))
@@ -194,15 +191,17 @@ def _graph_module(policy: LearnedPolicy, horizon: float = 0.0):
     return Graph().eval()
 
 
-# the memory a stateful policy's graph reads: (input name, width)
-_MEMORY = {
-    "scale_free_command": ("previous_yield_force", 1),
-    **{name: ("rms_memory", width) for name, width in MEMORY_WIDTH.items()},
-}
+def _observation(policy) -> Observation:
+    # a policy that does not say reads the raw observation (a baseline behind a predictor)
+    return Observation.parse(getattr(policy, "observation", Observation.RAW))
 
 
 def _memory(policy) -> tuple[str, int] | None:
-    return _MEMORY.get(getattr(policy, "observation", "raw"))
+    """(input name, width) of the memory a stateful policy's graph reads, or None."""
+    observation = _observation(policy)
+    if observation.running_rms:
+        return "rms_memory", observation.memory_width
+    return ("previous_yield_force", 1) if observation.reads_command else None
 
 
 def export_onnx(
@@ -275,22 +274,22 @@ class NumpyPolicy:
         ]  # fmt: skip
         self.mean, self.std, self.clip = _normalisation(policy)
         self.force_map = policy.force_map
-        self.observation = getattr(policy, "observation", "raw")
+        self.observation = _observation(policy)
 
     def __call__(self, obs: np.ndarray, previous: np.ndarray | None = None) -> np.ndarray:
         obs = np.atleast_2d(np.asarray(obs, dtype=np.float64))
         if self.prediction is not None:
             obs = obs @ self.prediction
         z = obs
-        if self.observation in MEMORY_WIDTH:
-            width = MEMORY_WIDTH[self.observation]
+        if self.observation.running_rms:
+            width = self.observation.memory_width
             memory = np.zeros((len(obs), width)) if previous is None else previous
             memory = memory_step(obs, np.reshape(memory, (-1, width)))
             z = network_input(obs, self.observation, memory).astype(np.float64)
-        if self.observation == "scale_free_command":
-            z = np.column_stack([obs, np.reshape(previous, len(obs))])
-        if self.observation.startswith("scale_free"):
-            z = scale_free(z, _input_scales(z.shape[-1], self.observation), np.float64)
+        if self.observation.scale_free:
+            if self.observation.reads_command:
+                z = np.column_stack([obs, np.reshape(previous, len(obs))])
+            z = scale_free(z, self.observation.input_scales(z.shape[-1]), np.float64)
         z = np.clip((z - self.mean) / self.std, -self.clip, self.clip)
         for kind, p in self.layers:
             if kind == "linear":

@@ -16,7 +16,7 @@ import yaml
 
 from .config import algo_class, load_run_config
 from .errors import UserError, one_line
-from .sb3 import OBSERVATIONS, LearnedPolicy, YieldForceMap
+from .sb3 import LearnedPolicy, Observation, YieldForceMap
 
 __all__ = [
     "PRETRAINED_DIR",
@@ -242,9 +242,10 @@ def load_policy(run_dir: str | Path) -> LearnedPolicy:
         force_map = YieldForceMap(**config["force_map"])
     except (TypeError, ValueError) as e:
         raise UserError(f"{run_dir / 'config.yml'}: force_map: {e}") from e
-    observation = config.get("observation", "raw")
-    if observation not in OBSERVATIONS:
-        raise UserError(f"{run_dir / 'config.yml'}: observation must be one of {OBSERVATIONS}")
+    try:
+        observation = Observation.parse(config.get("observation", "raw"))
+    except ValueError as e:
+        raise UserError(f"{run_dir / 'config.yml'}: {e}") from e
     stats = run_dir / "vecnormalize.pkl"
     if not stats.exists():
         policy = LearnedPolicy.from_vec_normalize(model, None, force_map, observation)

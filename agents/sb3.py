@@ -11,6 +11,7 @@ while every car is still stepped in one batched call.
 from __future__ import annotations
 
 import dataclasses
+import enum
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -31,12 +32,56 @@ from mr_suspension_env.wrappers import (
     scale_free,
 )
 
-# what the policy's network reads: the raw observation, its scale-free form, the scale-free
-# form of the observation with the yield force the policy commanded one period earlier, the
-# observation divided by its own running RMS, or that with the previous command (divided alike)
-OBSERVATIONS = ("raw", "scale_free", "scale_free_command", "running_rms", "running_rms_command")
-# the observations whose network input ends with the previous command
-_COMMAND = ("scale_free_command", "running_rms_command")
+
+class Observation(enum.StrEnum):
+    """What the policy's network reads (a run config's ``observation``): the raw observation,
+    its scale-free form, the scale-free form of the observation with the yield force the
+    policy commanded one period earlier, the observation divided by its own running RMS, or
+    that with the previous command (divided alike). A ``str``, so configs keep the name."""
+
+    RAW = "raw"
+    SCALE_FREE = "scale_free"
+    SCALE_FREE_COMMAND = "scale_free_command"
+    RUNNING_RMS = "running_rms"
+    RUNNING_RMS_COMMAND = "running_rms_command"
+
+    @classmethod
+    def parse(cls, value: str) -> Observation:
+        """``value`` as an :class:`Observation`; ``ValueError`` naming the accepted ones."""
+        try:
+            return cls(value)
+        except ValueError:
+            raise ValueError(f"observation must be one of {OBSERVATIONS}, got {value!r}") from None
+
+    @property
+    def scale_free(self) -> bool:
+        """Divided by the size of the observation itself."""
+        return self in (Observation.SCALE_FREE, Observation.SCALE_FREE_COMMAND)
+
+    @property
+    def running_rms(self) -> bool:
+        """Divided by the running RMS of the episode's observations (a stateful policy)."""
+        return self in (Observation.RUNNING_RMS, Observation.RUNNING_RMS_COMMAND)
+
+    @property
+    def reads_command(self) -> bool:
+        """The network input ends with the yield force commanded one period earlier."""
+        return self in (Observation.SCALE_FREE_COMMAND, Observation.RUNNING_RMS_COMMAND)
+
+    @property
+    def memory_width(self) -> int:
+        """Width of a running-RMS policy's memory: [mean square, count] (+ the previous
+        command, N); 0 for the others."""
+        return (2 + self.reads_command) if self.running_rms else 0
+
+    def input_scales(self, n: int) -> np.ndarray:
+        """Scales of the network input's ``n`` entries (the previous command last, if any)."""
+        if self.reads_command:
+            return command_scales(n - 1, True)
+        return observation_scales(n)
+
+
+OBSERVATIONS = tuple(o.value for o in Observation)
 # "running_rms": exponential window of the mean square, in control periods (2 s at 5 ms),
 # after a running mean over the first RMS_WINDOW periods of an episode
 RMS_WINDOW = 400
@@ -56,21 +101,10 @@ def rms_update(obs: np.ndarray, memory: np.ndarray | None) -> np.ndarray:
     return np.column_stack([ms + weight * (r - ms), count + 1.0])
 
 
-# width of a running-RMS policy's memory: [mean square, count] (+ the previous command, N)
-MEMORY_WIDTH = {"running_rms": 2, "running_rms_command": 3}
-
-
 def memory_step(obs: np.ndarray, memory: np.ndarray) -> np.ndarray:
     """A running-RMS memory (N, 2 or 3) after ``obs``: :func:`rms_update` of its first two
     columns; the previous command, if any, is carried unchanged."""
     return np.column_stack([rms_update(obs, memory[:, :2]), memory[:, 2:]])
-
-
-def _input_scales(n: int, observation: str) -> np.ndarray:
-    """Scales of the network input's ``n`` entries (the previous command last, if any)."""
-    if observation in _COMMAND:
-        return command_scales(n - 1, True)
-    return observation_scales(n)
 
 
 def network_input(
@@ -82,24 +116,27 @@ def network_input(
     :func:`rms_update` memory (N, 2); for ``"running_rms_command"``, that memory with the
     previous yield force as a third column (N, 3): the force is divided by the MR force's
     scale and the same running RMS, so the input stays homogeneous of degree zero."""
-    if observation == "raw":
+    observation = Observation.parse(observation)
+    if observation == Observation.RAW:
         return obs
-    if observation in MEMORY_WIDTH:
+    if observation.running_rms:
         z = np.asarray(obs, np.float64)
         memory = np.reshape(command, (len(z), -1))
-        if observation == "running_rms_command":
+        if observation.reads_command:
             z = np.column_stack([z, memory[:, 2]])
-        z = z / _input_scales(z.shape[-1], observation)
+        z = z / observation.input_scales(z.shape[-1])
         size = np.sqrt(memory[:, :1])
         return np.divide(z, size, out=np.zeros_like(z), where=size > 0).astype(np.float32)
-    if observation == "scale_free_command":
+    if observation.reads_command:
         obs = np.concatenate([obs, np.reshape(command, (-1, 1))], axis=1)
-    return scale_free(obs, _input_scales(obs.shape[-1], observation))
+    return scale_free(obs, observation.input_scales(obs.shape[-1]))
 
 
 __all__ = [
+    "OBSERVATIONS",
     "LearnedPolicy",
     "MRQuarterCarSB3VecEnv",
+    "Observation",
     "Randomization",
     "YieldForceMap",
     "make_sb3_vec_env",
@@ -180,9 +217,7 @@ class MRQuarterCarSB3VecEnv(VecEnv):
         randomize: Randomization | None = None,
         observation: str = "raw",
     ) -> None:
-        if observation not in OBSERVATIONS:
-            raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
-        self.observation = observation
+        self.observation = Observation.parse(observation)
         self.env_kwargs = dict(env_kwargs or {})
         self.randomize = randomize
         sizes = [num_envs]
@@ -198,7 +233,7 @@ class MRQuarterCarSB3VecEnv(VecEnv):
         action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
         raw_space = self.groups[0].single_observation_space
         self._n_raw = raw_space.shape[-1]
-        n_obs = self._n_raw + (observation in _COMMAND)
+        n_obs = self._n_raw + self.observation.reads_command
         obs_space = spaces.Box(-np.inf, np.inf, (n_obs,), np.float32)
         super().__init__(num_envs, obs_space, action_space)
         self._first_seed = seed
@@ -212,10 +247,10 @@ class MRQuarterCarSB3VecEnv(VecEnv):
         RMS memory unless given (a terminal observation's own)."""
         command = self._command if command is None else np.reshape(command, -1)
         memory = self._memory if memory is None else memory
-        if self.observation == "running_rms":
-            command = memory
-        elif self.observation == "running_rms_command":
-            command = np.column_stack([memory, command])
+        if self.observation.running_rms:
+            command = (
+                np.column_stack([memory, command]) if self.observation.reads_command else memory
+            )
         return network_input(obs, self.observation, command).astype(np.float32, copy=False)
 
     def _make_group(self, n: int, params: QuarterCarParams | None = None, extra=None):
@@ -261,7 +296,7 @@ class MRQuarterCarSB3VecEnv(VecEnv):
                 obs[sl] = self._redraw(k)
         self._reset_seeds()
         self._reset_options()
-        if self.observation in MEMORY_WIDTH:
+        if self.observation.running_rms:
             self._memory = rms_update(obs, None)
         return self._out(obs)
 
@@ -283,7 +318,7 @@ class MRQuarterCarSB3VecEnv(VecEnv):
             for i in np.flatnonzero(done):
                 final = info["final_obs"][i][None]
                 memory = None
-                if self.observation in MEMORY_WIDTH:  # the episode's memory, continued
+                if self.observation.running_rms:  # the episode's memory, continued
                     memory = rms_update(final, self._memory[lo + i : lo + i + 1])
                 out = self._out(final, mapped.last_force[i : i + 1], memory)
                 infos[lo + i]["terminal_observation"] = out[0]
@@ -292,7 +327,7 @@ class MRQuarterCarSB3VecEnv(VecEnv):
             self._memory[lo + np.flatnonzero(done)] = 0.0
             if self.randomize is not None and done.all():
                 obs[lo:hi] = self._redraw(k)
-        if self.observation in MEMORY_WIDTH:
+        if self.observation.running_rms:
             self._memory = rms_update(obs, self._memory)
         return self._out(obs), rewards, dones, infos
 
@@ -364,9 +399,7 @@ class LearnedPolicy:
         epsilon: float = 1e-8,
         observation: str = "raw",
     ) -> None:
-        if observation not in OBSERVATIONS:
-            raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
-        self.observation = observation
+        self.observation = Observation.parse(observation)
         # env settings the policy must be run with (set by agents.training.load_policy)
         self.env_kwargs: dict[str, Any] = {}
         self.model = model
@@ -416,23 +449,25 @@ class LearnedPolicy:
         raw = obs.reshape(-1, obs.shape[-1])
         command = None
         fresh = None if episode_start is None else np.reshape(episode_start, (len(raw), 1))
-        if self.observation == "scale_free_command":
-            command = np.zeros(len(raw)) if state is None else np.reshape(state, len(raw))
-            if fresh is not None:
-                command = np.where(fresh[:, 0], 0.0, command)
-        elif self.observation in MEMORY_WIDTH:
-            width = MEMORY_WIDTH[self.observation]
+        if self.observation.running_rms:
+            width = self.observation.memory_width
             memory = np.zeros((len(raw), width))
             if state is not None:
                 memory = np.reshape(state, (-1, width))
             if fresh is not None:
                 memory = np.where(fresh, 0.0, memory)
             command = state = memory_step(raw, memory)
+        elif self.observation.reads_command:
+            command = np.zeros(len(raw)) if state is None else np.reshape(state, len(raw))
+            if fresh is not None:
+                command = np.where(fresh[:, 0], 0.0, command)
         action, _ = self.model.predict(self.normalize(raw, command), deterministic=deterministic)
         force64 = self.force_map.to_force(action, raw)
-        if self.observation == "scale_free_command":
-            state = force64
-        elif self.observation == "running_rms_command":  # [mean square, count, this command]
-            state = np.column_stack([state[:, :2], force64])
+        if self.observation.reads_command:  # running RMS: [mean square, count, this command]
+            state = (
+                np.column_stack([state[:, :2], force64])
+                if self.observation.running_rms
+                else force64
+            )
         force = force64.astype(np.float32)[:, None]
         return (force[0] if single else force), state

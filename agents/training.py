@@ -50,6 +50,7 @@ __all__ = [
     "REPO_ROOT",
     "SHIPPED",
     "UserError",
+    "algo_class",
     "load_hyperparams",
     "load_policy",
     "load_pretrained",
@@ -58,6 +59,11 @@ __all__ = [
     "resolve_config",
     "train",
 ]
+
+
+# the name benchmarks/average_checkpoints.py and benchmarks/validation.py import; drop it once
+# they import agents.config.algo_class
+_algo_class = algo_class
 
 
 def _make_env(config: dict[str, Any]):
