@@ -14,7 +14,7 @@ use that one rule (:func:`realisable_yield_force`).
 
 Default gains: sky-hook keeps the paper's ``C_sky = 2000 N s/m``; the others come from a coarse
 sweep on the standard benchmark scenario (class C, 20 m/s) with *training* roads (seeds 0-19,
-never the evaluation seeds of :mod:`agents.evaluate`), each class's docstring says how. The
+never the evaluation seeds, :mod:`agents.seeds`), each class's docstring says how. The
 criterion is the env's own scalar objective, the mean episode return (equal weights on body
 acceleration, tire load and travel), unless it is optimal at "do nothing" (then the law's own
 target). On this car no law lowers the RMS body acceleration below passive: ``Fy = 0`` already

@@ -133,14 +133,14 @@ class BenchmarkCallback(BaseCallback):
     environment steps and at the end of training.
 
     Each evaluation drives the current model through :class:`agents.sb3.LearnedPolicy` (the
-    wrapper :func:`agents.training.load_policy` builds; with the current VecNormalize
+    wrapper :func:`agents.runs.load_policy` builds; with the current VecNormalize
     statistics) in :func:`agents.evaluate.evaluate` on roads ``seed ... seed + n_roads - 1``;
     sky-hook (2000 N s/m) and passive are scored once on the same roads. Every row is
     recorded under ``benchmark/`` in the SB3 logger (TensorBoard) at the step it was taken
     and appended to ``csv_path`` (columns :data:`CURVE_COLUMNS`), rewritten atomically after
     each evaluation. A resumed run keeps the rows of its file up to the step it resumes from.
 
-    Evaluations happen where the checkpoints of :mod:`agents.training` happen (the start of a
+    Evaluations happen where the checkpoints of :mod:`agents.runs` happen (the start of a
     rollout, right after an update), so a checkpoint at the same step holds the policy scored.
 
     Parameters

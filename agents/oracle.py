@@ -43,7 +43,8 @@ import mr_suspension_env
 from mr_suspension_env import model
 from mr_suspension_env.simulator import EnvConfig, Simulator
 
-from .evaluate import EVAL_SEED, all_baselines, evaluate, run_episode
+from .evaluate import all_baselines, evaluate, run_episode
+from .seeds import EVAL_SEED
 
 __all__ = [
     "DEFAULT_SETTINGS",

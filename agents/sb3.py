@@ -400,7 +400,7 @@ class LearnedPolicy:
         observation: str = "raw",
     ) -> None:
         self.observation = Observation.parse(observation)
-        # env settings the policy must be run with (set by agents.training.load_policy)
+        # env settings the policy must be run with (set by agents.runs.load_policy)
         self.env_kwargs: dict[str, Any] = {}
         self.model = model
         self.obs_mean = None if obs_mean is None else np.asarray(obs_mean, dtype=np.float64)
