@@ -143,16 +143,16 @@ def test_overwrite_replaces_a_run_folder(cwd, capsys):
 
 
 def test_without_run_dir_each_run_gets_a_fresh_numbered_folder(cwd, capsys):
-    earlier = cwd / "results" / "ppo-seed0_1"
+    earlier = cwd / "results" / "ppo-seed0_2"  # _1 deleted since: numbering goes on from _2
     earlier.mkdir(parents=True)
     (earlier / "model.zip").write_bytes(b"precious")
     (cwd / "results" / "ppo-seed0_best").mkdir()  # not a number: not counted
     for _ in range(2):  # make run, twice in one checkout
         assert main(["--timesteps", "256", *TINY]) == 0
     assert sorted(p.name for p in (cwd / "results").iterdir()) == [
-        "ppo-seed0_1", "ppo-seed0_2", "ppo-seed0_3", "ppo-seed0_best"
+        "ppo-seed0_2", "ppo-seed0_3", "ppo-seed0_4", "ppo-seed0_best"
     ]  # fmt: skip
-    assert (cwd / "results" / "ppo-seed0_3" / "model.zip").is_file()
+    assert (cwd / "results" / "ppo-seed0_4" / "model.zip").is_file()
     assert (earlier / "model.zip").read_bytes() == b"precious"
 
 

@@ -44,7 +44,7 @@ def test_blocks_inside_their_range_pass(kind, first, count):
         ("training", -1, 1, ["[0, 1999]"]),
         ("validation", 1999, 4, ["[2000, 9996]", "validation"]),
         ("validation", 9997, 4, ["[2000, 9996]", "9997..10000"]),
-        ("validation", 2000, 8001, ["8001 seeds", "validation"]),
+        ("validation", 2000, 8001, ["8001 seeds do not fit", "validation"]),
         ("evaluation", 9999, 20, [">= 10000", "evaluation"]),
         ("training", 0, 0, ["at least one"]),
         ("training", 1.5, 1, ["integer"]),
