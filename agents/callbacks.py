@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import csv
 import math
-import os
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -24,8 +23,10 @@ from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.type_aliases import TrainFrequencyUnit
 from tqdm.auto import tqdm
 
-from .evaluate import EVAL_SEED, evaluate
-from .sb3 import OBSERVATIONS, LearnedPolicy, YieldForceMap
+from . import seeds
+from .evaluate import CORE_METRICS, evaluate
+from .runs import atomic_write
+from .sb3 import LearnedPolicy, Observation, YieldForceMap
 
 __all__ = [
     "CURVE_COLUMNS",
@@ -37,12 +38,7 @@ __all__ = [
 ]
 
 # The benchmark metrics the curve tracks, and the short names of their "% vs sky-hook" columns.
-_TRACKED = {
-    "mean_return": "return",
-    "rms_body_acc": "body_acc",
-    "rms_tire_load": "tire_load",
-    "rms_susp_defl": "susp_defl",
-}
+_TRACKED = {"mean_return": "return", **{key: key.removeprefix("rms_") for key in CORE_METRICS}}
 # what goes to TensorBoard: the metrics and their % vs sky-hook
 _LOGGED = (*_TRACKED, *(f"{short}_vs_skyhook_pct" for short in _TRACKED.values()))
 CURVE_COLUMNS = (
@@ -137,14 +133,14 @@ class BenchmarkCallback(BaseCallback):
     environment steps and at the end of training.
 
     Each evaluation drives the current model through :class:`agents.sb3.LearnedPolicy` (the
-    wrapper :func:`agents.training.load_policy` builds; with the current VecNormalize
+    wrapper :func:`agents.runs.load_policy` builds; with the current VecNormalize
     statistics) in :func:`agents.evaluate.evaluate` on roads ``seed ... seed + n_roads - 1``;
     sky-hook (2000 N s/m) and passive are scored once on the same roads. Every row is
     recorded under ``benchmark/`` in the SB3 logger (TensorBoard) at the step it was taken
     and appended to ``csv_path`` (columns :data:`CURVE_COLUMNS`), rewritten atomically after
     each evaluation. A resumed run keeps the rows of its file up to the step it resumes from.
 
-    Evaluations happen where the checkpoints of :mod:`agents.training` happen (the start of a
+    Evaluations happen where the checkpoints of :mod:`agents.runs` happen (the start of a
     rollout, right after an update), so a checkpoint at the same step holds the policy scored.
 
     Parameters
@@ -156,8 +152,8 @@ class BenchmarkCallback(BaseCallback):
     n_roads : int
         Validation roads per evaluation (>= 1).
     seed : int
-        First road's seed; the roads must stay below the evaluation seeds
-        (``seed + n_roads <= EVAL_SEED``). Default: the validation seeds.
+        First road's seed; all ``n_roads`` roads must be validation roads
+        (:func:`agents.seeds.check`). Default: the first validation road.
     env_kwargs : mapping, optional
         Scenario of the evaluations (``evaluate``'s ``env_kwargs``); default the standard one.
         Leave out training-only reward weights: the curve is on the env's default reward.
@@ -173,29 +169,20 @@ class BenchmarkCallback(BaseCallback):
         eval_freq: int,
         force_map: YieldForceMap,
         n_roads: int = 4,
-        seed: int | None = None,
+        seed: int = seeds.VALIDATION_SEED,
         env_kwargs: Mapping[str, Any] | None = None,
         csv_path: str | Path | None = None,
         observation: str = "raw",
     ) -> None:
-        from .tuning import VALIDATION_SEED
-
         super().__init__(verbose=0)
-        seed = VALIDATION_SEED if seed is None else seed
         if int(eval_freq) != eval_freq or eval_freq < 1:
             raise ValueError(f"eval_freq must be an integer >= 1 step, got {eval_freq!r}")
         if int(n_roads) != n_roads or n_roads < 1:
             raise ValueError(f"n_roads must be an integer >= 1, got {n_roads!r}")
-        if int(seed) != seed or not 0 <= seed <= EVAL_SEED - n_roads:
-            raise ValueError(
-                f"seed must be an integer in [0, {EVAL_SEED - int(n_roads)}] so that the "
-                f"{n_roads} roads stay below the evaluation seeds ({EVAL_SEED}+), got {seed!r}"
-            )
-        if observation not in OBSERVATIONS:
-            raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
+        seeds.check("validation", seed, n_roads)
         self.eval_freq = int(eval_freq)
         self.force_map = force_map
-        self.observation = observation
+        self.observation = Observation.parse(observation)
         self.n_roads = int(n_roads)
         self.seed = int(seed)
         self.env_kwargs = dict(env_kwargs or {})
@@ -262,16 +249,13 @@ class BenchmarkCallback(BaseCallback):
 
 
 def _write_rows(path: Path, rows: list[Mapping[str, float]]) -> None:
-    # a kill while writing leaves the previous file: write aside, then rename over it
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
+    def write(tmp: Path) -> None:
         with open(tmp, "w", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=CURVE_COLUMNS)
             writer.writeheader()
             writer.writerows(rows)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+
+    atomic_write(path, write)  # a kill while writing leaves the previous curve
 
 
 def read_learning_curve(path: str | Path) -> list[dict[str, float]]:
