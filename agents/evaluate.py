@@ -52,6 +52,7 @@ __all__ = [
     "ROBUSTNESS_METRICS",
     "EVAL_SEED",
     "all_baselines",
+    "bump_score",
     "bump_table",
     "bump_test",
     "bump_trace",
@@ -65,6 +66,7 @@ __all__ = [
     "robustness_scenarios",
     "run_episode",
     "save_results",
+    "score",
 ]
 
 EVAL_SEED = 10_000
@@ -195,8 +197,14 @@ def evaluate(
     """
     if int(n_roads) != n_roads or n_roads < 1:
         raise ValueError(f"n_roads must be an integer >= 1, got {n_roads!r}")
-    params = env_kwargs.get("params") or QuarterCarParams()
-    tr = run_episode(policy, int(n_roads), seed, **env_kwargs)
+    return score(run_episode(policy, int(n_roads), seed, **env_kwargs), env_kwargs.get("params"))
+
+
+def score(tr: Mapping[str, Any], params: QuarterCarParams | None = None) -> dict[str, float]:
+    """The :func:`evaluate` result of a :func:`run_episode` trace on benchmark roads, with
+    ``params`` the car it ran (for the static tire load; default: the nominal car)."""
+    params = params or QuarterCarParams()
+    n_roads = tr["body_acc"].shape[0]
     wk = metrics.wk_weight(tr["body_acc"], fs=1.0 / tr["control_dt"])
     per_road = {
         "rms_body_acc": metrics.rms(tr["body_acc"]),
@@ -328,10 +336,15 @@ def bump_test(
         relative to the peak would not do: the peak is a jolt during the bump, tens of m/s^2.
     """
     tr = bump_trace(policy, height, length, speed, shape, start_time, episode_seconds, **env_kwargs)
+    return bump_score(tr, start_time + length / speed, settle_threshold)
+
+
+def bump_score(tr: Mapping[str, Any], t_off: float, settle_threshold: float = 0.1) -> dict:
+    """The :func:`bump_test` result of a :func:`bump_trace`, the tire leaving the bump at
+    ``t_off`` s."""
     acc = np.abs(tr["body_acc"][0])
     t = tr["control_dt"] * np.arange(1, acc.size + 1)
     peak = float(acc.max())
-    t_off = start_time + length / speed
     above = np.flatnonzero(acc >= settle_threshold)
     if above.size and above[-1] == acc.size - 1:
         settling = math.inf
