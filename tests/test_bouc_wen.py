@@ -390,12 +390,14 @@ def test_report_figure_of_the_loops(tmp_path):
     import matplotlib
 
     matplotlib.use("Agg")
-    from agents.report import _fig_bouc_wen
+    from agents.report import draw
+    from agents.report.simulate import bouc_wen_loops
 
-    fig = _fig_bouc_wen(tmp_path)
-    assert (tmp_path / fig.file).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    loops = bouc_wen_loops()
+    draw.bouc_wen(tmp_path, loops)
+    assert (tmp_path / "bouc_wen_loops.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     _, x = _sine(seconds=1.2)
     third = _sine(seconds=1.2)[0] >= 0.8 - DT / 2
-    for v, peak in fig.facts.items():
+    for v, peak in loops.peaks.items():
         assert peak == pytest.approx(np.abs(BoucWen().force_history(x, DT, v)[third]).max())
-    assert list(fig.facts) == list(VOLTAGES) and np.all(np.diff(list(fig.facts.values())) > 0)
+    assert list(loops.peaks) == list(VOLTAGES) and np.all(np.diff(list(loops.peaks.values())) > 0)

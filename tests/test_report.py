@@ -4,6 +4,7 @@ them, and the data behind Fig. 3 are the paper's transfer functions."""
 from __future__ import annotations
 
 import csv
+import importlib
 import re
 
 import numpy as np
@@ -13,9 +14,10 @@ from test_analysis import _seed_laplace
 
 from agents.baselines import Skyhook
 from agents.callbacks import read_learning_curve
-from agents.evaluate import EVAL_SEED
+from agents.compensation import StatePredictor
+from agents.evaluate import EVAL_SEED, all_baselines, bump_table, compare, sim_to_real
 from agents.oracle import bound
-from agents.report import C_SKY_BODE, find_learning_curves, make_report
+from agents.report import BUMP, C_SKY_BODE, find_learning_curves, make_report, simulate
 from agents.training import resolve_config, train
 from mr_suspension_env import QuarterCarParams
 from mr_suspension_env.analysis import frequency_response
@@ -199,3 +201,47 @@ def test_bound_of_other_roads_is_refused(tmp_path, tiny_bound):
         make_report(Skyhook(), tmp_path, fast=True, seconds=1.0, bound=tiny_bound)
     with pytest.raises(ValueError, match="not a learning_curve.csv"):
         make_report(Skyhook(), tmp_path, fast=True, curves={"PPO": tmp_path})
+
+
+@pytest.fixture(scope="module")
+def counted():
+    """The fast report's simulation, and every run_episode call it made (policy, roads,
+    settings)."""
+    # the module, not the function agents/__init__.py exports under the same name
+    evaluate_module = importlib.import_module("agents.evaluate")
+    calls = []
+    real = evaluate_module.run_episode
+
+    def counting(policy, n_cars, seed, options=None, **env_kwargs):
+        scenario = sorted((k, repr(v)) for k, v in {**env_kwargs, **(options or {})}.items())
+        calls.append((repr(policy), n_cars, seed, tuple(scenario)))
+        return real(policy, n_cars, seed, options, **env_kwargs)
+
+    with pytest.MonkeyPatch.context() as mp:
+        # the report's own runs, and those of bump_trace inside agents.evaluate
+        mp.setattr(simulate, "run_episode", counting)
+        mp.setattr(evaluate_module, "run_episode", counting)
+        results = simulate.run(Skyhook(1500.0), "learned", simulate.budget(2, None, fast=True))
+    return results, calls
+
+
+def test_every_episode_runs_once(counted):
+    _, calls = counted
+    assert len(calls) == len(set(calls)), [c for c in calls if calls.count(c) > 1]
+    n = len(all_baselines()) + 1  # the baselines and the policy
+    # The time window (3 cars), the benchmark (n), the sweep less the baseline's gain (2), the
+    # bump (n), and for sim-to-real the predictor on the benchmark's damper and all n + 1 on
+    # the two others. The PSD, the sweep's 2000 N s/m and passive reference and sim-to-real's
+    # damper (a) reuse the benchmark's traces: running them again would repeat a call above.
+    assert len(calls) == 3 + n + 2 + n + 1 + 2 * (n + 1)
+
+
+def test_scores_of_the_kept_traces_are_the_evaluate_functions(counted):
+    """The rows from the kept traces are those compare, bump_table and sim_to_real compute by
+    running the episodes themselves."""
+    results, _ = counted
+    policies = {**all_baselines(), "learned": Skyhook(1500.0)}
+    assert results.rows == compare(policies, n_roads=2, episode_seconds=2.0)
+    assert results.bump_rows == bump_table(policies, **BUMP)
+    predicted = {**policies, results.predicted: StatePredictor(policies["learned"])}
+    assert results.transfer == sim_to_real(predicted, n_roads=2, episode_seconds=2.0)

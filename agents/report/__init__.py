@@ -47,9 +47,9 @@ import numpy as np
 from mr_suspension_env.simulator import EnvConfig
 
 from ..evaluate import EVAL_SEED, all_baselines
-from . import draw, write
+from . import draw, simulate, write
 from .draw import plot_learning_curves
-from .simulate import BUMP, C_SKY_BODE, C_SKY_SWEEP, Budget, budget, simulate
+from .simulate import BUMP, C_SKY_BODE, C_SKY_SWEEP, Budget
 
 __all__ = [
     "BUMP",
@@ -122,14 +122,14 @@ def make_report(
 
     if policy_name in all_baselines():
         raise ValueError(f"policy_name must differ from the baselines' names, got {policy_name!r}")
-    plan = budget(n_roads, seconds, fast)
+    plan = simulate.budget(n_roads, seconds, fast)
     start = time.perf_counter()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     optimum = _bound(not fast if bound is None else bound, plan)
     learning = {label: _curve_file(path) for label, path in (curves or {}).items()}
 
-    results = simulate(policy, policy_name, plan, optimum)
+    results = simulate.run(policy, policy_name, plan, optimum)
 
     draw.bode(out, results.bode)
     draw.time_responses(out, results)

@@ -1,4 +1,4 @@
-"""Every simulation of the report, each episode run once: :func:`simulate` returns the traces
+"""Every simulation of the report, each episode run once: :func:`run` returns the traces
 and the numbers measured on them (:class:`Results`), which :mod:`agents.report.draw` plots
 and :mod:`agents.report.write` describes without running anything again."""
 
@@ -44,7 +44,7 @@ __all__ = [
     "bode",
     "bouc_wen_loops",
     "budget",
-    "simulate",
+    "run",
 ]
 
 C_SKY_BODE = (0.0, 1000.0, 2000.0, 3000.0, 4000.0)
@@ -206,7 +206,7 @@ def _band_rms(f: np.ndarray, pxx: np.ndarray, lo: float, hi: float) -> float:
     return float(np.sqrt(np.sum(pxx[band]) * (f[1] - f[0])))
 
 
-def simulate(
+def run(
     policy, policy_name: str, budget: Budget, bound: Mapping[str, Any] | None = None
 ) -> Results:
     """Run every episode of the report once: the baselines and ``policy`` on the benchmark
