@@ -12,7 +12,7 @@ at ``t = T``; the env integrates the lag exactly over its physics substeps, so t
 end value is the env's when ``tau`` is the damper's). The clip is where the inversion stops
 being exact: the lag brings a large force down no faster than ``exp(-t / tau)`` however low
 the command, so a controller that switches fast gets its force late on the way down
-whatever the compensation. ``python -m benchmarks.lag_compensation`` measures what that
+whatever the compensation. ``python -m experiments.lag_compensation`` measures what that
 leaves.
 
 **State prediction** (:class:`StatePredictor`). Instead of changing the command, change
@@ -21,7 +21,7 @@ later, so that the force that arrives late is the one meant for the moment it ar
 idea of a Smith predictor). The prediction is the car's own linear model (paper eq. 6, the
 passive damping ``c2`` included) over the horizon with the MR force and the road elevation
 held at their present values: exact for the passive car on a level road, and first order in
-the horizon otherwise. ``python -m benchmarks.prediction`` chooses the horizon for a damper
+the horizon otherwise. ``python -m experiments.prediction`` chooses the horizon for a damper
 on validation roads.
 """
 
@@ -42,7 +42,7 @@ __all__ = ["LATE_DAMPER_HORIZON", "LagCompensated", "StatePredictor"]
 
 LATE_DAMPER_HORIZON = 0.006
 """The prediction horizon (s) for the shipped generalist on a damper that responds late (a
-response lag or the Bouc-Wen damper): ``python -m benchmarks.prediction`` on 200 validation
+response lag or the Bouc-Wen damper): ``python -m experiments.prediction`` on 200 validation
 roads (seeds 2000-2199), the horizon whose smallest margin against sky-hook, in units of its
 scatter over 20-road sets, is largest over the 15 ms lag and the Bouc-Wen cells together
 (``docs/sim_to_real.md``). It is no worse than sky-hook there with lags of 5 to 30 ms as well.

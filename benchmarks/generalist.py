@@ -17,20 +17,24 @@ margin over all cells and metrics.
 ``skyhook`` (the reference against itself: every entry 0, a check of the harness).
 Settings are chosen with the default seed (validation roads); ``--seed 10000`` is for the
 README's numbers only. Margins on 40 roads, travel's above all, still depend on the road
-set: the shipped generalist was chosen with :mod:`benchmarks.road_sampling` (200 validation
+set: the shipped generalist was chosen with :mod:`experiments.road_sampling` (200 validation
 roads, each margin weighed by its scatter over 20-road sets).
 """
 
 from __future__ import annotations
 
 import argparse
+import pickle
 import time
 from pathlib import Path
+
+import yaml
 
 from agents import load_pretrained
 from agents.baselines import Skyhook
 from agents.evaluate import SIM_TO_REAL, compare, robustness_scenarios
-from agents.training import load_policy, one_torch_thread
+from agents.sb3 import LearnedPolicy, YieldForceMap
+from agents.training import _algo_class, load_policy, one_torch_thread
 from agents.tuning import VALIDATION_SEED
 
 KEYS = ("rms_body_acc", "rms_tire_load", "rms_susp_defl")
@@ -62,7 +66,7 @@ def versus_skyhook(policy, n_roads: int, seed: int) -> dict[str, list[float]]:
     }
 
 
-def _policies(name: str):
+def policies(name: str):
     """``(label, policy)``: a shipped policy by name, ``skyhook`` (the reference itself), a
     run folder, or ``RUN_DIR@steps`` for one of its checkpoints."""
     if name == "skyhook":
@@ -72,11 +76,32 @@ def _policies(name: str):
         return [(name, pol)]
     if "@" in name:
         run, steps = name.split("@")
-        from .validation import checkpoint_policies
-
         return [(f"{run} at {s} steps", p) for s, p in checkpoint_policies(Path(run))
                 if steps == "all" or s == int(steps)]  # fmt: skip
     return [(name, load_policy(Path(name)))]
+
+
+def checkpoint_policies(run_dir: Path):
+    """``(steps, policy)`` for every checkpoint of a run (model_*_steps.zip + its
+    VecNormalize statistics), oldest first."""
+    config = yaml.safe_load((run_dir / "config.yml").read_text())
+    algo = _algo_class(config["algo"])
+    force_map = YieldForceMap(**config["force_map"])
+    ckpts = sorted(
+        (run_dir / "checkpoints").glob("model_*_steps.zip"),
+        key=lambda p: int(p.stem.split("_")[-2]),
+    )
+    for ckpt in ckpts:
+        steps = ckpt.stem.split("_")[-2]
+        stats = run_dir / "checkpoints" / f"model_vecnormalize_{steps}_steps.pkl"
+        with open(stats, "rb") as f:
+            policy = LearnedPolicy.from_vec_normalize(
+                algo.load(str(ckpt), device="cpu"),
+                pickle.load(f),
+                force_map,
+                config.get("observation", "raw"),
+            )
+        yield int(steps), policy
 
 
 def main(argv=None) -> None:
@@ -86,7 +111,7 @@ def main(argv=None) -> None:
     ap.add_argument("--n-roads", type=int, default=40, help="roads per cell (default 40)")
     args = ap.parse_args(argv)
     one_torch_thread()
-    for name, policy in (item for run in args.runs for item in _policies(run)):
+    for name, policy in (item for run in args.runs for item in policies(run)):
         start = time.perf_counter()
         table = versus_skyhook(policy, args.n_roads, args.seed)
         print(f"\n{name} (seeds {args.seed}-{args.seed + args.n_roads - 1}), % vs sky-hook")

@@ -16,7 +16,7 @@ shipped policies (:func:`agents.load_pretrained`: the generalist, the specialist
 preview policy, the last with the road preview it was trained with), and
 the generalist behind :class:`agents.compensation.StatePredictor` with its horizon for late
 dampers (:data:`agents.compensation.LATE_DAMPER_HORIZON`, chosen on validation roads by
-``benchmarks.prediction``; on the prompt damper (a) it is meant to run without it, and the
+``experiments.prediction``; on the prompt damper (a) it is meant to run without it, and the
 row shows what prediction would cost there). Each
 metric (RMS body acceleration, dynamic tire load, suspension travel) is shown relative to the
 passive car and to sky-hook on the same roads and damper (negative: better).

@@ -4,7 +4,7 @@
 # and `python train.py` (= `make run`) reads the same entry. PPO from scratch: no teacher, no
 # behaviour cloning, no pretraining of any kind. Every value was chosen on validation roads
 # (seeds 2000-2039), never on the evaluation seeds; the evidence is docs/ppo_from_scratch.md,
-# each row reproducible with benchmarks/ppo_sweep.py. The resolved config is saved beside every
+# each row reproducible with experiments/ppo_sweep.py. The resolved config is saved beside every
 # model train.py trains (results/<run>/config.yml).
 MRQuarterCar-v0:
   policy: MlpPolicy

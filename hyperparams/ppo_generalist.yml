@@ -4,7 +4,7 @@
 # Shipped: `python train.py --conf-file hyperparams/ppo_generalist.yml --seed 1`, the 6 M-step
 # checkpoint. Every value was chosen on validation roads (seeds 2000-2039, the checkpoint on
 # 2000-2199); the evidence is docs/generalist.md (each row: benchmarks/generalist.py, the
-# checkpoint: benchmarks/road_sampling.py).
+# checkpoint: experiments/road_sampling.py).
 # rl-baselines3-zoo loads the hyperparameter entry unchanged but ignores `project:`, so it
 # trains neither on these observations nor with the randomisation.
 MRQuarterCar-v0:

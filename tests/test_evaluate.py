@@ -144,9 +144,9 @@ def test_command_line(tmp_path, capsys):
 
 
 def test_prediction_benchmark_scores_sky_hook_against_itself_as_a_tie(capsys):
-    """benchmarks.prediction: sky-hook behind a predictor of horizon 0 is sky-hook, so every
+    """experiments.prediction: sky-hook behind a predictor of horizon 0 is sky-hook, so every
     margin is 0 and every score 0; a horizon moves them; bad flags are refused by name."""
-    from benchmarks import prediction
+    from experiments import prediction
 
     chosen = prediction.main(
         ["skyhook", "--n-roads", "3", "--draws", "5", "--subset", "2", "--horizons", "0", "4"]
@@ -174,9 +174,9 @@ def test_prediction_benchmark_scores_sky_hook_against_itself_as_a_tie(capsys):
 
 
 def test_road_sampling_margins_are_the_benchmarks_pooled_rms_ratios():
-    """benchmarks.road_sampling: over all roads its margins are compare()'s pooled-RMS ratios;
+    """experiments.road_sampling: over all roads its margins are compare()'s pooled-RMS ratios;
     a set of roads is scored from those roads alone; the draws are sets without repeats."""
-    from benchmarks.road_sampling import (
+    from experiments.road_sampling import (
         block_margins,
         draws_of,
         margin,
@@ -202,7 +202,7 @@ def test_road_sampling_margins_are_the_benchmarks_pooled_rms_ratios():
     np.testing.assert_allclose(blocks[:, 1], margin(mine[:, 3:], sky[:, 3:]))
     with pytest.raises(ValueError, match="subset"):
         draws_of(n, n + 1, 5)
-    from benchmarks.road_sampling import margin_in_sds
+    from experiments.road_sampling import margin_in_sds
 
     assert margin_in_sds(-1.0, 2.0) == 0.5 and margin_in_sds(0.5, 0.25) == -2.0
     assert margin_in_sds(0.0, 0.0) == 0.0  # a tie: sky-hook against itself

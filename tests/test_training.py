@@ -197,12 +197,12 @@ def test_sac_checkpoints_keep_the_replay_buffer_and_resume_continues(tmp_path):
 
 
 def test_averaged_checkpoints_are_the_parameter_mean_and_load_as_a_run(tmp_path):
-    """benchmarks.average_checkpoints: the averaged network is the uniform mean of the
+    """experiments.average_checkpoints: the averaged network is the uniform mean of the
     checkpoints' parameters, with the last one's normalisation, and loads as a run folder."""
     import torch
     from stable_baselines3 import PPO
 
-    from benchmarks.average_checkpoints import average
+    from experiments.average_checkpoints import average
 
     run = tmp_path / "run"
     train(_tiny_config(timesteps=2048), run, progress_bar=False, tensorboard=False)

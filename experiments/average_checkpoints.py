@@ -1,7 +1,7 @@
 """Average the policy parameters of several checkpoints of one ``train.py`` run (as in
 stochastic weight averaging) into a run folder that every scoring tool reads.
 
-    python -m benchmarks.average_checkpoints RUN_DIR OUT_DIR 3006464 4005888 5005312
+    python -m experiments.average_checkpoints RUN_DIR OUT_DIR 3006464 4005888 5005312
     python -m benchmarks.generalist OUT_DIR
 
 The network's parameters are the uniform mean over the checkpoints; the observation

@@ -4,7 +4,7 @@ For each damper cell (the nominal car with a 15 ms response lag, the Bouc-Wen da
 prompt Bingham damper for what prediction costs there, and any ``--lag-ms`` lags) and each
 horizon, the policy runs behind the predictor and ``Skyhook()`` (plain, no prediction) on
 the same 200 validation roads. The margins (% vs sky-hook, negative: better) are also
-recomputed on 4000 random sets of 20 of those roads, as :mod:`benchmarks.road_sampling`
+recomputed on 4000 random sets of 20 of those roads, as :mod:`experiments.road_sampling`
 does, and each is divided by its standard deviation over those sets. A horizon's score in a
 cell is its smallest margin / sd over body acceleration, dynamic tire load and suspension
 travel (the rule that chose the shipped generalist's checkpoint). The script prints the best
@@ -13,10 +13,10 @@ the two sim-to-real cells (the 15 ms lag and the Bouc-Wen damper on the nominal 
 extra cells of ``--lag-ms`` and ``--car-cells`` are shown, not used). For the shipped
 generalist that is :data:`agents.compensation.LATE_DAMPER_HORIZON`.
 
-    python -m benchmarks.prediction                          # the shipped generalist
-    python -m benchmarks.prediction skyhook --horizons 0 2 4 6
-    python -m benchmarks.prediction --lag-ms 5 10 20 30      # how the horizon scales with tau
-    python -m benchmarks.prediction --car-cells --horizons 0 6   # late dampers on other cars
+    python -m experiments.prediction                          # the shipped generalist
+    python -m experiments.prediction skyhook --horizons 0 2 4 6
+    python -m experiments.prediction --lag-ms 5 10 20 30      # how the horizon scales with tau
+    python -m experiments.prediction --car-cells --horizons 0 6   # late dampers on other cars
 
 Validation roads (seeds 2000 and up): a tool for choosing, not for reporting.
 """
@@ -32,9 +32,10 @@ from agents.baselines import Skyhook
 from agents.compensation import StatePredictor
 from agents.evaluate import robustness_scenarios
 from agents.training import one_torch_thread
+from benchmarks.generalist import DAMPER_CELLS, LABELS, policies
 from mr_suspension_env import QuarterCarParams
 
-from .generalist import DAMPER_CELLS, LABELS, _policies
+from . import common
 from .road_sampling import (
     add_road_flags,
     margin,
@@ -68,14 +69,13 @@ def damper_cells(lags_ms=(), car_cells: bool = False) -> dict[str, dict]:
 
 def score(full: np.ndarray, sub: np.ndarray) -> tuple[float, str]:
     """The smallest margin / sd over the three metrics (larger: safer), and its metric
-    (:func:`benchmarks.road_sampling.margin_in_sds`)."""
+    (:func:`experiments.road_sampling.margin_in_sds`)."""
     return min((margin_in_sds(full[j], sub[j].std()), lab) for j, lab in enumerate(LABELS))
 
 
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("policy", nargs="?", default="shipped",
-                    help="shipped (default), skyhook, a run folder or RUN_DIR@STEPS")  # fmt: skip
+    common.add_policy_arg(ap)
     ap.add_argument("--horizons", type=float, nargs="+", default=list(HORIZONS_MS),
                     help="prediction horizons, ms (0: none)")  # fmt: skip
     ap.add_argument("--lag-ms", type=float, nargs="*", default=[],
@@ -92,7 +92,7 @@ def main(argv=None) -> dict:
     one_torch_thread()
     cells = damper_cells(args.lag_ms, args.car_cells)
     chosen = {}
-    for name, base in _policies(args.policy):
+    for name, base in policies(args.policy):
         scores = {}
         print(
             f"\n{name} behind StatePredictor: {args.n_roads} roads (seeds {args.seed}-"

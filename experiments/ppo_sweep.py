@@ -1,9 +1,9 @@
 """Train one PPO-from-scratch configuration and score it against sky-hook on validation roads.
 
-    python -m benchmarks.ppo_sweep                                   # hyperparams/ppo.yml
-    python -m benchmarks.ppo_sweep --set gamma=0.98 --set env_kwargs.reward_weights.travel=1.5
-    python -m benchmarks.ppo_sweep --seed 1 --timesteps 2000000 --checkpoints
-    python -m benchmarks.ppo_sweep --run-dir results/sweep/x --no-train --final-eval
+    python -m experiments.ppo_sweep                                  # hyperparams/ppo.yml
+    python -m experiments.ppo_sweep --set gamma=0.98 --set env_kwargs.reward_weights.travel=1.5
+    python -m experiments.ppo_sweep --seed 1 --timesteps 2000000 --checkpoints
+    python -m experiments.ppo_sweep --run-dir results/sweep/x --no-train --final-eval
 
 Every row of docs/ppo_from_scratch.md is one such command. Scores use the env's *default*
 reward (the benchmark's), whatever ``reward_weights`` the run trained with, on the validation
@@ -27,11 +27,13 @@ import yaml
 
 from agents.cli import _parse_set
 from agents.evaluate import EVAL_SEED, all_baselines, evaluate
+from agents.evaluate import ROBUSTNESS_METRICS as KEYS
 from agents.training import REPO_ROOT, load_hyperparams, load_policy, resolve_config, train
 from agents.tuning import VALIDATION_SEED
-from benchmarks.validation import checkpoint_policies
+from benchmarks.generalist import checkpoint_policies
 
-KEYS = ("rms_body_acc", "rms_tire_load", "rms_susp_defl")
+from . import common
+
 LABELS = ("body", "tire", "travel")
 DEFAULT_CONF = REPO_ROOT / "hyperparams" / "ppo.yml"
 
@@ -72,7 +74,7 @@ class Scorer:
 
     def row(self, res: dict[str, float]) -> str:
         sky = self.baselines["skyhook"]
-        rel = [100.0 * (res[k] / sky[k] - 1.0) for k in KEYS]
+        rel = common.pct_vs(res, sky, KEYS)
         best_name, best = max(self.baselines.items(), key=lambda kv: kv[1]["mean_return"])
         dominates = all(r <= 0 for r in rel)
         return (
@@ -99,6 +101,7 @@ def main(argv: list[str] | None = None) -> None:
         "--final-eval", action="store_true", help="also score on the evaluation seeds 10000+"
     )
     args = ap.parse_args(argv)
+    common.check_seeds(args.seed)
 
     import torch
 

@@ -6,9 +6,9 @@ For each compensation time constant ``tau_c`` (0: none) the policy runs behind
 on the prompt Bingham damper, each against plain ``Skyhook()`` on the same damper and roads
 (% vs sky-hook, negative: better; cost is the ratio of the returns' costs).
 
-    python -m benchmarks.lag_compensation                       # the shipped generalist
-    python -m benchmarks.lag_compensation skyhook --taus 0 5 15
-    python -m benchmarks.lag_compensation RUN_DIR@STEPS --n-roads 40
+    python -m experiments.lag_compensation                       # the shipped generalist
+    python -m experiments.lag_compensation skyhook --taus 0 5 15
+    python -m experiments.lag_compensation RUN_DIR@STEPS --n-roads 40
 
 Validation roads (seeds 2000 and up, 200 by default): a tool for choosing, not for reporting.
 """
@@ -18,30 +18,26 @@ from __future__ import annotations
 import argparse
 
 from agents.compensation import LagCompensated
-from agents.evaluate import EVAL_SEED
 from agents.training import one_torch_thread
-from agents.tuning import VALIDATION_SEED
+from benchmarks.generalist import DAMPER_CELLS, LABELS, cell_versus_skyhook, policies
 
-from .generalist import DAMPER_CELLS, LABELS, _policies, cell_versus_skyhook
+from . import common
 
 CELLS = {"15 ms lag": DAMPER_CELLS["15 ms lag"], "prompt damper": {}}
 
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("policy", nargs="?", default="shipped",
-                    help="shipped (default), skyhook, a run folder or RUN_DIR@STEPS")  # fmt: skip
+    common.add_policy_arg(ap)
     ap.add_argument("--taus", type=float, nargs="+", default=[0.0, 2.0, 4.0, 6.0, 10.0, 15.0],
                     help="compensation time constants, ms (0: none)")  # fmt: skip
-    ap.add_argument("--seed", type=int, default=VALIDATION_SEED, help="first road seed")
-    ap.add_argument("--n-roads", type=int, default=200, help="roads per cell (default 200)")
+    common.add_road_flags(ap, n_roads=200)
     args = ap.parse_args(argv)
-    if args.seed < 0 or args.seed + args.n_roads > EVAL_SEED:
-        raise SystemExit(f"--seed and --n-roads must keep the roads below {EVAL_SEED}")
+    common.check_roads(args)
     if any(t < 0 for t in args.taus):
         raise SystemExit("--taus must be >= 0 (ms)")
     one_torch_thread()
-    for name, base in _policies(args.policy):
+    for name, base in policies(args.policy):
         print(f"\n{name}, {args.n_roads} roads (seeds {args.seed}+), % vs sky-hook on each damper")
         heads = [f"{cell}: {' / '.join((*LABELS, 'cost'))}" for cell in CELLS]
         print("| tau_c (ms) | " + " | ".join(heads) + " |")

@@ -8,8 +8,8 @@ sky-hook over ``--n-roads`` validation roads in each cell of :mod:`benchmarks.ge
 (without replacement) and recomputes each margin on every subset (pooled RMS, as the
 benchmark does).
 
-    python -m benchmarks.road_sampling shipped                    # 200 roads, subsets of 20
-    python -m benchmarks.road_sampling RUN_DIR@STEPS --n-roads 400
+    python -m experiments.road_sampling shipped                   # 200 roads, subsets of 20
+    python -m experiments.road_sampling RUN_DIR@STEPS --n-roads 400
 
 Per cell and metric it prints the margin over all roads (% vs sky-hook, negative: better),
 the standard deviation of the subset margins, the share of subsets on which the policy is
@@ -29,11 +29,11 @@ import math
 import numpy as np
 
 from agents.baselines import Skyhook
-from agents.evaluate import EVAL_SEED, run_episode
+from agents.evaluate import run_episode
 from agents.training import one_torch_thread
-from agents.tuning import VALIDATION_SEED
+from benchmarks.generalist import DAMPER_CELLS, LABELS, cells, policies
 
-from .generalist import DAMPER_CELLS, LABELS, _policies, cells
+from . import common
 
 SIGNALS = ("body_acc", "tire_load", "susp_defl")
 
@@ -90,10 +90,9 @@ def margin_in_sds(m: float, sd: float) -> float:
 
 
 def add_road_flags(ap: argparse.ArgumentParser) -> None:
-    """The validation road set and its subsets: ``--seed``, ``--n-roads``, ``--subset``,
-    ``--draws``."""
-    ap.add_argument("--seed", type=int, default=VALIDATION_SEED, help="first road seed")
-    ap.add_argument("--n-roads", type=int, default=200, help="roads per cell (default 200)")
+    """The validation road set and its subsets: ``--seed``, ``--n-roads``
+    (:func:`experiments.common.add_road_flags`), ``--subset``, ``--draws``."""
+    common.add_road_flags(ap, n_roads=200)
     ap.add_argument("--subset", type=int, default=20, help="roads per draw (default 20)")
     ap.add_argument("--draws", type=int, default=4000, help="random subsets (default 4000)")
 
@@ -101,10 +100,7 @@ def add_road_flags(ap: argparse.ArgumentParser) -> None:
 def road_draws(args: argparse.Namespace) -> np.ndarray:
     """:func:`draws_of` for the flags of :func:`add_road_flags`, refused by name when out of
     range (validation roads only: below the evaluation seeds)."""
-    if args.seed < 0 or args.seed + args.n_roads > EVAL_SEED:
-        raise SystemExit(f"--seed and --n-roads must keep the roads below {EVAL_SEED}")
-    if args.n_roads < 1:
-        raise SystemExit(f"--n-roads must be >= 1, got {args.n_roads}")
+    common.check_roads(args)
     if args.draws < 1:
         raise SystemExit(f"--draws must be >= 1, got {args.draws}")
     if not 1 <= args.subset <= args.n_roads:
@@ -121,7 +117,7 @@ def main(argv=None) -> None:
     one_torch_thread()
     sky = {label: per_road_squares(Skyhook(), args.n_roads, args.seed, **kw)
            for label, kw in distinct_cells().items()}  # fmt: skip
-    for name, policy in (item for run in args.runs for item in _policies(run)):
+    for name, policy in (item for run in args.runs for item in policies(run)):
         print(
             f"\n{name}: {args.n_roads} roads (seeds {args.seed}-{args.seed + args.n_roads - 1}); "
             f"{args.draws} draws of {args.subset} roads; % vs sky-hook"

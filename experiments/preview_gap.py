@@ -1,13 +1,14 @@
 """What road preview is worth: the share of the sky-hook -> clairvoyant-bound gap that a policy
 trained with ``preview_distance = d`` closes, for each ``d``.
 
-    python -m benchmarks.preview_gap 0=RUN_DIR 0.5=RUN_DIR 1=RUN_DIR 2=RUN_DIR 4=RUN_DIR
+    python -m experiments.preview_gap 0=RUN_DIR 0.5=RUN_DIR 1=RUN_DIR 2=RUN_DIR 4=RUN_DIR
 
 Each ``d=RUN_DIR`` is a ``train.py`` run trained with that preview (the run's config holds it;
 ``agents.training.load_policy`` returns it in ``policy.env_kwargs``, and the evaluation runs
 the env with it). Every policy, sky-hook and the bound (:func:`agents.oracle.bound`, cached in
-``results/oracle/``) meet the same 20 evaluation roads (seeds 10000-10019): the preview does not
-change the road. Cost = -mean return (the env's default weights); gap closed =
+``results/oracle/``) meet the same validation roads (``--seed``, default
+``agents.tuning.VALIDATION_SEED``; ``--n-roads``, default 20): the preview does not change the
+road. Cost = -mean return (the env's default weights); gap closed =
 ``(cost_skyhook - cost) / (cost_skyhook - cost_bound)``. Prints the table and writes
 ``docs/figures/preview_gap.png`` (``--figure``).
 """
@@ -18,12 +19,14 @@ import argparse
 from pathlib import Path
 
 from agents.baselines import Skyhook
-from agents.evaluate import EVAL_SEED, evaluate
+from agents.evaluate import evaluate
 from agents.oracle import bound
 from agents.training import load_policy
 
+from . import common
 
-def gaps(runs: dict[float, Path], n_roads: int = 20, seed: int = EVAL_SEED) -> list[dict]:
+
+def gaps(runs: dict[float, Path], n_roads: int, seed: int) -> list[dict]:
     """One row per preview distance: cost, cost / sky-hook's, gap closed, RMS metrics."""
     sky = -evaluate(Skyhook(), n_roads=n_roads, seed=seed)["mean_return"]
     best = -bound(n_roads, seed)["mean_return"]
@@ -50,7 +53,7 @@ def gaps(runs: dict[float, Path], n_roads: int = 20, seed: int = EVAL_SEED) -> l
     return rows
 
 
-def figure(rows: list[dict], path: Path) -> None:
+def figure(rows: list[dict], path: Path, n_roads: int) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -66,7 +69,7 @@ def figure(rows: list[dict], path: Path) -> None:
     ax.set_ylabel("share of the sky-hook → bound gap closed")
     ax.set_ylim(-0.1, 1.05)
     ax.legend(loc="upper left", fontsize=8)
-    ax.set_title("What a look-ahead sensor is worth (20 evaluation roads)", fontsize=9)
+    ax.set_title(f"What a look-ahead sensor is worth ({n_roads} validation roads)", fontsize=9)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
@@ -77,12 +80,14 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("runs", nargs="+", help="d=RUN_DIR (d in m)")
     ap.add_argument("--figure", type=Path, default=Path("docs/figures/preview_gap.png"))
+    common.add_road_flags(ap, n_roads=20)
     args = ap.parse_args(argv)
+    common.check_roads(args)
     runs = {}
     for item in args.runs:
         d, _, run = item.partition("=")
         runs[float(d)] = Path(run)
-    rows = gaps(runs)
+    rows = gaps(runs, args.n_roads, args.seed)
     print(f"sky-hook cost {rows[0]['skyhook_cost']:.1f}, bound cost {rows[0]['bound_cost']:.1f}")
     print("| preview (m) | cost | cost / sky-hook | gap closed | body acc | tire load | travel |")
     print("|---:|---:|---:|---:|---:|---:|---:|")
@@ -90,7 +95,7 @@ def main(argv=None) -> None:
         print(f"| {r['preview_m']:g} | {r['cost']:.1f} | {r['cost_vs_skyhook']:.3f} | "
               f"{r['gap_closed']:.2f} | {r['rms_body_acc']:.4g} | {r['rms_tire_load']:.4g} | "
               f"{1e3 * r['rms_susp_defl']:.4g} mm |")  # fmt: skip
-    figure(rows, args.figure)
+    figure(rows, args.figure, args.n_roads)
     print(f"figure: {args.figure}")
 
 
