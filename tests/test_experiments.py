@@ -1,0 +1,34 @@
+"""``experiments/``: every selection tool refuses road seeds that reach the evaluation roads
+before it runs anything."""
+
+from __future__ import annotations
+
+import importlib
+
+import pytest
+
+from agents.evaluate import EVAL_SEED
+
+# (module, arguments before the seed flags); EVAL_SEED - 1: the first road of a road set that
+# runs into the evaluation seeds (ppo_sweep's --seed is one training seed, not a road set)
+TOOLS = [
+    *(
+        (name, args, seed)
+        for name, args in (
+            ("prediction", ["skyhook"]),
+            ("road_sampling", ["skyhook"]),
+            ("lag_compensation", ["skyhook"]),
+            ("validation", ["lqr-sweep"]),
+            ("preview_gap", ["0=run"]),
+        )
+        for seed in (EVAL_SEED, EVAL_SEED - 1, -1)
+    ),
+    *(("ppo_sweep", ["--no-train"], seed) for seed in (EVAL_SEED, -1)),
+]
+
+
+@pytest.mark.parametrize(("name", "args", "seed"), TOOLS)
+def test_selection_tools_refuse_evaluation_seeds(name, args, seed):
+    tool = importlib.import_module(f"experiments.{name}")
+    with pytest.raises(SystemExit, match=f"keep to seeds 0 to {EVAL_SEED - 1}"):
+        tool.main([*args, "--seed", str(seed)])
