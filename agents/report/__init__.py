@@ -31,6 +31,13 @@ The report also holds the sim-to-real table (:func:`agents.evaluate.sim_to_real`
 baseline and the policy, made for the Bingham damper, on that damper, with a 15 ms response
 lag and on the Bouc-Wen damper, with the policy also behind
 :class:`agents.compensation.StatePredictor` at its horizon for late dampers.
+
+Three steps, one module each: :mod:`agents.report.simulate` runs every episode once and keeps
+the traces (the PSD, the sky-hook sweep's 2000 N s/m point and the sim-to-real table's
+Bingham damper reuse the benchmark's), :mod:`agents.report.draw` draws the figures from them
+and :mod:`agents.report.write` writes the captions and the Markdown. A standard report runs
+50 episodes where running each figure's own would take 67 (counted on ``run_episode`` in
+``make_report(Skyhook(1500.0), out, bound=False)``).
 """
 
 from __future__ import annotations
