@@ -35,9 +35,8 @@ lag and on the Bouc-Wen damper, with the policy also behind
 Three steps, one module each: :mod:`agents.report.simulate` runs every episode once and keeps
 the traces (the PSD, the sky-hook sweep's 2000 N s/m point and the sim-to-real table's
 Bingham damper reuse the benchmark's), :mod:`agents.report.draw` draws the figures from them
-and :mod:`agents.report.write` writes the captions and the Markdown. A standard report runs
-50 episodes where running each figure's own would take 67 (counted on ``run_episode`` in
-``make_report(Skyhook(1500.0), out, bound=False)``).
+and :mod:`agents.report.write` writes the captions and the Markdown
+(``tests/test_report.py::test_every_episode_runs_once`` counts the episodes).
 """
 
 from __future__ import annotations
