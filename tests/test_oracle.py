@@ -128,7 +128,8 @@ def short_bound(tmp_path_factory):
 def test_replay_equals_report(short_bound):
     b, _ = short_bound
     assert b["forces"].shape == (2, 100)
-    assert np.all((b["forces"] >= 0) & (b["forces"] <= b["forces"].max()))
+    fmax = EnvConfig(**SHORT).params.max_yield_force
+    assert np.all((b["forces"] >= 0) & (b["forces"] <= fmax))
     # each road replayed in its own scalar env (not the vector env the bound was scored in)
     for i in range(2):
         env = gym.make(mr_suspension_env.ENV_ID, **SHORT)
@@ -142,16 +143,20 @@ def test_replay_equals_report(short_bound):
         assert b[key] == value, key
 
 
-def test_bound_is_at_or_below_every_baseline_on_every_road(short_bound):
+def test_the_optimiser_beats_every_baseline_on_every_road(short_bound):
+    # The bound keeps the cheapest of the baselines' own force sequences and the optimised
+    # ones, so "at or below every baseline" holds by construction. What can fail is that
+    # the optimiser's sequence is the one kept on every road, strictly cheaper than the
+    # cheapest baseline there, and that each stage lowers the replayed cost.
     b, _ = short_bound
-    best = np.inf
-    for name, policy in all_baselines().items():
-        cost = -run_episode(policy, 2, SEED, **SHORT)["reward"].sum(1)
-        assert np.all(b["road_cost"] <= cost), name
-        best = min(best, cost.mean())
-    # and the optimiser improved on the best of them
-    assert b["road_cost"].mean() < best
-    assert "optimised" in b["source"]
+    assert b["source"] == ["optimised", "optimised"], b["source"]
+    baseline = np.stack(
+        [-run_episode(p, 2, SEED, **SHORT)["reward"].sum(1) for p in all_baselines().values()]
+    )
+    best = baseline.min(axis=0)
+    assert np.all(b["road_cost"] < best), (b["road_cost"], best)
+    replayed = [stage["replayed_cost"] for stage in b["log"]]
+    assert replayed[-1] < replayed[0], replayed
 
 
 def test_bound_is_cached_by_scenario(short_bound):
