@@ -5,9 +5,11 @@ independent solution of the same equations (paper eqs. 2-6) with the standard im
 (Moreau) time stepping of Coulomb friction at a 10 us step, written here and sharing only the
 state-space matrices with the package. Both see the same road: an ISO 8608 class C road at
 20 m/s sampled at the default 1 ms physics step and linear in between (which is the env's road
-model). Every 5 ms control instant is compared; the error of a signal is
+model). Every 5 ms control instant is compared. Two errors per signal: the norm
 ``||x - x_ref|| / ||x_ref||`` over the whole record (so an error in *when* the damper sticks
-counts, which an RMS comparison would hide).
+counts, which an RMS comparison would hide), and the largest single-sample error
+``max |x - x_ref| / rms(x_ref)``, which a longer record cannot dilute. Both depend on the
+record length (``--seconds``), which the table states.
 
 Scenarios: an open-loop yield-force sequence (0, 150, 400, 900, 1500 N, each held 50 ms, over
 and over), closed-loop sky-hook (paper eq. 17; each solution feeds its own state back), and the
@@ -123,6 +125,9 @@ def run(seconds: float = 10.0, seed: int = 2000, policies: dict | None = None) -
         results[name] = {
             s: float(np.linalg.norm(got[s] - ref[s]) / np.linalg.norm(ref[s])) for s in SIGNALS
         }
+        for s in SIGNALS:
+            rms = np.sqrt(np.mean(ref[s] ** 2))
+            results[name][f"{s}_max"] = float(np.max(np.abs(got[s] - ref[s])) / rms)
         results[name]["seconds"] = time.perf_counter() - t0
     return results
 
@@ -151,11 +156,14 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     res = run(args.seconds, args.seed, _shipped_policy())
     lines = [
+        f"Record {args.seconds:g} s, road seed {args.seed}; each cell: error norm over the "
+        "record / largest single-sample error over the reference RMS",
+        "",
         "| scenario | body acc | susp. defl. | tire load | MR force |",
         "|---|---:|---:|---:|---:|",
     ]
     for name, r in res.items():
-        cells = " | ".join(f"{100 * r[s]:.2f} %" for s in SIGNALS)
+        cells = " | ".join(f"{100 * r[s]:.3f} % / {100 * r[s + '_max']:.2f} %" for s in SIGNALS)
         lines.append(f"| {name} | {cells} |")
     print("\n".join(lines))
     OUT_DIR.mkdir(parents=True, exist_ok=True)

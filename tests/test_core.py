@@ -164,16 +164,18 @@ def test_replayed_profile_is_stored_and_driven_exactly():
 # -- events inside the substep ---------------------------------------------------------------
 def test_every_sample_matches_an_independent_10us_solution():
     """The default settings (5 ms control, 1 ms physics) against the implicit Coulomb scheme
-    at 10 us (benchmarks/core_accuracy.py, which prints the full table): every 5 ms sample,
-    error norm over signal norm."""
+    at 10 us (``python -m benchmarks.core_accuracy``, which prints the full table), on a
+    1.5 s record: every 5 ms sample, error norm over signal norm, and the largest
+    single-sample error over the reference RMS. Measured on this record: norms <= 0.12 %
+    (MR force 0.14 %), single samples <= 0.72 %; the limits are about twice that."""
     from benchmarks import core_accuracy
 
     res = core_accuracy.run(seconds=1.5, seed=2001)
-    for scenario, limit_force in (("open loop", 0.02), ("sky-hook", 0.05)):
+    for scenario in ("open loop", "sky-hook"):
         r = res[scenario]
-        for signal in ("body_acc", "susp_defl", "tire_load"):
-            assert r[signal] < 0.02, (scenario, signal, r[signal])
-        assert r["mr_force"] < limit_force, (scenario, r["mr_force"])
+        for signal in ("body_acc", "susp_defl", "tire_load", "mr_force"):
+            assert r[signal] < 0.003, (scenario, signal, r[signal])
+            assert r[f"{signal}_max"] < 0.015, (scenario, signal, r[f"{signal}_max"])
 
 
 def test_a_stuck_pair_moves_as_one():

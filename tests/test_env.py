@@ -79,12 +79,10 @@ def test_gymnasium_check_env_passes_with_only_the_deliberate_warnings():
     from gymnasium.utils.env_checker import check_env
 
     env = gym.make("MRQuarterCar-v0").unwrapped
-    # check_env renders every declared render mode (through env.spec) unless told not to;
-    # rendering.py is written separately, so render only once it exists.
-    has_renderer = importlib.util.find_spec("mr_suspension_env.rendering") is not None
+    # check_env renders every declared render mode (through env.spec): the render check runs
     with warnings.catch_warnings(record=True) as records:
         warnings.simplefilter("always")
-        check_env(env, skip_render_check=not has_renderer)
+        check_env(env, skip_render_check=False)
     assert _unexpected(records) == []
 
 

@@ -49,9 +49,8 @@ def rms_command_ppo(tmp_path_factory):
 
 def _policies(damping_ppo, rms_command_ppo):
     out = [("ppo_damping", damping_ppo[1]), ("ppo_rms_command", rms_command_ppo[1])]
-    for name in ("generalist", "specialist", "preview"):
-        if (PRETRAINED_DIR / name / "model.zip").exists():
-            out.append((name, load_policy(PRETRAINED_DIR / name)))
+    # the shipped policies are part of the package: a missing one fails here, never skips
+    out += [(n, load_policy(PRETRAINED_DIR / n)) for n in ("generalist", "specialist", "preview")]
     return out
 
 
@@ -102,8 +101,6 @@ def test_a_graph_with_a_prediction_horizon_is_the_policy_behind_the_predictor(tm
 
     from agents.compensation import StatePredictor
 
-    if not (PRETRAINED_DIR / "generalist" / "model.zip").exists():
-        pytest.skip("no shipped generalist")
     policy = load_policy(PRETRAINED_DIR / "generalist")
     path = export_onnx(policy, tmp_path / "ahead.onnx", horizon=0.006)
     report = check_export(policy, path, repeats=5, horizon=0.006)
@@ -142,15 +139,26 @@ def test_the_prediction_is_a_linear_map_of_the_observation():
 
 
 def test_damping_graph_scales_with_relative_velocity(tmp_path, damping_ppo):
+    """The graph's force is the network's damping coefficient times |x2' - x1'|: zero without
+    relative motion, the same for either sign of it, and proportional to it."""
     import onnxruntime as ort
 
-    path = export_onnx(damping_ppo[1], tmp_path / "p.onnx")
+    policy = damping_ppo[1]
+    path = export_onnx(policy, tmp_path / "p.onnx")
     sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    obs = np.zeros((3, 9), np.float32)
-    obs[:, OBSERVATION_NAMES.index("susp_vel")] = [0.0, 0.1, -0.2]
+    rng = np.random.default_rng(3)
+    obs = (rng.normal(size=(8, 9)) * [0.2, 0.5, 0.5, 0.01, 0.5, 0.01, 0.003, 3, 1000]).astype(
+        np.float32
+    )
+    obs[:, OBSERVATION_NAMES.index("susp_vel")] = [0.0, 0.05, -0.05, 0.1, -0.2, 0.3, 0.4, -0.4]
     (force,) = sess.run(None, {"obs": obs})
-    assert force[0, 0] == 0.0  # no relative motion, no damping force
-    assert np.all(force[1:] >= 0)
+    action, _ = policy.model.predict(policy.normalize(obs), deterministic=True)
+    fm = policy.force_map
+    coefficient = fm.cap * ((np.clip(action[:, 0], -1, 1) + 1) / 2) ** fm.exponent
+    assert np.all(coefficient > 0)  # so the check below sees the velocity's own factor
+    expected = coefficient * np.abs(obs[:, OBSERVATION_NAMES.index("susp_vel")])
+    assert force[0, 0] == 0.0
+    assert _within_tolerance(force[:, 0], expected), (force[:, 0], expected)
 
 
 def test_onnx_runs_without_torch_or_sb3(tmp_path, damping_ppo):
