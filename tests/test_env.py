@@ -6,7 +6,6 @@ linearity of the passive car in the road amplitude, and exact rest on a flat roa
 from __future__ import annotations
 
 import doctest
-import importlib.util
 import math
 import re
 import warnings
