@@ -53,6 +53,7 @@ __all__ = [
     "bound_rows",
     "cache_key",
     "episode_roads",
+    "local_optimality",
     "replay_costs",
 ]
 
@@ -419,6 +420,50 @@ def _compute(n_roads, seed, config, env_kwargs, opts, verbose):
         return forces, source, log, seconds
     finally:
         torch.set_num_threads(threads)
+
+
+def local_optimality(
+    forces: np.ndarray,
+    seed: int,
+    *,
+    width: float = 10.0,
+    steps: tuple[float, ...] = (3.0, 10.0, 30.0, 100.0, 300.0),
+    **env_kwargs,
+) -> dict[str, np.ndarray]:
+    """Evidence of local optimality that can tell a good sequence from a worse one.
+
+    For each road: the norm of the projected gradient of the smoothed model's cost (corner
+    width ``width`` N) with respect to the forces, in cost per newton (components that would
+    push a force out of ``[0, Fy_max]`` are dropped), and the largest relative cost decrease
+    found by replaying, in the env, steps along the projected steepest-descent direction
+    (largest force change ``steps`` N). At a local optimum both are small; at a controller's
+    own sequence (sky-hook, clipped LQR) they are not. Random perturbations cannot tell the
+    two apart: they raise the cost of any reasonable sequence.
+
+    Returns
+    -------
+    dict of ndarray (n_roads,)
+        ``gradient_norm`` and ``descent_gain`` (``(cost - best step's cost) / cost``, >= 0:
+        0 when no step lowers it).
+    """
+    forces = np.asarray(forces, dtype=np.float64)
+    config = EnvConfig(**env_kwargs)
+    fmax = config.params.max_yield_force
+    road, x0 = episode_roads(forces.shape[0], seed, config)
+    car = TorchCar(config)
+    cmd = torch.tensor(forces, dtype=car.dtype, requires_grad=True)
+    x0_t, road_t = (torch.as_tensor(a, dtype=car.dtype) for a in (x0, road))
+    car.rollout(x0_t, road_t, cmd, width)["cost"].sum().backward()
+    g = cmd.grad.numpy()
+    outward = ((forces <= 0.0) & (g > 0.0)) | ((forces >= fmax) & (g < 0.0))
+    g = np.where(outward, 0.0, g)
+    base = replay_costs(forces, seed, **env_kwargs)
+    best = base.copy()
+    direction = g / np.maximum(np.abs(g).max(axis=1, keepdims=True), 1e-300)
+    for step in steps:
+        trial = np.clip(forces - step * direction, 0.0, fmax)
+        best = np.minimum(best, replay_costs(trial, seed, **env_kwargs))
+    return {"gradient_norm": np.linalg.norm(g, axis=1), "descent_gain": (base - best) / base}
 
 
 GAP_COLUMN = {"gap_closed": "share of the sky-hook → bound gap closed (-)"}

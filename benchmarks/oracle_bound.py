@@ -2,8 +2,10 @@
 
 Prints the optimiser's stages (cost vs iterations), the bound, sky-hook and the shipped policy
 relative to passive on the same roads, the share of the sky-hook -> bound gap each closes, and
-a local perturbation test: random small perturbations of the bound's forces, replayed in the
-env, must not lower any road's cost.
+local-optimality evidence that tells the bound from a controller's own sequence
+(:func:`agents.oracle.local_optimality`: the projected gradient of the smoothed model's cost,
+and the best cost decrease of a descent line search replayed in the env, for the bound,
+sky-hook and clipped LQR).
 
     python -m benchmarks.oracle_bound [--n-roads 20] [--seed 10000] [--no-cache]
 """
@@ -16,8 +18,9 @@ import time
 import numpy as np
 import torch
 
-from agents import EVAL_SEED, Passive, Skyhook, evaluate, load_pretrained
-from agents.oracle import bound, replay_costs
+from agents import EVAL_SEED, Passive, Skyhook, all_baselines, evaluate, load_pretrained
+from agents.evaluate import run_episode
+from agents.oracle import bound, local_optimality
 
 
 def main(argv=None) -> None:
@@ -25,7 +28,6 @@ def main(argv=None) -> None:
     parser.add_argument("--n-roads", type=int, default=20)
     parser.add_argument("--seed", type=int, default=EVAL_SEED)
     parser.add_argument("--no-cache", action="store_true", help="recompute (no results/ cache)")
-    parser.add_argument("--perturbations", type=int, default=8)
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     n, seed = args.n_roads, args.seed
@@ -50,23 +52,16 @@ def main(argv=None) -> None:
             f"{name:15s} cost {c:9.1f}  / passive {c / cost['passive']:.4f}  "
             f"gap closed {closed:+.3f}"
         )
-    # local optimality in the env: multiplicative and additive perturbations of the forces
-    rng = np.random.default_rng(0)
-    fmax = 12_900.0
-    base = b["road_cost"]
-    worst = np.inf
-    for k in range(args.perturbations):
-        size = (0.01, 0.03, 0.1)[k % 3] * fmax
-        trial = np.clip(b["forces"] + size * rng.standard_normal(b["forces"].shape), 0.0, None)
-        worst = min(worst, float(np.min(replay_costs(trial, seed) - base)))
-        print(
-            f"perturbation {k}: sigma {size:.0f} N, min over roads of cost change "
-            f"{np.min(replay_costs(trial, seed) - base):+.2f}"
-        )
-    print(
-        f"smallest cost change over all perturbations and roads: {worst:+.2f} "
-        f"({'no perturbation lowers the cost' if worst >= 0 else 'a perturbation LOWERS it'})"
-    )
+    sequences = {"bound": b["forces"]}
+    for name, policy in (("skyhook", Skyhook()), ("clipped_lqr", all_baselines()["clipped_lqr"])):
+        sequences[name] = run_episode(policy, n, seed)["commanded_yield_force"]
+    print("local optimality (median over roads [min, max]):")
+    for name, forces in sequences.items():
+        ev = local_optimality(forces, seed)
+        cells = [
+            f"{key} {np.median(v):.3g} [{v.min():.3g}, {v.max():.3g}]" for key, v in ev.items()
+        ]
+        print(f"  {name:12s} " + "  ".join(cells))
 
 
 if __name__ == "__main__":

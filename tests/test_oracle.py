@@ -11,7 +11,14 @@ import torch
 import mr_suspension_env
 from agents import Skyhook, all_baselines, evaluate
 from agents.evaluate import compare, run_episode
-from agents.oracle import ReplayPolicy, TorchCar, bound, bound_rows, episode_roads
+from agents.oracle import (
+    ReplayPolicy,
+    TorchCar,
+    bound,
+    bound_rows,
+    episode_roads,
+    local_optimality,
+)
 from mr_suspension_env.simulator import EnvConfig
 
 SHORT = {"episode_seconds": 0.5}  # 100 control periods
@@ -189,3 +196,16 @@ def test_bound_rows_gap_closed(short_bound):
 def test_bad_input(kwargs, match):
     with pytest.raises(ValueError, match=match):
         bound(**{"n_roads": 1, **kwargs}, cache_dir=None, **SHORT)
+
+
+def test_local_optimality_tells_the_bound_from_a_controller(short_bound):
+    # The gradient and a descent line search in the env: both must be much smaller at the
+    # bound than at sky-hook's own sequence (a random-perturbation test cannot tell them
+    # apart: it raises the cost of both).
+    b, _ = short_bound
+    sky = run_episode(Skyhook(), 2, SEED, **SHORT)["commanded_yield_force"]
+    at_bound = local_optimality(b["forces"], SEED, **SHORT)
+    at_sky = local_optimality(sky, SEED, **SHORT)
+    assert np.all(at_bound["gradient_norm"] < 0.2 * at_sky["gradient_norm"]), (at_bound, at_sky)
+    assert np.all(at_sky["descent_gain"] > 0.01), at_sky
+    assert np.all(at_bound["descent_gain"] < 0.2 * at_sky["descent_gain"]), (at_bound, at_sky)
