@@ -1,5 +1,6 @@
 """The clairvoyant bound: its roads, its model against the env, and its honesty (the metrics
-are the env's for the returned forces) and dominance (no baseline beats it on any road)."""
+are the env's for the returned forces), that the optimiser beats every baseline on every road,
+and evidence of local optimality that a controller's own sequence fails."""
 
 from __future__ import annotations
 
@@ -11,7 +12,14 @@ import torch
 import mr_suspension_env
 from agents import Skyhook, all_baselines, evaluate
 from agents.evaluate import compare, run_episode
-from agents.oracle import ReplayPolicy, TorchCar, bound, bound_rows, episode_roads
+from agents.oracle import (
+    ReplayPolicy,
+    TorchCar,
+    bound,
+    bound_rows,
+    episode_roads,
+    local_optimality,
+)
 from mr_suspension_env import EnvConfig
 
 SHORT = {"episode_seconds": 0.5}  # 100 control periods
@@ -128,7 +136,8 @@ def short_bound(tmp_path_factory):
 def test_replay_equals_report(short_bound):
     b, _ = short_bound
     assert b["forces"].shape == (2, 100)
-    assert np.all((b["forces"] >= 0) & (b["forces"] <= b["forces"].max()))
+    fmax = EnvConfig(**SHORT).params.max_yield_force
+    assert np.all((b["forces"] >= 0) & (b["forces"] <= fmax))
     # each road replayed in its own scalar env (not the vector env the bound was scored in)
     for i in range(2):
         env = gym.make(mr_suspension_env.ENV_ID, **SHORT)
@@ -142,16 +151,20 @@ def test_replay_equals_report(short_bound):
         assert b[key] == value, key
 
 
-def test_bound_is_at_or_below_every_baseline_on_every_road(short_bound):
+def test_the_optimiser_beats_every_baseline_on_every_road(short_bound):
+    # The bound keeps the cheapest of the baselines' own force sequences and the optimised
+    # ones, so "at or below every baseline" holds by construction. What can fail is that
+    # the optimiser's sequence is the one kept on every road, strictly cheaper than the
+    # cheapest baseline there, and that each stage lowers the replayed cost.
     b, _ = short_bound
-    best = np.inf
-    for name, policy in all_baselines().items():
-        cost = -run_episode(policy, 2, SEED, **SHORT)["reward"].sum(1)
-        assert np.all(b["road_cost"] <= cost), name
-        best = min(best, cost.mean())
-    # and the optimiser improved on the best of them
-    assert b["road_cost"].mean() < best
-    assert "optimised" in b["source"]
+    assert b["source"] == ["optimised", "optimised"], b["source"]
+    baseline = np.stack(
+        [-run_episode(p, 2, SEED, **SHORT)["reward"].sum(1) for p in all_baselines().values()]
+    )
+    best = baseline.min(axis=0)
+    assert np.all(b["road_cost"] < best), (b["road_cost"], best)
+    replayed = [stage["replayed_cost"] for stage in b["log"]]
+    assert replayed[-1] < replayed[0], replayed
 
 
 def test_bound_is_cached_by_scenario(short_bound):
@@ -184,3 +197,16 @@ def test_bound_rows_gap_closed(short_bound):
 def test_bad_input(kwargs, match):
     with pytest.raises(ValueError, match=match):
         bound(**{"n_roads": 1, **kwargs}, cache_dir=None, **SHORT)
+
+
+def test_local_optimality_tells_the_bound_from_a_controller(short_bound):
+    # The gradient and a descent line search in the env: both must be much smaller at the
+    # bound than at sky-hook's own sequence (a random-perturbation test cannot tell them
+    # apart: it raises the cost of both).
+    b, _ = short_bound
+    sky = run_episode(Skyhook(), 2, SEED, **SHORT)["commanded_yield_force"]
+    at_bound = local_optimality(b["forces"], SEED, **SHORT)
+    at_sky = local_optimality(sky, SEED, **SHORT)
+    assert np.all(at_bound["gradient_norm"] < 0.2 * at_sky["gradient_norm"]), (at_bound, at_sky)
+    assert np.all(at_sky["descent_gain"] > 0.01), at_sky
+    assert np.all(at_bound["descent_gain"] < 0.2 * at_sky["descent_gain"]), (at_bound, at_sky)
