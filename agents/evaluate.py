@@ -590,8 +590,8 @@ def benchmark(
     if extend is not None:
         rows, columns = extend(rows)
     save_results(rows, out_dir, f"{prefix}benchmark")
-    where = "held-out" if roads == "evaluation" else f"{roads}, seeds {seed}+"
-    print(f"\n## Standard benchmark (ISO 8608 C, 20 m/s, {n_roads} {where} roads)\n")
+    where = "held-out roads" if roads == "evaluation" else f"{roads} roads, seeds {seed}+"
+    print(f"\n## Standard benchmark (ISO 8608 C, 20 m/s, {n_roads} {where})\n")
     print(format_table(rows, columns))
     if name is not None:
         text = verdict(rows, name)

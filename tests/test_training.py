@@ -64,7 +64,7 @@ def test_cli_smoke_run_writes_results(tmp_path, recipe):
     ]  # fmt: skip
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert out.returncode == 0, out.stderr[-3000:]
-    assert "Standard benchmark" in out.stdout and "validation, seeds 2000+" in out.stdout
+    assert "Standard benchmark" in out.stdout and "validation roads, seeds 2000+" in out.stdout
     assert "ppo vs skyhook" in out.stdout
     files = ("model.zip", "vecnormalize.pkl", "config.yml", "validation_benchmark.csv")
     for name in (*files, "validation_benchmark.json"):
