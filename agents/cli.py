@@ -87,10 +87,6 @@ def parse_set(items: list[str] | None) -> list[tuple[list[str], Any]]:
     return out
 
 
-# the name benchmarks/ppo_sweep.py imports; drop it once it imports parse_set
-_parse_set = parse_set
-
-
 def _add_benchmark_flags(p: argparse.ArgumentParser, roads: str = "evaluation") -> None:
     p.add_argument(
         "--n-roads", type=int, default=20, help=f"{roads} roads of the benchmark (default: 20)"

@@ -32,7 +32,7 @@ import math
 import numpy as np
 import scipy.linalg
 
-from mr_suspension_env import _core
+from mr_suspension_env.env import OBSERVATION_INDEX
 from mr_suspension_env.model import state_space
 from mr_suspension_env.params import QuarterCarParams
 
@@ -152,23 +152,24 @@ class StatePredictor:
         out = self._predicted64(np.array(obs, dtype=np.float64, ndmin=2)).astype(np.float32)
         return out[0] if obs.ndim == 1 else out
 
-    def matrix(self, width: int = _core.OBS.size) -> np.ndarray:
+    def matrix(self, width: int = OBSERVATION_INDEX.size) -> np.ndarray:
         """``(width, width)``: the prediction is linear in the observation, ``predicted(obs)
         = obs @ matrix().T`` (before the float32 rounding), for observations of ``width``
         entries (9, or 9 plus a road preview, which passes unchanged). What an exported
         graph applies first (``agents.export``)."""
-        if not isinstance(width, int) or isinstance(width, bool) or width < _core.OBS.size:
-            raise ValueError(f"width must be an int >= {_core.OBS.size}, got {width!r}")
+        if not isinstance(width, int) or isinstance(width, bool) or width < OBSERVATION_INDEX.size:
+            raise ValueError(f"width must be an int >= {OBSERVATION_INDEX.size}, got {width!r}")
         if self.horizon == 0.0:
             return np.eye(width)  # as predicted(): the observation itself
         return self._predicted64(np.eye(width)).T
 
     def _predicted64(self, o: np.ndarray) -> np.ndarray:
-        if o.shape[-1] < _core.OBS.size:
+        if o.shape[-1] < OBSERVATION_INDEX.size:
             raise ValueError(
-                f"observation must have at least {_core.OBS.size} entries, got {o.shape[-1]}"
+                f"observation must have at least {OBSERVATION_INDEX.size} entries, "
+                f"got {o.shape[-1]}"
             )
-        k = _core.OBS
+        k = OBSERVATION_INDEX
         x1 = o[:, k.tire_defl]
         state = np.stack(
             [

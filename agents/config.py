@@ -236,7 +236,7 @@ def check_env_kwargs(env_kwargs: dict[str, Any]) -> None:
     """Refuse unknown env kwargs (naming the accepted ones) and values the env refuses."""
     import gymnasium as gym
 
-    from mr_suspension_env.env import EnvConfig
+    from mr_suspension_env import EnvConfig
 
     accepted = {f.name for f in dataclasses.fields(EnvConfig)}
     for key in env_kwargs:

@@ -40,8 +40,8 @@ import torch
 from gymnasium.utils import seeding
 
 import mr_suspension_env
-from mr_suspension_env import model
-from mr_suspension_env.simulator import EnvConfig, Simulator
+from mr_suspension_env import EnvConfig, model
+from mr_suspension_env.simulator import Simulator
 
 from .evaluate import all_baselines, evaluate, run_episode
 from .seeds import EVAL_SEED

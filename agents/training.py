@@ -61,11 +61,6 @@ __all__ = [
 ]
 
 
-# the name benchmarks/average_checkpoints.py and benchmarks/validation.py import; drop it once
-# they import agents.config.algo_class
-_algo_class = algo_class
-
-
 def _make_env(config: dict[str, Any]):
     gamma = config["algo_kwargs"].get("gamma", 0.99)
     return make_sb3_vec_env(

@@ -14,7 +14,7 @@ import argparse
 
 import mr_suspension_env  # noqa: F401  (registers MRQuarterCar-v0)
 
-from .env_speed import _alternate, _scalar_run, _summary, _vector_run
+from .env_speed import alternate, scalar_run, summary, vector_run
 
 ENV = "MRQuarterCar-v0"
 
@@ -25,10 +25,10 @@ def main(argv: list[str] | None = None) -> dict:
     args = ap.parse_args(argv)
     reps, scalar_steps, vector_steps = (3, 2000, 40) if args.quick else (5, 10000, 200)
     res = {}
-    runs = {d: _scalar_run(ENV, scalar_steps, 0, damper=d) for d in ("bingham", "bouc_wen")}
-    res["scalar"] = _summary(_alternate(runs, reps), "bouc_wen", "bingham")
-    runs = {d: _vector_run(ENV, 1024, vector_steps, 0, damper=d) for d in ("bingham", "bouc_wen")}
-    res["vector_1024"] = _summary(_alternate(runs, reps), "bouc_wen", "bingham")
+    runs = {d: scalar_run(ENV, scalar_steps, 0, damper=d) for d in ("bingham", "bouc_wen")}
+    res["scalar"] = summary(alternate(runs, reps), "bouc_wen", "bingham")
+    runs = {d: vector_run(ENV, 1024, vector_steps, 0, damper=d) for d in ("bingham", "bouc_wen")}
+    res["vector_1024"] = summary(alternate(runs, reps), "bouc_wen", "bingham")
     print("| env | Bingham steps/s | Bouc-Wen steps/s | Bouc-Wen / Bingham |")
     print("|---|---:|---:|---:|")
     for name, r in res.items():

@@ -132,7 +132,7 @@ def run(seconds: float = 10.0, seed: int = 2000, policies: dict | None = None) -
     return results
 
 
-def _shipped_policy():
+def shipped_policy():
     try:
         import agents
     except ImportError:  # pragma: no cover - the training extras are optional
@@ -154,7 +154,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=10.0, help="record length, s (default 10)")
     ap.add_argument("--seed", type=int, default=2000, help="road seed (default 2000)")
     args = ap.parse_args(argv)
-    res = run(args.seconds, args.seed, _shipped_policy())
+    res = run(args.seconds, args.seed, shipped_policy())
     lines = [
         f"Record {args.seconds:g} s, road seed {args.seed}; each cell: error norm over the "
         "record / largest single-sample error over the reference RMS",

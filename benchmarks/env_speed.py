@@ -82,7 +82,7 @@ def machine() -> dict:
 
 
 # -- timing helpers ---------------------------------------------------------------------------
-def _alternate(runs: dict, reps: int) -> dict[str, list[float]]:
+def alternate(runs: dict, reps: int) -> dict[str, list[float]]:
     """Call each ``runs[name]()`` (returning steps/s) ``reps`` times, alternating names."""
     out: dict[str, list[float]] = {name: [] for name in runs}
     for _ in range(reps):
@@ -91,7 +91,7 @@ def _alternate(runs: dict, reps: int) -> dict[str, list[float]]:
     return out
 
 
-def _summary(samples: dict[str, list[float]], ours: str, ref: str) -> dict:
+def summary(samples: dict[str, list[float]], ours: str, ref: str) -> dict:
     med = {name: statistics.median(v) for name, v in samples.items()}
     return {
         "ours_steps_per_s": med[ours],
@@ -104,7 +104,7 @@ def _summary(samples: dict[str, list[float]], ours: str, ref: str) -> dict:
 
 
 # -- 1. scalar env ----------------------------------------------------------------------------
-def _scalar_run(env_id: str, n_steps: int, seed: int, **kwargs):
+def scalar_run(env_id: str, n_steps: int, seed: int, **kwargs):
     env = gym.make(env_id, **kwargs)
     env.action_space.seed(seed)
     actions = [env.action_space.sample() for _ in range(n_steps)]
@@ -129,16 +129,16 @@ def _scalar_run(env_id: str, n_steps: int, seed: int, **kwargs):
 
 def bench_scalar(n_steps: int, reps: int) -> dict:
     runs = {
-        "MRQuarterCar-v0": _scalar_run("MRQuarterCar-v0", n_steps, 0),
-        CARTPOLE: _scalar_run(CARTPOLE, n_steps, 0),
+        "MRQuarterCar-v0": scalar_run("MRQuarterCar-v0", n_steps, 0),
+        CARTPOLE: scalar_run(CARTPOLE, n_steps, 0),
     }
-    res = _summary(_alternate(runs, reps), "MRQuarterCar-v0", CARTPOLE)
+    res = summary(alternate(runs, reps), "MRQuarterCar-v0", CARTPOLE)
     res["steps_per_rep"] = n_steps
     return res
 
 
 # -- 2. vector env ----------------------------------------------------------------------------
-def _vector_run(
+def vector_run(
     env_id: str,
     n: int,
     n_steps: int,
@@ -186,15 +186,15 @@ def bench_vector(reps: int, sizes=VECTOR_SIZES, episode_seconds: float | None = 
         n_episodes = max(1, 10 // n)
         n_steps = n_episodes * episode + 1
         runs = {
-            "MRQuarterCar-v0": _vector_run("MRQuarterCar-v0", n, n_steps, 0, **kwargs),
-            CARTPOLE: _vector_run(CARTPOLE, n, n_steps, 0, vectorization_mode="vector_entry_point"),
+            "MRQuarterCar-v0": vector_run("MRQuarterCar-v0", n, n_steps, 0, **kwargs),
+            CARTPOLE: vector_run(CARTPOLE, n, n_steps, 0, vectorization_mode="vector_entry_point"),
         }
         threaded = n >= 2 * BLOCK  # below two blocks a batch is one run on one thread
         if threaded:
-            runs[TWO] = _vector_run("MRQuarterCar-v0", n, n_steps, 0, threads=2, **kwargs)
-        samples = _alternate(runs, reps)
-        res = _summary(samples, "MRQuarterCar-v0", CARTPOLE)
-        res["ratio_two_threads"] = _summary(samples, TWO, CARTPOLE)["ratio"] if threaded else None
+            runs[TWO] = vector_run("MRQuarterCar-v0", n, n_steps, 0, threads=2, **kwargs)
+        samples = alternate(runs, reps)
+        res = summary(samples, "MRQuarterCar-v0", CARTPOLE)
+        res["ratio_two_threads"] = summary(samples, TWO, CARTPOLE)["ratio"] if threaded else None
         res.update(num_envs=n, vector_steps_per_rep=n_steps, episode_seconds=episode * 0.005)
         res["ours_us_per_call"] *= n  # per vector step
         res["ref_us_per_call"] *= n
@@ -234,7 +234,7 @@ def bench_memory() -> dict:
 def bench_accuracy(seconds: float) -> dict:
     from benchmarks import core_accuracy
 
-    return core_accuracy.run(seconds=seconds, policies=core_accuracy._shipped_policy())
+    return core_accuracy.run(seconds=seconds, policies=core_accuracy.shipped_policy())
 
 
 # -- 4. PPO ---------------------------------------------------------------------------------

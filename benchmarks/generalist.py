@@ -32,12 +32,13 @@ import yaml
 
 from agents import load_pretrained
 from agents.baselines import Skyhook
-from agents.evaluate import SIM_TO_REAL, compare, robustness_scenarios
+from agents.config import algo_class
+from agents.evaluate import CORE_METRICS, SIM_TO_REAL, compare, robustness_scenarios
 from agents.sb3 import LearnedPolicy, YieldForceMap
-from agents.training import _algo_class, load_policy, one_torch_thread
+from agents.training import load_policy, one_torch_thread
 from agents.tuning import VALIDATION_SEED
 
-KEYS = ("rms_body_acc", "rms_tire_load", "rms_susp_defl")
+KEYS = CORE_METRICS
 LABELS = ("body acc", "tire load", "travel")
 
 
@@ -85,7 +86,7 @@ def checkpoint_policies(run_dir: Path):
     """``(steps, policy)`` for every checkpoint of a run (model_*_steps.zip + its
     VecNormalize statistics), oldest first."""
     config = yaml.safe_load((run_dir / "config.yml").read_text())
-    algo = _algo_class(config["algo"])
+    algo = algo_class(config["algo"])
     force_map = YieldForceMap(**config["force_map"])
     ckpts = sorted(
         (run_dir / "checkpoints").glob("model_*_steps.zip"),

@@ -19,7 +19,7 @@ from pathlib import Path
 import torch
 import yaml
 
-from agents.training import _algo_class
+from agents.config import algo_class
 
 
 def average(run_dir: Path, out_dir: Path, steps: list[int], norm_from: int | None = None) -> Path:
@@ -27,7 +27,7 @@ def average(run_dir: Path, out_dir: Path, steps: list[int], norm_from: int | Non
     if len(steps) < 2:
         raise ValueError(f"steps: give at least two checkpoints, got {steps}")
     config = yaml.safe_load((run_dir / "config.yml").read_text())
-    algo = _algo_class(config["algo"])
+    algo = algo_class(config["algo"])
     ckpt = run_dir / "checkpoints"
     models = [algo.load(ckpt / f"model_{s}_steps.zip", device="cpu") for s in steps]
     states = [m.policy.state_dict() for m in models]

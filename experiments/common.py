@@ -6,26 +6,25 @@ from __future__ import annotations
 import argparse
 from collections.abc import Iterable, Mapping
 
-from agents.evaluate import EVAL_SEED
-from agents.tuning import VALIDATION_SEED
+from agents import seeds
+from agents.errors import UserError
+from agents.seeds import VALIDATION_SEED
 
-__all__ = ["add_policy_arg", "add_road_flags", "check_seeds", "check_roads", "pct_vs"]
+__all__ = ["add_policy_arg", "add_road_flags", "check_roads", "check_seeds", "pct_vs"]
 
 
-def check_seeds(seed: int, n: int = 1, flag: str = "--seed") -> None:
-    """Refuse (``SystemExit``) seeds ``seed ... seed + n - 1`` unless all lie in
-    ``[0, EVAL_SEED)``: settings chosen on the evaluation roads would be scored on the roads
-    they were fitted to."""
-    if seed < 0 or seed + n > EVAL_SEED:
-        used = f" with {n} roads (seeds {seed} to {seed + n - 1})" if n > 1 else ""
-        raise SystemExit(
-            f"{flag} {seed}{used}: a selection tool must keep to seeds 0 to {EVAL_SEED - 1} "
-            f"(the evaluation roads start at {EVAL_SEED})"
-        )
+def check_seeds(seed: int, n: int = 1, flag: str = "--seed", kind: str = "validation") -> None:
+    """Refuse (``SystemExit``) seeds ``seed ... seed + n - 1`` unless all lie in the ``kind``
+    range of :mod:`agents.seeds` (validation roads by default): settings chosen on the
+    evaluation roads would be scored on the roads they were fitted to."""
+    try:
+        seeds.check(kind, seed, n, name=flag)
+    except UserError as e:
+        raise SystemExit(f"{e} (a selection tool never reads the evaluation roads)") from None
 
 
 def add_road_flags(ap: argparse.ArgumentParser, n_roads: int) -> None:
-    """``--seed`` (first road, default :data:`agents.tuning.VALIDATION_SEED`) and
+    """``--seed`` (first road, default :data:`agents.seeds.VALIDATION_SEED`) and
     ``--n-roads`` (default ``n_roads``); :func:`check_roads` checks them."""
     ap.add_argument("--seed", type=int, default=VALIDATION_SEED, help="first road seed")
     ap.add_argument("--n-roads", type=int, default=n_roads,

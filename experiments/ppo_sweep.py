@@ -3,12 +3,12 @@
     python -m experiments.ppo_sweep                                  # hyperparams/ppo.yml
     python -m experiments.ppo_sweep --set gamma=0.98 --set env_kwargs.reward_weights.travel=1.5
     python -m experiments.ppo_sweep --seed 1 --timesteps 2000000 --checkpoints
-    python -m experiments.ppo_sweep --run-dir results/sweep/x --no-train --final-eval
+    python -m experiments.ppo_sweep --run-dir results/sweep/x --no-train
 
 Every row of docs/ppo_from_scratch.md is one such command. Scores use the env's *default*
 reward (the benchmark's), whatever ``reward_weights`` the run trained with, on the validation
-roads (seeds ``agents.tuning.VALIDATION_SEED`` ..., class C, 20 m/s); ``--final-eval`` adds the
-standard benchmark's evaluation roads (seeds 10000 ...), for the final reported numbers only.
+roads (seeds ``agents.seeds.VALIDATION_SEED`` ..., class C, 20 m/s). The evaluation roads
+are for the reported numbers only: ``python train.py evaluate --model RUN_DIR``.
 Body / tire / travel are RMS body acceleration, dynamic tire load and suspension deflection
 relative to sky-hook (C_sky = 2000 N s/m) on the same roads, in % (negative = better).
 """
@@ -25,9 +25,9 @@ from typing import Any
 
 import yaml
 
-from agents.cli import _parse_set
-from agents.evaluate import EVAL_SEED, all_baselines, evaluate
-from agents.evaluate import ROBUSTNESS_METRICS as KEYS
+from agents.cli import parse_set
+from agents.evaluate import CORE_METRICS as KEYS
+from agents.evaluate import all_baselines, evaluate
 from agents.training import REPO_ROOT, load_hyperparams, load_policy, resolve_config, train
 from agents.tuning import VALIDATION_SEED
 from benchmarks.generalist import checkpoint_policies
@@ -42,7 +42,7 @@ def load_entry(path: Path, sets: list[str]) -> dict[str, Any]:
     """The ``MRQuarterCar-v0`` entry of ``path`` with ``--set a.b=value`` overrides merged in
     (values parsed as JSON when they parse)."""
     entry = load_hyperparams("ppo", path=path)
-    for keys, value in _parse_set(sets):  # the command line's own --set syntax
+    for keys, value in parse_set(sets):  # the command line's own --set syntax
         *parents, leaf = keys
         node = entry
         for part in parents:
@@ -91,17 +91,14 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--conf", type=Path, default=DEFAULT_CONF)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    ap.add_argument("--seed", type=int, default=0, help="training seed (< 10000)")
+    ap.add_argument("--seed", type=int, default=0, help="training seed (training range)")
     ap.add_argument("--timesteps", type=int, default=None)
     ap.add_argument("--run-dir", type=Path, default=None)
     ap.add_argument("--val-roads", type=int, default=20, help="validation roads (20 or 40)")
     ap.add_argument("--checkpoints", action="store_true", help="also score every checkpoint")
     ap.add_argument("--no-train", action="store_true", help="score an existing --run-dir")
-    ap.add_argument(
-        "--final-eval", action="store_true", help="also score on the evaluation seeds 10000+"
-    )
     args = ap.parse_args(argv)
-    common.check_seeds(args.seed)
+    common.check_seeds(args.seed, kind="training")
 
     import torch
 
@@ -126,10 +123,6 @@ def main(argv: list[str] | None = None) -> None:
         for steps, p in checkpoint_policies(args.run_dir):
             print(f"  {steps:>9} steps: {val.row(val(p))}")
     print(f"  final          : {val.row(val(policy))}")
-    if args.final_eval:
-        ev = Scorer(20, EVAL_SEED)
-        print(f"evaluation seeds {EVAL_SEED}-{EVAL_SEED + 19}:")
-        print(f"  final          : {ev.row(ev(policy))}")
 
 
 if __name__ == "__main__":

@@ -19,7 +19,7 @@ import argparse
 from pathlib import Path
 
 from agents.baselines import Skyhook
-from agents.evaluate import evaluate
+from agents.evaluate import CORE_METRICS, evaluate
 from agents.oracle import bound
 from agents.training import load_policy
 
@@ -45,7 +45,7 @@ def gaps(runs: dict[float, Path], n_roads: int, seed: int) -> list[dict]:
                 "cost": cost,
                 "cost_vs_skyhook": cost / sky,
                 "gap_closed": (sky - cost) / (sky - best),
-                **{k: res[k] for k in ("rms_body_acc", "rms_tire_load", "rms_susp_defl")},
+                **{k: res[k] for k in CORE_METRICS},
             }
         )
     for r in rows:

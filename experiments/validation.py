@@ -16,7 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from agents.baselines import ClippedLQR, Skyhook
-from agents.evaluate import ROBUSTNESS_METRICS as KEYS
+from agents.evaluate import CORE_METRICS as KEYS
 from agents.evaluate import evaluate
 from benchmarks.generalist import checkpoint_policies
 

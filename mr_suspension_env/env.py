@@ -33,6 +33,8 @@ __all__ = [
 ]
 
 OBSERVATION_NAMES = _core.OBS._fields
+# the observation's entries by name: OBSERVATION_INDEX.body_vel == 0, ...
+OBSERVATION_INDEX = _core.OBS
 # info keys: every INFO row but the reward and its components (those go in reward_components)
 INFO_KEYS = _core.INFO._fields[: _core.INFO.comfort]
 _RESET_OPTIONS = ("road_class", "speed", "road_profile", "road_spacing")

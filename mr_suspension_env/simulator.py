@@ -18,7 +18,7 @@ from gymnasium.error import ResetNeeded
 
 from . import _core, _threads, model, road
 from ._core import BW, CAR, COEF, COMPONENTS, ENVK, INFO, OBS, RESET, STREAM
-from .config import EnvConfig  # (agents import EnvConfig from this module too)
+from .config import EnvConfig
 from .params import RoadParams
 
 __all__ = ["Simulator"]

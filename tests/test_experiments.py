@@ -1,5 +1,5 @@
-"""``experiments/``: every selection tool refuses road seeds that reach the evaluation roads
-before it runs anything."""
+"""``experiments/``: every selection tool refuses road seeds outside the validation range
+(those that reach the evaluation roads above all) before it runs anything."""
 
 from __future__ import annotations
 
@@ -7,10 +7,11 @@ import importlib
 
 import pytest
 
-from agents.evaluate import EVAL_SEED
+from agents.seeds import EVAL_SEED, VALIDATION_SEED
 
 # (module, arguments before the seed flags); EVAL_SEED - 1: the first road of a road set that
-# runs into the evaluation seeds (ppo_sweep's --seed is one training seed, not a road set)
+# runs into the evaluation seeds; VALIDATION_SEED - 1: one that starts on a training road
+# (ppo_sweep's --seed is one training seed, not a road set)
 TOOLS = [
     *(
         (name, args, seed)
@@ -21,7 +22,7 @@ TOOLS = [
             ("validation", ["lqr-sweep"]),
             ("preview_gap", ["0=run"]),
         )
-        for seed in (EVAL_SEED, EVAL_SEED - 1, -1)
+        for seed in (EVAL_SEED, EVAL_SEED - 1, VALIDATION_SEED - 1, -1)
     ),
     *(("ppo_sweep", ["--no-train"], seed) for seed in (EVAL_SEED, -1)),
 ]
@@ -30,5 +31,5 @@ TOOLS = [
 @pytest.mark.parametrize(("name", "args", "seed"), TOOLS)
 def test_selection_tools_refuse_evaluation_seeds(name, args, seed):
     tool = importlib.import_module(f"experiments.{name}")
-    with pytest.raises(SystemExit, match=f"keep to seeds 0 to {EVAL_SEED - 1}"):
+    with pytest.raises(SystemExit, match="--seed .*never reads the evaluation roads"):
         tool.main([*args, "--seed", str(seed)])

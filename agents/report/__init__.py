@@ -50,7 +50,7 @@ from typing import Any
 
 import numpy as np
 
-from mr_suspension_env.simulator import EnvConfig
+from mr_suspension_env import EnvConfig
 
 from ..evaluate import EVAL_SEED, all_baselines
 from . import draw, simulate, write

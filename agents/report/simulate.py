@@ -14,10 +14,9 @@ import gymnasium as gym
 import numpy as np
 
 import mr_suspension_env
-from mr_suspension_env import metrics
+from mr_suspension_env import EnvConfig, metrics
 from mr_suspension_env.analysis import frequency_response
 from mr_suspension_env.params import QuarterCarParams
-from mr_suspension_env.simulator import EnvConfig
 
 from ..baselines import Skyhook
 from ..compensation import LATE_DAMPER_HORIZON, StatePredictor

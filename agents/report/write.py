@@ -9,9 +9,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
-from mr_suspension_env import metrics
+from mr_suspension_env import EnvConfig, metrics
 from mr_suspension_env.params import QuarterCarParams
-from mr_suspension_env.simulator import EnvConfig
 
 from ..compensation import LATE_DAMPER_HORIZON
 from ..evaluate import (
@@ -19,6 +18,7 @@ from ..evaluate import (
     BUMP_METRICS,
     EVAL_SEED,
     format_table,
+    pareto_dominates,
     sim_to_real_table,
 )
 from .draw import BOUND, time_panels
@@ -112,14 +112,11 @@ def pareto(r: Results) -> Figure:
     policy_name, sweep = r.policy_name, r.sweep
     by = {row["policy"]: row for row in r.rows}
     me = by[policy_name]
-    keys = ("rms_body_acc", "rms_tire_load", "rms_susp_defl")
     # the bound is no controller (it knows the road): said apart, below
     dominated_by = [
         row["policy"]
         for row in [*r.rows, *sweep]
-        if row["policy"] not in (policy_name, BOUND)
-        and all(row[k] <= me[k] for k in keys)
-        and any(row[k] < me[k] for k in keys)
+        if row["policy"] not in (policy_name, BOUND) and pareto_dominates(row, me)
     ]
     lo, hi = sweep[0], sweep[-1]
     caption = (
@@ -256,8 +253,7 @@ def seed_paragraph(r: Results) -> str:
     defl = sky["rms_susp_defl_vs_passive_pct"]
     c_hi = C_SKY_BODE[-1]
     hop_change = _pct(hop[c_hi][0], hop[0.0][0])
-    keys = ("rms_body_acc", "rms_tire_load", "rms_susp_defl")
-    dominates = all(me[k] <= sky[k] for k in keys) and any(me[k] < sky[k] for k in keys)
+    dominates = pareto_dominates(me, sky)
     low, high = (_pct(band["skyhook"][k], band["passive"][k]) for k in ("low", "high"))
     lines = [
         "The paper (Fig. 3) says |H2| approaches the ideal as $C_{sky}$ grows while the tire "
