@@ -157,7 +157,7 @@ def test_the_env_installs_and_steps_without_the_training_stack():
 
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
     required = {re.split(r"[<>=\[ ;]", d)[0].lower() for d in project["dependencies"]}
-    assert required == {"numpy", "scipy", "numba", "gymnasium", "pillow", "matplotlib"}
+    assert required == {"numpy", "scipy", "numba", "llvmlite", "gymnasium", "pillow", "matplotlib"}
     extras = project["optional-dependencies"]
     assert {"train", "tune", "export", "video", "zoo", "dev"} <= set(extras)
     # the env, its wrappers, the baselines and the benchmark import none of the heavy stack
