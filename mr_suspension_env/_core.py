@@ -175,6 +175,13 @@ shortened to it across yield transitions (at most :data:`MAX_REFINE` times)."""
 MAX_REFINE = 32
 """Most a damper substep is shortened by :data:`Z_STEP`: bounds the cost at extreme
 velocities, where the exact ``z`` update keeps the scheme bounded without it."""
+COUPLING_STEP = 0.5
+"""Largest ``omega tau`` of the car's coupling substep ``tau`` (dimensionless), with ``omega``
+the angular frequency of the pre-yield damper as a spring on the car's masses (see
+:func:`_bw_level`): each physics substep is split into ``2^l`` coupling substeps, the fewest
+that meet it (at most ``2^LEVELS``). 16 per 1 ms at the car's full voltage; the 5 ms samples of
+body acceleration are then within 0.3 % (norm) of a 0.02 ms reference with a command switching
+every period (``python -m benchmarks.bouc_wen_accuracy``)."""
 
 # Every coefficient of a discretised car, packed in one float64 array (numba's call overhead
 # grows with the number of arguments). ``*_phi`` etc. hold one block per bisection level.
@@ -967,9 +974,38 @@ def bouc_wen_force(y, z, u, x, xdot, p):  # pragma: no cover - compiled
     return c1 * ydot + p[BW.k1] * (x - p[BW.x0])
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _bw_level(c, p, u, v):  # pragma: no cover - compiled
+    """Level ``l`` of the coupling substep ``h / 2^l`` for a control period whose filtered
+    voltage starts at ``u`` and tends to the held command ``v`` (V).
+
+    Pre-yield the damper is the hysteretic spring ``alpha dz/dw`` (plus ``k0``; ``k1`` acts in
+    parallel) in series with the dashpot ``c1``: on the reduced mass ``mu`` (``1 / mu =
+    COEF.rel_gain = 1/m1 + 1/m2``) a lightly damped oscillator, ``mu s^2 c1 + mu k s + k c1 = 0``
+    for spring ``k`` and dashpot ``c1``, whose roots have modulus ``omega = sqrt(k / mu)``:
+    6.3e3 rad/s (1 kHz) for the car's damper at full voltage (``k = alpha A = 6e8 N/m``). A
+    force held over a 1 ms substep cannot follow it (``omega h = 6.3``); ``2^l`` substeps with
+    ``omega h / 2^l <= COUPLING_STEP`` do. ``u`` moves monotonically from ``u`` to ``v`` and
+    ``alpha`` is non-decreasing in it, so ``alpha(max(u, v))`` bounds the period's stiffness;
+    ``dz/dw <= A`` (``2 A gamma / (beta + gamma)`` when unloading with ``gamma > beta``). At
+    zero voltage with ``alpha_a = k0 = k1 = 0`` (the car's damper off) the damper is a dashpot
+    and the level is 0: one coupling substep, as before the split."""
+    a, b_load = p[BW.A], p[BW.b_load]
+    # beta + gamma = b_load^2 / A, so 2 gamma / (beta + gamma) = 1 - (beta - gamma) A / b_load^2
+    g = a * max(1.0, 1.0 - p[BW.c_unload] * a / (b_load * b_load))
+    stiff = (p[BW.alpha_a] + p[BW.alpha_b] * max(u, v)) * g + p[BW.k0] + p[BW.k1]
+    q = math.sqrt(stiff * c[COEF.rel_gain]) * c[COEF.dt] / COUPLING_STEP
+    level = 0
+    while level < LEVELS and (1 << level) < q:
+        level += 1
+    return level
+
+
 @numba.njit(cache=True, nogil=True)
-def _bw_substep(c, p, nb, x, ya, yb, volt, st):  # pragma: no cover - compiled
-    """One physics substep of one car with the Bouc-Wen damper, implicitly coupled.
+def _bw_substep(c, p, nb, level, x, ya, yb, volt, st):  # pragma: no cover - compiled
+    """One coupling substep ``h / 2^level`` of one car with the Bouc-Wen damper, implicitly
+    coupled (the car's propagators of that bisection level, the road linear from ``ya`` to
+    ``yb``; ``nb`` damper substeps).
 
     The damper force ``F`` is held over the substep, so the car (the linear car without
     ``c2``: the damper carries it) ends at ``X1 = X_free + g_F F`` and its deflection at
@@ -979,12 +1015,11 @@ def _bw_substep(c, p, nb, x, ya, yb, volt, st):  # pragma: no cover - compiled
     substep's force ``F0``, ``F0 - G(F0)`` is on the other side of the root, and the Illinois
     method refines that bracket. ``x`` (6,) and ``st`` (y, z, u, F, slope) are updated.
     """
-    h = c[COEF.dt]
-    gf = COEF.slip_gf
+    h = c[COEF.dt] / (1 << level)
+    gf = COEF.slip_gf + 6 * level
     b = c[gf + 4] - c[gf + 3]
-    fr = _lin6(
-        c, COEF.slip_phi, COEF.slip_g0, COEF.slip_g1, x[0], x[1], x[2], x[3], x[4], x[5], ya, yb
-    )
+    phi, g0, g1 = COEF.slip_phi + 36 * level, COEF.slip_g0 + 6 * level, COEF.slip_g1 + 6 * level
+    fr = _lin6(c, phi, g0, g1, x[0], x[1], x[2], x[3], x[4], x[5], ya, yb)
     p0, pf = x[4] - x[3], fr[4] - fr[3]
     y0, z0, u0 = st[0], st[1], st[2]
     tol = 1e-9 * (abs(st[3]) + c[COEF.max_yield] + 1.0)
@@ -1053,8 +1088,20 @@ def _advance_bw(c, n_sub, buf, cars, m, wy):  # pragma: no cover - compiled
         st[0], st[1], st[2] = buf[CAR.bw_y, i], buf[CAR.bw_z, i], buf[CAR.bw_u, i]
         st[3], st[4] = buf[CAR.bw_force, i], buf[CAR.bw_slope, i]
         volt = bouc_wen_voltage(buf[CAR.command, i], p)
+        # 2^level coupling substeps per physics substep (see _bw_level), the road linear
+        # across them, and the damper's substeps shared out: ceil(nb / 2^level) each.
+        level = _bw_level(c, p, st[2], volt)
+        parts = 1 << level
+        nbl = max(1, -(-nb // parts))
         for s in range(n_sub):
-            _bw_substep(c, p, nb, x, wy[s, k], wy[s + 1, k], volt, st)
+            ya, yb = wy[s, k], wy[s + 1, k]
+            if parts == 1:
+                _bw_substep(c, p, nb, 0, x, ya, yb, volt, st)
+                continue
+            dy = (yb - ya) / parts
+            for j in range(parts):
+                y_end = yb if j == parts - 1 else ya + dy * (j + 1)
+                _bw_substep(c, p, nbl, level, x, ya + dy * j, y_end, volt, st)
         for j in range(6):
             buf[j, i] = x[j]
         buf[CAR.bw_y, i], buf[CAR.bw_z, i], buf[CAR.bw_u, i] = st[0], st[1], st[2]

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import mr_suspension_env  # noqa: F401  (registers the env)
+from benchmarks import bouc_wen_accuracy as accuracy
 from mr_suspension_env import QuarterCarParams, model, road
 from mr_suspension_env._core import CAR
 from mr_suspension_env.dampers import BoucWen
@@ -209,22 +210,29 @@ def _run(physics_dt, commands, profile):
     return np.array(out)
 
 
-def test_converges_with_the_physics_step_sample_by_sample():
-    """Against a 0.1 ms run on the same smooth road at a constant command: RMS error of each
-    sampled signal over its RMS. The states (travel, tire load) are within 0.3 % at the default
-    1 ms; body acceleration, which contains the damper force at the instant (its stiff
-    pre-yield dashpot c1 is not resolved at 1 ms), within 2 %, and every error shrinks as the
-    step does."""
-    profile = _smooth_profile(2001)
-    commands = np.full(200, 3000.0)
-    ref = _run(1e-4, commands, profile)
-    rms = np.sqrt(np.mean(ref**2, axis=0))
-    err = {
-        dt: np.sqrt(np.mean((_run(dt, commands, profile) - ref) ** 2, axis=0)) / rms
-        for dt in (1e-3, 5e-4, 2.5e-4)
+def test_default_step_matches_a_fine_reference_sample_by_sample():
+    """The default settings (1 ms physics step) against the same env at a 0.02 ms step (whose
+    own error, against 0.04 ms, is below 0.1 % in every signal: ``benchmarks.bouc_wen_accuracy``),
+    every 5 ms sample, on two class C roads at 20 m/s (1 ms samples, linear in between: the
+    same road at every step) with the same start and open-loop commands: a new uniformly random
+    yield force every period (a yield transition in most periods) and a constant 3 kN. Limits:
+    about twice the errors measured (norm ``||x - x_ref|| / ||x_ref||``, and the largest
+    sample error over the RMS), in the order body acc, tire load, travel."""
+    limits = {
+        "random": ([0.01, 0.001, 0.001], [0.08, 0.003, 0.003]),
+        "3 kN": ([0.01, 0.001, 0.001], [0.04, 0.003, 0.003]),
     }
-    assert np.all(err[1e-3] < [0.02, 0.003, 0.003])
-    assert np.all(err[2.5e-4] < err[5e-4]) and np.all(err[5e-4] < err[1e-3])
+    steps = 100  # 0.5 s
+    for kind, (norm_max, peak_max) in limits.items():
+        got, ref = [], []
+        for seed in (0, 1):
+            prof = accuracy.profile(steps * accuracy.CONTROL_DT, seed)
+            cmd = accuracy.commands(kind, steps, seed)
+            got.append(accuracy.run(1e-3, cmd, prof, seed))
+            ref.append(accuracy.run(2e-5, cmd, prof, seed))
+        norm, peak = accuracy.errors(np.concatenate(got), np.concatenate(ref))
+        assert np.all(norm < norm_max), (kind, norm)
+        assert np.all(peak < peak_max), (kind, peak)
 
 
 def test_no_nan_under_extreme_commands():
