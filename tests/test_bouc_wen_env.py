@@ -23,16 +23,6 @@ SHORT = dict(BW, episode_seconds=0.5)
 KEYS = ("body_acc", "tire_load", "susp_defl")
 
 
-def _smooth_profile(seed: int, n: int = 2001, spacing: float = 0.01, speed: float = 20.0):
-    """A smooth road (sum of sines, 0.7-25 Hz at ``speed``, ~1 cm) that every physics step
-    samples without aliasing, so runs at different steps see the same road."""
-    rng = np.random.default_rng(seed)
-    t = np.arange(n) * spacing / speed
-    freq = np.geomspace(0.7, 25.0, 12)
-    phase = rng.uniform(0.0, 2.0 * np.pi, freq.size)
-    return sum(0.01 / f * np.sin(2 * np.pi * f * t + p) for f, p in zip(freq, phase, strict=True))
-
-
 def _bw_force(bw: BoucWen, buf, i=0):
     """The damper force at the instant from the car's state, written out independently of the
     core: ``c1 (c0 x' + alpha z + k0 (x - y)) / (c0 + c1) + k1 (x - x0)``."""
@@ -200,16 +190,6 @@ def test_mechanical_energy_on_a_flat_road_does_not_rise():
 
 
 # -- accuracy and robustness ------------------------------------------------------------------
-def _run(physics_dt, commands, profile):
-    env = MRQuarterCarEnv(damper="bouc_wen", physics_dt=physics_dt, episode_seconds=1.0)
-    env.reset(seed=0, options={"road_profile": profile, "road_spacing": 0.01})
-    out = []
-    for c in commands:
-        info = env.step([c])[4]
-        out.append([info[k] for k in KEYS])
-    return np.array(out)
-
-
 def test_default_step_matches_a_fine_reference_sample_by_sample():
     """The default settings (1 ms physics step) against the same env at a 0.02 ms step (whose
     own error, against 0.04 ms, is below 0.1 % in every signal: ``benchmarks.bouc_wen_accuracy``),
@@ -218,9 +198,12 @@ def test_default_step_matches_a_fine_reference_sample_by_sample():
     yield force every period (a yield transition in most periods) and a constant 3 kN. Limits:
     about twice the errors measured (norm ``||x - x_ref|| / ||x_ref||``, and the largest
     sample error over the RMS), in the order body acc, tire load, travel."""
+    # measured (python -m pytest, this test's records): random 0.49 / 0.0014 / 0.097 %
+    # (largest 2.8 / 0.005 / 0.24 %), 3 kN 1.2 / 0.009 / 0.12 % (4.2 / 0.03 / 0.34 %); the
+    # code before the coupling substep (one per 1 ms) gave 29 / 0.08 / 8.4 % with random.
     limits = {
-        "random": ([0.01, 0.001, 0.001], [0.08, 0.003, 0.003]),
-        "3 kN": ([0.01, 0.001, 0.001], [0.04, 0.003, 0.003]),
+        "random": ([0.01, 3e-5, 0.002], [0.06, 1e-4, 0.005]),
+        "3 kN": ([0.025, 2e-4, 0.0025], [0.08, 7e-4, 0.007]),
     }
     steps = 100  # 0.5 s
     for kind, (norm_max, peak_max) in limits.items():
