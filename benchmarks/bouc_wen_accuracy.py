@@ -22,7 +22,6 @@ reference's RMS. Several seeds are pooled (norms over all samples of all seeds).
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
 
@@ -89,10 +88,8 @@ def measure(seconds, seeds, dts, ref_dt, kinds):
                 runs.setdefault(dt, []).append(run(dt, cmd, prof, seed))
         ref = np.concatenate(runs[ref_dt])
         for dt in (2 * ref_dt, *dts):
-            t0 = time.perf_counter()
             norm, peak = errors(np.concatenate(runs[dt]), ref)
             rows.append((kind, dt, norm, peak))
-            del t0
     return rows
 
 
@@ -116,7 +113,8 @@ def main(argv=None) -> int:
     print("| command | physics_dt | " + " | ".join(LABELS) + " |")
     print("|---|---:|" + "---:|" * len(LABELS))
     for kind, dt, norm, peak in rows:
-        cells = " | ".join(f"{100 * n:.2f} % ({100 * m:.1f} %)" for n, m in zip(norm, peak))
+        pairs = zip(norm, peak, strict=True)
+        cells = " | ".join(f"{100 * n:.2f} % ({100 * m:.1f} %)" for n, m in pairs)
         print(f"| {kind} | {1e3 * dt:g} ms | {cells} |")
     return 0
 
