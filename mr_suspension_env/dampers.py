@@ -52,8 +52,11 @@ import numpy as np
 
 from ._core import (
     BW,
+    COEF,
+    COUPLING_STEP,
     MAX_REFINE,
     Z_STEP,
+    _bw_level,
     _history,
     _map_loop,
     bouc_wen_force,
@@ -63,6 +66,7 @@ from ._core import (
 )
 
 __all__ = [
+    "COUPLING_STEP",
     "MAX_REFINE",
     "RATE_STEP",
     "Z_STEP",
@@ -225,6 +229,24 @@ class BoucWen:
         """Substeps per sample interval ``dt`` (s): ``ceil(dt * relaxation_rate / RATE_STEP)``."""
         dt = _positive("dt", dt, "s")
         return max(1, math.ceil(dt * self.relaxation_rate() / RATE_STEP))
+
+    def coupling_substeps(self, dt: float, params=None, voltage=None) -> int:
+        """Coupling substeps per physics step ``dt`` (s) of a car ``params`` (default: the
+        paper's car) with this damper, ``damper="bouc_wen"``, while the filtered voltage is at
+        most ``voltage`` (V; default ``max_voltage``): the fewest ``2^l`` with ``omega dt /
+        2^l <= COUPLING_STEP``, ``omega = sqrt((alpha dz/dw + k0 + k1) (1/m1 + 1/m2))`` the
+        pre-yield damper's angular frequency on the car's masses (the core's ``_bw_level``).
+        16 for the car's damper at 1 ms and full voltage, 1 at 0 V."""
+        from .params import QuarterCarParams
+
+        dt = _positive("dt", dt, "s")
+        p = QuarterCarParams() if params is None else params
+        if not isinstance(p, QuarterCarParams):
+            raise TypeError(f"params must be a QuarterCarParams, got {type(p).__name__}")
+        v = self.max_voltage if voltage is None else float(self._voltage(voltage))
+        c = np.zeros(COEF.size)
+        c[COEF.rel_gain], c[COEF.dt] = 1.0 / p.m1 + 1.0 / p.m2, dt
+        return 1 << _bw_level(c, self.as_array(), v, v)
 
     def c0(self, voltage):
         """``c0a + c0b u``, N s/m."""

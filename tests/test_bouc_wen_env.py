@@ -12,7 +12,7 @@ import mr_suspension_env  # noqa: F401  (registers the env)
 from benchmarks import bouc_wen_accuracy as accuracy
 from mr_suspension_env import QuarterCarParams, model, road
 from mr_suspension_env._core import CAR
-from mr_suspension_env.dampers import BoucWen
+from mr_suspension_env.dampers import COUPLING_STEP, BoucWen
 from mr_suspension_env.env import INFO_KEYS, MRQuarterCarEnv, MRQuarterCarVectorEnv
 from mr_suspension_env.simulator import EnvConfig
 
@@ -190,6 +190,25 @@ def test_mechanical_energy_on_a_flat_road_does_not_rise():
 
 
 # -- accuracy and robustness ------------------------------------------------------------------
+def test_coupling_substeps_resolve_the_pre_yield_oscillation():
+    """``2^l`` coupling substeps per physics step, the fewest with ``omega tau <= 0.5`` for the
+    pre-yield damper (spring ``alpha A``) on the reduced mass of wheel and body."""
+    bw = BoucWen.for_car(P)
+    omega = np.sqrt(bw.alpha(bw.max_voltage) * bw.A * (1.0 / P.m1 + 1.0 / P.m2))
+    assert 6.0e3 < omega < 6.5e3  # rad/s: about 1 kHz
+    for dt in (2e-3, 1e-3, 5e-4, 2.5e-4, 1e-4):
+        n = bw.coupling_substeps(dt)
+        assert omega * dt / n <= COUPLING_STEP < 2.0 * omega * dt / n
+    assert bw.coupling_substeps(1e-3) == 16
+    assert bw.coupling_substeps(2e-5) == 1  # the reference step of the accuracy test
+    assert bw.coupling_substeps(1e-3, voltage=0.0) == 1  # the off damper is a dashpot
+    assert bw.coupling_substeps(1e-3, voltage=0.5) == 8
+    with pytest.raises(ValueError, match="dt must be finite and > 0"):
+        bw.coupling_substeps(0.0)
+    with pytest.raises(ValueError, match="voltage must be finite and within"):
+        bw.coupling_substeps(1e-3, voltage=3.0)
+
+
 def test_default_step_matches_a_fine_reference_sample_by_sample():
     """The default settings (1 ms physics step) against the same env at a 0.02 ms step (whose
     own error, against 0.04 ms, is below 0.1 % in every signal: ``benchmarks.bouc_wen_accuracy``),
