@@ -114,7 +114,7 @@ def main(argv=None) -> int:
     print("|---|---:|" + "---:|" * len(LABELS))
     for kind, dt, norm, peak in rows:
         pairs = zip(norm, peak, strict=True)
-        cells = " | ".join(f"{100 * n:.2f} % ({100 * m:.1f} %)" for n, m in pairs)
+        cells = " | ".join(f"{100 * n:.3g} % ({100 * m:.3g} %)" for n, m in pairs)
         print(f"| {kind} | {1e3 * dt:g} ms | {cells} |")
     return 0
 
