@@ -180,8 +180,9 @@ COUPLING_STEP = 0.5
 the angular frequency of the pre-yield damper as a spring on the car's masses (see
 :func:`_bw_level`): each physics substep is split into ``2^l`` coupling substeps, the fewest
 that meet it (at most ``2^LEVELS``). 16 per 1 ms at the car's full voltage; the 5 ms samples of
-body acceleration are then within 0.3 % (norm) of a 0.02 ms reference with a command switching
-every period (``python -m benchmarks.bouc_wen_accuracy``)."""
+body acceleration are then within 0.44 % (norm; largest sample 3.2 % of the RMS) of a 0.02 ms
+reference with a command switching every period, against 26 % with one coupling substep per
+1 ms (``python -m benchmarks.bouc_wen_accuracy``, 2 s on 2 roads)."""
 
 # Every coefficient of a discretised car, packed in one float64 array (numba's call overhead
 # grows with the number of arguments). ``*_phi`` etc. hold one block per bisection level.
