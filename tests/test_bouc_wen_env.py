@@ -217,7 +217,7 @@ def test_default_step_matches_a_fine_reference_sample_by_sample():
     yield force every period (a yield transition in most periods) and a constant 3 kN. Limits:
     about twice the errors measured (norm ``||x - x_ref|| / ||x_ref||``, and the largest
     sample error over the RMS), in the order body acc, tire load, travel."""
-    # measured (python -m pytest, this test's records): random 0.49 / 0.0014 / 0.097 %
+    # measured on this test's records and functions: random 0.49 / 0.0014 / 0.097 %
     # (largest 2.8 / 0.005 / 0.24 %), 3 kN 1.2 / 0.009 / 0.12 % (4.2 / 0.03 / 0.34 %); the
     # code before the coupling substep (one per 1 ms) gave 29 / 0.08 / 8.4 % with random.
     limits = {
