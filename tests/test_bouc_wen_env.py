@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 import mr_suspension_env  # noqa: F401  (registers the env)
+from benchmarks import bouc_wen_accuracy as accuracy
 from mr_suspension_env import EnvConfig, QuarterCarParams, model, road
 from mr_suspension_env._core import CAR
-from mr_suspension_env.dampers import BoucWen
+from mr_suspension_env.dampers import COUPLING_STEP, BoucWen
 from mr_suspension_env.env import INFO_KEYS, MRQuarterCarEnv, MRQuarterCarVectorEnv
 
 P = QuarterCarParams()
@@ -19,16 +20,6 @@ FY_MAX = P.max_yield_force
 BW = dict(damper="bouc_wen")
 SHORT = dict(BW, episode_seconds=0.5)
 KEYS = ("body_acc", "tire_load", "susp_defl")
-
-
-def _smooth_profile(seed: int, n: int = 2001, spacing: float = 0.01, speed: float = 20.0):
-    """A smooth road (sum of sines, 0.7-25 Hz at ``speed``, ~1 cm) that every physics step
-    samples without aliasing, so runs at different steps see the same road."""
-    rng = np.random.default_rng(seed)
-    t = np.arange(n) * spacing / speed
-    freq = np.geomspace(0.7, 25.0, 12)
-    phase = rng.uniform(0.0, 2.0 * np.pi, freq.size)
-    return sum(0.01 / f * np.sin(2 * np.pi * f * t + p) for f, p in zip(freq, phase, strict=True))
 
 
 def _bw_force(bw: BoucWen, buf, i=0):
@@ -198,32 +189,51 @@ def test_mechanical_energy_on_a_flat_road_does_not_rise():
 
 
 # -- accuracy and robustness ------------------------------------------------------------------
-def _run(physics_dt, commands, profile):
-    env = MRQuarterCarEnv(damper="bouc_wen", physics_dt=physics_dt, episode_seconds=1.0)
-    env.reset(seed=0, options={"road_profile": profile, "road_spacing": 0.01})
-    out = []
-    for c in commands:
-        info = env.step([c])[4]
-        out.append([info[k] for k in KEYS])
-    return np.array(out)
+def test_coupling_substeps_resolve_the_pre_yield_oscillation():
+    """``2^l`` coupling substeps per physics step, the fewest with ``omega tau <= 0.5`` for the
+    pre-yield damper (spring ``alpha A``) on the reduced mass of wheel and body."""
+    bw = BoucWen.for_car(P)
+    omega = np.sqrt(bw.alpha(bw.max_voltage) * bw.A * (1.0 / P.m1 + 1.0 / P.m2))
+    assert 6.0e3 < omega < 6.5e3  # rad/s: about 1 kHz
+    for dt in (2e-3, 1e-3, 5e-4, 2.5e-4, 1e-4):
+        n = bw.coupling_substeps(dt)
+        assert omega * dt / n <= COUPLING_STEP < 2.0 * omega * dt / n
+    assert bw.coupling_substeps(1e-3) == 16
+    assert bw.coupling_substeps(2e-5) == 1  # the reference step of the accuracy test
+    assert bw.coupling_substeps(1e-3, voltage=0.0) == 1  # the off damper is a dashpot
+    assert bw.coupling_substeps(1e-3, voltage=0.5) == 8
+    with pytest.raises(ValueError, match="dt must be finite and > 0"):
+        bw.coupling_substeps(0.0)
+    with pytest.raises(ValueError, match="voltage must be finite and within"):
+        bw.coupling_substeps(1e-3, voltage=3.0)
 
 
-def test_converges_with_the_physics_step_sample_by_sample():
-    """Against a 0.1 ms run on the same smooth road at a constant command: RMS error of each
-    sampled signal over its RMS. The states (travel, tire load) are within 0.3 % at the default
-    1 ms; body acceleration, which contains the damper force at the instant (its stiff
-    pre-yield dashpot c1 is not resolved at 1 ms), within 2 %, and every error shrinks as the
-    step does."""
-    profile = _smooth_profile(2001)
-    commands = np.full(200, 3000.0)
-    ref = _run(1e-4, commands, profile)
-    rms = np.sqrt(np.mean(ref**2, axis=0))
-    err = {
-        dt: np.sqrt(np.mean((_run(dt, commands, profile) - ref) ** 2, axis=0)) / rms
-        for dt in (1e-3, 5e-4, 2.5e-4)
+def test_default_step_matches_a_fine_reference_sample_by_sample():
+    """The default settings (1 ms physics step) against the same env at a 0.02 ms step (whose
+    own error, against 0.04 ms, is below 0.1 % in every signal: ``benchmarks.bouc_wen_accuracy``),
+    every 5 ms sample, on two class C roads at 20 m/s (1 ms samples, linear in between: the
+    same road at every step) with the same start and open-loop commands: a new uniformly random
+    yield force every period (a yield transition in most periods) and a constant 3 kN. Limits:
+    about twice the errors measured (norm ``||x - x_ref|| / ||x_ref||``, and the largest
+    sample error over the RMS), in the order body acc, tire load, travel."""
+    # measured on this test's records and functions: random 0.49 / 0.0014 / 0.097 %
+    # (largest 2.8 / 0.005 / 0.24 %), 3 kN 1.2 / 0.009 / 0.12 % (4.2 / 0.03 / 0.34 %); the
+    # code before the coupling substep (one per 1 ms) gave 29 / 0.08 / 8.4 % with random.
+    limits = {
+        "random": ([0.01, 3e-5, 0.002], [0.06, 1e-4, 0.005]),
+        "3 kN": ([0.025, 2e-4, 0.0025], [0.08, 7e-4, 0.007]),
     }
-    assert np.all(err[1e-3] < [0.02, 0.003, 0.003])
-    assert np.all(err[2.5e-4] < err[5e-4]) and np.all(err[5e-4] < err[1e-3])
+    steps = 100  # 0.5 s
+    for kind, (norm_max, peak_max) in limits.items():
+        got, ref = [], []
+        for seed in (0, 1):
+            prof = accuracy.profile(steps * accuracy.CONTROL_DT, seed)
+            cmd = accuracy.commands(kind, steps, seed)
+            got.append(accuracy.run(1e-3, cmd, prof, seed))
+            ref.append(accuracy.run(2e-5, cmd, prof, seed))
+        norm, peak = accuracy.errors(np.concatenate(got), np.concatenate(ref))
+        assert np.all(norm < norm_max), (kind, norm)
+        assert np.all(peak < peak_max), (kind, peak)
 
 
 def test_no_nan_under_extreme_commands():
