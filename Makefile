@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint bench report docs clean
+.PHONY: run test test-slow test-all bench report docs clean
 
 $(STAMP): pyproject.toml
 	test -d $(VENV) || $(PY) -m venv $(VENV)
@@ -19,10 +19,23 @@ run: $(STAMP)
 	$(BIN)/python train.py --run-dir $$dir && \
 	$(BIN)/python train.py evaluate --model $$dir --out $$dir
 
+# one pytest worker per CPU; a file's tests stay on one worker (they share module fixtures)
+PYTEST := $(BIN)/python -m pytest -n auto --dist loadfile
+
+# lint, then the fast tier (everything not marked slow)
 test: $(STAMP)
 	$(BIN)/python -m ruff check .
 	$(BIN)/python -m ruff format --check .
-	$(BIN)/python -m pytest
+	$(PYTEST)
+
+# the slow tier: trainings in subprocesses, PostgreSQL (when MR_TEST_POSTGRES_URL or the
+# server binaries are there), the headline numbers recomputed, and the fuzzing at full budget
+test-slow: $(STAMP)
+	$(PYTEST) -m slow
+	MR_FUZZ_SCALE=1 $(PYTEST) tests/test_fuzz.py
+
+# the full suite
+test-all: test test-slow
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks.env_speed

@@ -42,6 +42,7 @@ def tiny_run(tmp_path_factory) -> Path:
     return run
 
 
+@pytest.mark.slow  # a training killed and resumed in subprocesses
 def test_kill_9_then_resume_completes_the_run(tmp_path):
     run = tmp_path / "run"
     cmd = [sys.executable, str(ROOT / "train.py"), "--timesteps", str(STEPS), "--seed", "3",

@@ -50,7 +50,9 @@ except ImportError:  # pragma: no cover - not on POSIX
 ENV_ID = mr_suspension_env.ENV_ID
 ALLOWED = (ValueError, TypeError, gym.error.Error)
 GOOD = ("accepted", "refused")
-SCALE = float(os.environ.get("MR_FUZZ_SCALE", "1"))
+# The default tier fuzzes a quarter of each budget; `make test-slow` runs the full budgets
+# (MR_FUZZ_SCALE=1) and the long campaign.
+SCALE = float(os.environ.get("MR_FUZZ_SCALE", "0.25"))
 LONG_STEPS = int(float(os.environ.get("MR_FUZZ_STEPS", "1e6")))
 # Short episodes keep a case cheap and make episode ends (truncation, autoreset) frequent.
 BASE = dict(control_dt=0.005, physics_dt=0.001, episode_seconds=0.1)

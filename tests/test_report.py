@@ -161,6 +161,7 @@ def test_report_without_bound_or_curves_says_so(report):
     assert not (report.parent / "learning_curves.png").exists()
 
 
+@pytest.mark.slow  # a full report with a bound
 def test_bound_is_a_table_row_with_the_gap_column_and_a_pareto_point(full_report, tiny_bound):
     text = full_report.read_text()
     header = next(line for line in text.splitlines() if line.startswith("| policy | body acc"))
@@ -184,6 +185,7 @@ def test_bound_is_a_table_row_with_the_gap_column_and_a_pareto_point(full_report
     assert "Pareto-dominated by bound" not in pareto
 
 
+@pytest.mark.slow  # a full report and a training run
 def test_learning_curve_figure_from_a_run(full_report, curve_run):
     assert "![Learning curves](learning_curves.png)" in full_report.read_text()
     path = full_report.parent / "learning_curves.png"

@@ -42,17 +42,21 @@ def _tiny_config(timesteps=1024, seed=1):
 @pytest.mark.parametrize(
     "recipe",
     [
-        [],  # make run: PPO from scratch
-        [
-            "--conf-file",
-            str(ROOT / "hyperparams" / "ppo_bc.yml"),
-            "--set",
-            "pretrain.samples=2000",
-            "--set",
-            "pretrain.epochs=2",
-            "--set",
-            "pretrain.critic_warmup=256",
-        ],  # the behaviour-cloning option  # fmt: skip
+        pytest.param([], id="make-run"),  # PPO from scratch
+        pytest.param(
+            [
+                "--conf-file",
+                str(ROOT / "hyperparams" / "ppo_bc.yml"),
+                "--set",
+                "pretrain.samples=2000",
+                "--set",
+                "pretrain.epochs=2",
+                "--set",
+                "pretrain.critic_warmup=256",
+            ],
+            marks=pytest.mark.slow,
+            id="behaviour-cloning",
+        ),
     ],
 )
 def test_cli_smoke_run_writes_results(tmp_path, recipe):

@@ -52,6 +52,7 @@ def _check_study(storage: str, study: str) -> None:
     assert len({t.user_attrs["train_seed"] for t in trials}) == 2 * TRIALS
 
 
+@pytest.mark.slow  # two tuning processes
 def test_two_workers_share_a_fresh_sqlite_study(tmp_path):
     storage = f"sqlite:///{tmp_path}/db/optuna.db"  # neither the file nor its folder exist
     _two_workers(storage, "s", tmp_path)
@@ -105,6 +106,7 @@ def postgres_url():
         shutil.rmtree(home, ignore_errors=True)
 
 
+@pytest.mark.slow  # a PostgreSQL server and two tuning processes
 def test_two_workers_share_a_postgresql_study(tmp_path, postgres_url):
     study = f"pg-{uuid.uuid4().hex[:8]}"
     _two_workers(postgres_url, study, tmp_path)

@@ -36,6 +36,7 @@ def _zoo(module: str, args: list[str], cwd: Path) -> str:
     return res.stdout
 
 
+@pytest.mark.slow  # two zoo trainings in subprocesses
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
 def test_zoo_trains_on_the_yaml_unchanged_and_enjoys_the_result(tmp_path, algo):
     pytest.importorskip("rl_zoo3", reason="the zoo extra is not installed")
