@@ -202,6 +202,9 @@ class Simulator:
         damper's range ``[0, Fy_max]``. With threads opted in
         (:func:`mr_suspension_env.set_num_threads`), a batch of several blocks of cars is
         split into runs stepped on several threads, with the same result bit for bit."""
+        # float32 -> float64 is exact, and one dtype means one compiled signature of the core
+        # (each costs about a minute of compilation on a fresh install)
+        command = np.ascontiguousarray(command, dtype=np.float64)
         if self.n < 2 * _core.BLOCK:  # one run (_threads.split): the scalar env's fast path
             status = _core.step(self.coef, self.n_steps, self.ahead, command, *self._arrays())
         else:

@@ -32,7 +32,7 @@ def seed_values():
 def pytest_configure(config):
     """With xdist workers (``make test``): compile the physics core once, in the process that
     starts them, so that each worker loads numba's cache instead of compiling the same code
-    at the same time (about 80 s of CPU each on a fresh clone)."""
+    at the same time (about 70 s of CPU each on a fresh clone)."""
     if hasattr(config, "workerinput") or not config.getoption("numprocesses", None):
         return
     import gymnasium as gym
@@ -46,6 +46,5 @@ def pytest_configure(config):
         env.close()
         envs = gym.make_vec(mr_suspension_env.ENV_ID, num_envs=2, **kwargs)
         envs.reset(seed=0)
-        for dtype in (np.float32, np.float64):
-            envs.step(np.full((2, 1), 100.0, dtype))
+        envs.step(np.full((2, 1), 100.0, np.float32))
         envs.close()
