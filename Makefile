@@ -9,7 +9,9 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	test -d $(VENV) || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install --upgrade pip
-	$(BIN)/python -m pip install -e '.[dev]'
+	# no .pyc precompilation of the ~150 packages (torch alone is thousands of files): it halves
+	# the install, and Python compiles what it imports on first use
+	$(BIN)/python -m pip install --no-compile -e '.[dev]'
 	touch $(STAMP)
 
 # Training ends on validation roads; the benchmark it prints last, on the evaluation roads, is
