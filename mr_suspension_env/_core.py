@@ -1137,12 +1137,15 @@ def check_step(n_steps, actions, step_index, active):  # pragma: no cover - comp
     return 0
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
-def _step_range(
+@numba.njit(cache=True, nogil=True)
+def step_cars(
     c, n_steps, ahead, actions, buf, step_index, rng, ring, replay, flags, envk, obs, info, i0, i1
 ):  # pragma: no cover - compiled
-    """The body of :func:`step_cars`, inlined into it and into :func:`step`: a call passing 15
-    arrays cost the scalar env a few tenths of a microsecond per step."""
+    """:func:`step` for the cars ``i0 .. i1 - 1`` (``i0`` a multiple of the block size):
+    each block of cars is advanced, counted and observed. Touches no other car's columns,
+    so disjoint ranges can run on several threads at once (it holds no GIL), with the same
+    result as one call, bit for bit. Returns the number of episodes ended. Check the batch
+    with :func:`check_step` first."""
     n_sub = (c.size - COEF.period_w) // 6 - 1
     active = flags[0]
     max_yield = c[COEF.max_yield]
@@ -1191,34 +1194,6 @@ def _step_range(
 
 
 @numba.njit(cache=True, nogil=True)
-def step_cars(
-    c, n_steps, ahead, actions, buf, step_index, rng, ring, replay, flags, envk, obs, info, i0, i1
-):  # pragma: no cover - compiled
-    """:func:`step` for the cars ``i0 .. i1 - 1`` (``i0`` a multiple of the block size):
-    each block of cars is advanced, counted and observed. Touches no other car's columns,
-    so disjoint ranges can run on several threads at once (it holds no GIL), with the same
-    result as one call, bit for bit. Returns the number of episodes ended. Check the batch
-    with :func:`check_step` first."""
-    return _step_range(
-        c,
-        n_steps,
-        ahead,
-        actions,
-        buf,
-        step_index,
-        rng,
-        ring,
-        replay,
-        flags,
-        envk,
-        obs,
-        info,
-        i0,
-        i1,
-    )
-
-
-@numba.njit(cache=True, nogil=True)
 def step(c, n_steps, ahead, actions, buf, step_index, rng, ring, replay, flags, envk, obs, info):
     """One control period of a batch of cars, with their observations, rewards and info.
 
@@ -1237,8 +1212,25 @@ def step(c, n_steps, ahead, actions, buf, step_index, rng, ring, replay, flags, 
     if status != 0:
         return status
     n = buf.shape[1]
-    return _step_range(
-        c, n_steps, ahead, actions, buf, step_index, rng, ring, replay, flags, envk, obs, info, 0, n
+    # A call, not the body inlined: one compilation serves this and the threaded path (the
+    # first car as an int64, not the literal 0, so that the two calls have one signature).
+    first = np.int64(0)
+    return step_cars(
+        c,
+        n_steps,
+        ahead,
+        actions,
+        buf,
+        step_index,
+        rng,
+        ring,
+        replay,
+        flags,
+        envk,
+        obs,
+        info,
+        first,
+        n,
     )
 
 

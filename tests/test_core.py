@@ -210,6 +210,7 @@ def _definite_events(n_cars=512, periods=6, seed=5):
     return c, cases
 
 
+@pytest.mark.slow  # compiles five of the core's internals on their own (~80 s fresh)
 def test_an_event_is_bisected_from_a_guess_with_the_same_result():
     """The event substep starts its bisection at a guess of the event's chunk; the result is
     the plain bisection's bit for bit. The guess is checked against the event located by
