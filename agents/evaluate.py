@@ -22,6 +22,7 @@ import csv
 import json
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -62,11 +63,13 @@ __all__ = [
     "pareto_dominates",
     "relative_to",
     "robustness",
+    "out_of_distribution_scenarios",
     "robustness_scenarios",
     "run_episode",
     "save_results",
     "score",
     "verdict",
+    "versus_skyhook",
 ]
 
 EVAL_SEED = seeds.EVAL_SEED
@@ -421,6 +424,46 @@ SIM_TO_REAL_LABELS = {
     "bingham_lag": "(b) Bingham, 15 ms lag",
     "bouc_wen": "(c) Bouc-Wen",
 }
+
+
+def out_of_distribution_scenarios() -> dict[str, dict]:
+    """One-at-a-time departures outside the ranges the shipped generalist was trained on
+    (speeds 10-30 m/s, all masses x0.8-1.5, all stiffnesses x0.7-1.3, class C, the nominal
+    tire and inherent damping, the Bingham damper without lag). A policy homogeneous of degree
+    one in the motion (the generalist) acts alike on every class and speed, so ``class F`` and
+    ``40 m/s`` equal the nominal cell for it by construction; the others are new cars or
+    dampers. Keys are labels, values the ``env_kwargs`` of :func:`evaluate`."""
+    p = QuarterCarParams()
+    return {
+        "masses x0.6": {"params": p.scaled(mass=0.6)},
+        "masses x1.8": {"params": p.scaled(mass=1.8)},
+        "stiffnesses x0.5": {"params": p.scaled(stiffness=0.5)},
+        "stiffnesses x1.6": {"params": p.scaled(stiffness=1.6)},
+        "tire stiffness x0.7": {"params": replace(p, k1=0.7 * p.k1)},
+        "c2 x0.6": {"params": replace(p, c2=0.6 * p.c2)},
+        "40 m/s": {"speed": 40.0},
+        "class F": {"road_class": "F"},
+        "15 ms lag": SIM_TO_REAL["bingham_lag"],
+        "Bouc-Wen": SIM_TO_REAL["bouc_wen"],
+    }
+
+
+def versus_skyhook(
+    policy: Policy,
+    scenarios: Mapping[str, dict],
+    n_roads: int = 20,
+    seed: int = EVAL_SEED,
+    **env_kwargs,
+) -> dict[str, list[float]]:
+    """Per scenario (``env_kwargs`` added to each), ``policy`` against ``Skyhook()`` (its
+    default gain) on the same roads: the RMS of each of :data:`CORE_METRICS` in % of
+    sky-hook's (negative: better), then the cost (``-mean_return``) in % of sky-hook's."""
+    out = {}
+    for label, kwargs in scenarios.items():
+        pair = {"policy": policy, "skyhook": Skyhook()}
+        mine, sky = compare(pair, n_roads=n_roads, seed=seed, **kwargs, **env_kwargs)
+        out[label] = [100.0 * (mine[k] / sky[k] - 1.0) for k in (*CORE_METRICS, "mean_return")]
+    return out
 
 
 def sim_to_real(

@@ -11,6 +11,7 @@ margin over all cells and metrics.
 
     python -m benchmarks.generalist RUN_DIR [RUN_DIR ...]     # validation roads 2000-2039
     python -m benchmarks.generalist shipped --seed 10000 --n-roads 20   # reported numbers
+    python -m benchmarks.generalist shipped --seed 10000 --n-roads 20 --ood  # untrained cells
 
 ``RUN_DIR`` is a ``train.py`` run folder (``RUN_DIR@1000000`` one of its checkpoints,
 ``RUN_DIR@all`` every one), ``shipped`` / ``specialist`` for the shipped policies, or
@@ -30,15 +31,14 @@ from pathlib import Path
 
 import yaml
 
-from agents import load_pretrained
+from agents import evaluate, load_pretrained
 from agents.baselines import Skyhook
 from agents.config import algo_class
-from agents.evaluate import CORE_METRICS, SIM_TO_REAL, compare, robustness_scenarios
+from agents.evaluate import SIM_TO_REAL, robustness_scenarios
 from agents.sb3 import LearnedPolicy, YieldForceMap
 from agents.training import load_policy, one_torch_thread
 from agents.tuning import VALIDATION_SEED
 
-KEYS = CORE_METRICS
 LABELS = ("body acc", "tire load", "travel")
 
 
@@ -53,18 +53,8 @@ def cells() -> dict[str, dict]:
 
 
 def cell_versus_skyhook(policy, n_roads: int, seed: int, **env_kwargs) -> list[float]:
-    """[body, tire, travel] RMS in % vs ``Skyhook()`` on the same roads in one cell, then the
-    policy's return vs sky-hook's (cost ratio in %)."""
-    pair = {"policy": policy, "skyhook": Skyhook()}
-    mine, sky = compare(pair, n_roads=n_roads, seed=seed, **env_kwargs)
-    return [100.0 * (mine[k] / sky[k] - 1.0) for k in (*KEYS, "mean_return")]
-
-
-def versus_skyhook(policy, n_roads: int, seed: int) -> dict[str, list[float]]:
-    """Cell label -> :func:`cell_versus_skyhook` for every cell of :func:`cells`."""
-    return {
-        label: cell_versus_skyhook(policy, n_roads, seed, **kw) for label, kw in cells().items()
-    }
+    """:func:`agents.evaluate.versus_skyhook` in one cell."""
+    return evaluate.versus_skyhook(policy, {"cell": env_kwargs}, n_roads, seed)["cell"]
 
 
 def policies(name: str):
@@ -110,11 +100,18 @@ def main(argv=None) -> None:
     ap.add_argument("runs", nargs="+", help="run folders, or shipped / specialist / skyhook")
     ap.add_argument("--seed", type=int, default=VALIDATION_SEED, help="first road seed")
     ap.add_argument("--n-roads", type=int, default=40, help="roads per cell (default 40)")
+    ap.add_argument(
+        "--ood",
+        action="store_true",
+        help="the cells outside the generalist's training ranges "
+        "(agents.evaluate.out_of_distribution_scenarios) instead of the robustness cells",
+    )
     args = ap.parse_args(argv)
     one_torch_thread()
     for name, policy in (item for run in args.runs for item in policies(run)):
         start = time.perf_counter()
-        table = versus_skyhook(policy, args.n_roads, args.seed)
+        scenarios = evaluate.out_of_distribution_scenarios() if args.ood else cells()
+        table = evaluate.versus_skyhook(policy, scenarios, args.n_roads, args.seed)
         print(f"\n{name} (seeds {args.seed}-{args.seed + args.n_roads - 1}), % vs sky-hook")
         print("| cell | " + " | ".join(LABELS) + " | cost |")
         print("|---|---:|---:|---:|---:|")

@@ -15,7 +15,15 @@ from test_analysis import _seed_laplace
 from agents.baselines import Skyhook
 from agents.callbacks import read_learning_curve
 from agents.compensation import StatePredictor
-from agents.evaluate import EVAL_SEED, all_baselines, bump_table, compare, sim_to_real
+from agents.evaluate import (
+    EVAL_SEED,
+    all_baselines,
+    bump_table,
+    compare,
+    out_of_distribution_scenarios,
+    sim_to_real,
+    versus_skyhook,
+)
 from agents.oracle import bound
 from agents.report import BUMP, C_SKY_BODE, find_learning_curves, make_report, simulate
 from agents.training import resolve_config, train
@@ -235,7 +243,10 @@ def test_every_episode_runs_once(counted):
     # bump (n), and for sim-to-real the predictor on the benchmark's damper and all n + 1 on
     # the two others. The PSD, the sweep's 2000 N s/m and passive reference and sim-to-real's
     # damper (a) reuse the benchmark's traces: running them again would repeat a call above.
-    assert len(calls) == 3 + n + 2 + n + 1 + 2 * (n + 1)
+    # The out-of-distribution cells run the policy and sky-hook in each cell but the two
+    # dampers, whose episodes are sim-to-real's.
+    ood = len(out_of_distribution_scenarios()) - 2
+    assert len(calls) == 3 + n + 2 + n + 1 + 2 * (n + 1) + 2 * ood
 
 
 def test_scores_of_the_kept_traces_are_the_evaluate_functions(counted):
@@ -247,3 +258,6 @@ def test_scores_of_the_kept_traces_are_the_evaluate_functions(counted):
     assert results.bump_rows == bump_table(policies, **BUMP)
     predicted = {**policies, results.predicted: StatePredictor(policies["learned"])}
     assert results.transfer == sim_to_real(predicted, n_roads=2, episode_seconds=2.0)
+    ood = versus_skyhook(policies["learned"], out_of_distribution_scenarios(), 2, EVAL_SEED,
+                         episode_seconds=2.0)  # fmt: skip
+    assert results.ood == ood

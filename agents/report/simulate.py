@@ -23,11 +23,13 @@ from ..compensation import LATE_DAMPER_HORIZON, StatePredictor
 from ..evaluate import (
     BENCHMARK_METRICS,
     BUMP_METRICS,
+    CORE_METRICS,
     EVAL_SEED,
     SIM_TO_REAL,
     all_baselines,
     bump_score,
     bump_trace,
+    out_of_distribution_scenarios,
     relative_to,
     run_episode,
     score,
@@ -168,6 +170,8 @@ class Results:
     bump: dict[str, dict]  # every baseline and the policy: bump traces
     bump_rows: list[dict]
     transfer: dict[str, list[dict]]  # agents.evaluate.sim_to_real result
+    # agents.evaluate.versus_skyhook of the policy in the out-of-distribution cells
+    ood: dict[str, list[float]]
     predicted: str  # label of the policy behind StatePredictor in transfer
     psd_freq: np.ndarray  # Hz
     psd: dict[str, np.ndarray]  # trio: body-acceleration PSD pooled over bench, (m/s²)²/Hz
@@ -210,8 +214,8 @@ def run(
 ) -> Results:
     """Run every episode of the report once: the baselines and ``policy`` on the benchmark
     roads (``budget.n_roads`` from ``EVAL_SEED``), the sky-hook sweep, the bump, the
-    sim-to-real dampers, the time window and the animation. ``bound``: an
-    :func:`agents.oracle.bound` result on the same roads, added as a row."""
+    sim-to-real dampers, the out-of-distribution cells, the time window and the animation.
+    ``bound``: an :func:`agents.oracle.bound` result on the same roads, added as a row."""
     bench_kw = {"episode_seconds": budget.seconds}
     policies = {**all_baselines(), policy_name: policy}
     trio = {name: policies[name] for name in ("passive", "skyhook", policy_name)}
@@ -260,6 +264,20 @@ def run(
         scorer = functools.partial(score, params=kw.get("params"))
         transfer[damper] = _rows(traces, scorer, traces["passive"], BENCHMARK_METRICS)
 
+    # the out-of-distribution cells; the two dampers' are sim-to-real's (b) and (c)
+    ood = {}
+    for label, kw in out_of_distribution_scenarios().items():
+        done = next((rows for d, rows in transfer.items() if kw and SIM_TO_REAL[d] == kw), None)
+        if done is None:
+            pair = (("skyhook", trio["skyhook"]), (policy_name, policy))
+            cell = {n: run_episode(p, budget.n_roads, EVAL_SEED, **kw, **bench_kw) for n, p in pair}
+            done = _rows(
+                cell, functools.partial(score, params=kw.get("params")), cell["skyhook"], []
+            )
+        by = {row["policy"]: row for row in done}
+        mine, sky = by[policy_name], by["skyhook"]
+        ood[label] = [100.0 * (mine[k] / sky[k] - 1.0) for k in (*CORE_METRICS, "mean_return")]
+
     psd_freq, psd = _spectra({name: bench[name] for name in trio})
     return Results(
         policy_name=policy_name,
@@ -272,6 +290,7 @@ def run(
         bump=bump,
         bump_rows=bump_rows,
         transfer=transfer,
+        ood=ood,
         predicted=predicted,
         psd_freq=psd_freq,
         psd=psd,

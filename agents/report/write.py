@@ -326,6 +326,22 @@ def _sim_to_real(r: Results) -> str:
     return note + "\n\n" + sim_to_real_table(r.transfer)
 
 
+def _out_of_distribution(r: Results) -> str:
+    note = (
+        f"{r.policy_name} against sky-hook (its default gain) in cells outside the shipped "
+        "generalist's training ranges (`agents.evaluate.out_of_distribution_scenarios`), on "
+        "the benchmark roads; RMS in % of sky-hook's (negative: better), **bold** where worse."
+    )
+    lines = [
+        "| cell | body acc | tire load | travel | cost |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for label, pct in r.ood.items():
+        cells = [f"**{p:+.2f}**" if p > 0 else f"{p:+.2f}" for p in pct[:3]]
+        lines.append(f"| {label} | " + " | ".join(cells) + f" | {pct[3]:+.2f} |")
+    return note + "\n\n" + "\n".join(lines)
+
+
 def markdown(
     r: Results, *, figures: list[Figure], source: str, command: str, fast: bool, seconds: float
 ) -> str:
@@ -359,4 +375,5 @@ def markdown(
         if fig.file == "bump.png":
             parts += ["### Bump table", format_table(r.bump_rows, BUMP_METRICS)]
     parts += ["## Sim-to-real: other dampers", _sim_to_real(r)]
+    parts += ["## Outside the training distribution", _out_of_distribution(r)]
     return "\n\n".join(parts) + "\n"
