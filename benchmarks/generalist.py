@@ -31,10 +31,15 @@ from pathlib import Path
 
 import yaml
 
-from agents import evaluate, load_pretrained
+from agents import load_pretrained
 from agents.baselines import Skyhook
 from agents.config import algo_class
-from agents.evaluate import SIM_TO_REAL, robustness_scenarios
+from agents.evaluate import (
+    SIM_TO_REAL,
+    out_of_distribution_scenarios,
+    robustness_scenarios,
+    versus_skyhook,
+)
 from agents.sb3 import LearnedPolicy, YieldForceMap
 from agents.training import load_policy, one_torch_thread
 from agents.tuning import VALIDATION_SEED
@@ -54,7 +59,7 @@ def cells() -> dict[str, dict]:
 
 def cell_versus_skyhook(policy, n_roads: int, seed: int, **env_kwargs) -> list[float]:
     """:func:`agents.evaluate.versus_skyhook` in one cell."""
-    return evaluate.versus_skyhook(policy, {"cell": env_kwargs}, n_roads, seed)["cell"]
+    return versus_skyhook(policy, {"cell": env_kwargs}, n_roads, seed)["cell"]
 
 
 def policies(name: str):
@@ -110,8 +115,8 @@ def main(argv=None) -> None:
     one_torch_thread()
     for name, policy in (item for run in args.runs for item in policies(run)):
         start = time.perf_counter()
-        scenarios = evaluate.out_of_distribution_scenarios() if args.ood else cells()
-        table = evaluate.versus_skyhook(policy, scenarios, args.n_roads, args.seed)
+        scenarios = out_of_distribution_scenarios() if args.ood else cells()
+        table = versus_skyhook(policy, scenarios, args.n_roads, args.seed)
         print(f"\n{name} (seeds {args.seed}-{args.seed + args.n_roads - 1}), % vs sky-hook")
         print("| cell | " + " | ".join(LABELS) + " | cost |")
         print("|---|---:|---:|---:|---:|")
