@@ -112,7 +112,7 @@ def _objective(trial, timesteps, seed, n_roads, fixed, fixed_env) -> float:
 
 
 def storage_url(storage: str | None) -> str | None:
-    """``storage`` with a driver SQLAlchemy can load here: a bare ``postgresql://`` means
+    """``storage`` with a driver SQLAlchemy can load: a bare ``postgresql://`` means
     psycopg2 to SQLAlchemy, and the tune extra ships psycopg (3)."""
     if storage and storage.startswith(("postgresql://", "postgres://")):
         try:
