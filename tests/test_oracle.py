@@ -85,11 +85,13 @@ def _errors(physics_dt, width=0.0):
 
 def test_torch_model_follows_the_env_with_the_same_forces():
     # The implicit (time-stepping) damper places stick/slip events at substep ends, the env
-    # within 1/128 of a substep: at the env's 1 ms substep the trajectories agree within a
-    # few per cent RMS, the episode cost within 1 %, and the error shrinks with the substep.
+    # within 1/128 of a substep. At the env's 1 ms substep (docs/oracle.md: RMS errors 0.58 %,
+    # 1.09 %, 0.37 %, episode cost 0.03 %) the limits are about twice those, and the error
+    # shrinks with the substep.
     coarse = _errors(0.001)
-    assert max(coarse["body_acc"], coarse["susp_defl"], coarse["tire_load"]) < 0.03, coarse
-    assert coarse["cost"] < 0.01, coarse
+    for key, limit in (("body_acc", 0.012), ("susp_defl", 0.022), ("tire_load", 0.008)):
+        assert coarse[key] < limit, (key, coarse)
+    assert coarse["cost"] < 0.0007, coarse
     fine = _errors(0.00025)
     # first order in the substep (the cost error, a few 1e-4, is a sum of errors of both signs)
     for key in ("body_acc", "susp_defl", "tire_load"):
