@@ -1,0 +1,393 @@
+"""Model-predictive control of the MR damper's yield force, behind SB3's ``predict``.
+
+Same conventions as :mod:`agents.baselines`: the raw observation ``(9,)`` or ``(N, 9)`` (with a
+road preview ``(N, 9 + P)``) in, the commanded yield force ``Fy`` in N out, ``(1,)`` or
+``(N, 1)`` float32 in ``[0, Fy_max]``. Formulation, the causal road expectation and the
+measurements behind the defaults: ``docs/mpc.md``.
+
+Model. The car of :func:`agents.baselines.lqr_model` (paper eq. 6 in the translation-invariant
+state ``z = [x1', x2', x3', x2 - x1, x3 - x1, x1 - y]``), discretised exactly over the control
+period ``h`` with the force ``u`` on the wheel held and the road velocity held (the road linear
+over the period, as the env's first-order hold treats it between its samples). Condensed over
+the horizon ``n``: ``z_k = Phi_k z_0 + Gamma_k U + Omega_k W`` with ``U`` the forces and ``W``
+the expected road velocities of the periods.
+
+Cost: the env's reward, summed over the horizon. Per period, at its end (where the env samples
+its reward), ``q_a (x2''/a_ref)^2 + q_t (k1 (x1 - y)/F_ref)^2 + q_d ((x2 - x1)/d_ref)^2`` with
+``x2'' = C_acc z + D_acc u`` and the passive car's stationary RMS as references (those of the
+env and of :class:`~agents.baselines.ClippedLQR`), plus ``r (u/u_ref)^2``; after the horizon
+the cost-to-go ``z_n' P z_n`` of the discrete LQR of the same stage cost (``scipy``'s DARE).
+
+Semi-active constraint. The realisable set of a period is ``u (x2' - x1') >= 0``,
+``|u| <= Fy_max``. ``formulation="sqp"`` fixes the sign ``s_k`` of each period's predicted
+relative velocity (the first one is measured), so the set becomes the box ``s_k u_k in [0,
+Fy_max]``; it solves that box QP (OSQP), re-predicts the signs from the new forces and repeats
+until they settle. ``formulation="clipped"`` takes the unconstrained optimum's first force and
+clips it to the realisable set: with the Riccati terminal cost it is the discrete LQR (plus a
+road feedforward) for every horizon, clipped.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+import scipy.sparse
+
+from mr_suspension_env import model
+from mr_suspension_env._validation import choice, integer, real
+from mr_suspension_env.params import QuarterCarParams, RoadParams
+
+from .baselines import (
+    BODY_VEL,
+    MOTOR_DEFL,
+    MOTOR_VEL,
+    SUSP_DEFL,
+    SUSP_VEL,
+    TIRE_DEFL,
+    WHEEL_VEL,
+    BaselineController,
+    lqr_model,
+    realisable_yield_force,
+)
+
+__all__ = ["MPC", "SHIPPED_PREVIEW"]
+
+# The shipped preview policy's road preview (agents/pretrained/preview/config.yml), so that
+# MPC(preview=True) sees exactly what that policy sees.
+SHIPPED_PREVIEW = {"preview_distance": 4.0, "preview_points": 16}
+_Z_INDEX = [WHEEL_VEL, BODY_VEL, MOTOR_VEL, SUSP_DEFL, MOTOR_DEFL, TIRE_DEFL]
+_N_OBS = 9
+MAX_HORIZON = 400
+
+
+def _weight(name: str, value: float) -> float:
+    return real(name, value, low=0.0, high=1e12)
+
+
+class MPC(BaselineController):
+    """Receding-horizon MPC of the yield force (module docstring; ``docs/mpc.md``).
+
+    Parameters
+    ----------
+    horizon : int
+        Control periods predicted, in [1, 400].
+    preview : bool
+        Read the road ahead from the observation's ``road_ahead_*`` entries (the env run with
+        :attr:`env_kwargs`); beyond the last previewed point the road's conditional mean.
+    formulation : {"sqp", "clipped"}
+        Sign-fixing sequential QP, or the unconstrained optimum clipped (module docstring).
+    q_body_acc, q_tire_load, q_susp_defl : float
+        Weights of the normalised body acceleration, dynamic tire load and suspension travel,
+        each in [0, 1e12]; 1 each is the env's default reward.
+    r_force : float
+        Weight of ``(u/u_ref)^2``, ``u_ref`` the passive damper's RMS force, in [0, 1e12].
+    terminal : {"riccati", "none"}
+        Cost after the horizon: the discrete LQR's cost-to-go, or nothing.
+    road_expectation : {"conditional", "zero"}
+        The road velocity beyond what is previewed: its conditional mean given the observation
+        under the road's own model (``docs/mpc.md``), or zero.
+    sqp_iterations : int
+        Most sign updates (QP solves) per decision, in [1, 50].
+    road_class, speed : str, float
+        Design road: the references of the cost, the road model and (preview) the speed that
+        turns preview distances into times, m/s in (0, 1000].
+    control_dt : float
+        Control period, s (the env's ``control_dt``), in (0, 1].
+    preview_distance, preview_points : float, int
+        The preview's reach (m, in (0, 50]) and number of points (1 to 64); default those of
+        the shipped preview policy.
+    params : QuarterCarParams, optional
+        The car the controller is designed for (default: the nominal car).
+    """
+
+    def __init__(
+        self,
+        horizon: int = 10,
+        preview: bool = False,
+        formulation: str = "sqp",
+        q_body_acc: float = 1.0,
+        q_tire_load: float = 1.0,
+        q_susp_defl: float = 1.0,
+        r_force: float = 0.0,
+        terminal: str = "riccati",
+        road_expectation: str = "conditional",
+        sqp_iterations: int = 5,
+        road_class: str = "C",
+        speed: float = 20.0,
+        control_dt: float = 0.005,
+        preview_distance: float = SHIPPED_PREVIEW["preview_distance"],
+        preview_points: int = SHIPPED_PREVIEW["preview_points"],
+        params: QuarterCarParams | None = None,
+    ) -> None:
+        super().__init__(params)
+        self.horizon = integer("horizon", horizon, low=1, high=MAX_HORIZON)
+        if not isinstance(preview, (bool, np.bool_)):
+            raise TypeError(f"preview must be a bool, got {preview!r}")
+        self.preview = bool(preview)
+        self.formulation = choice("formulation", formulation, ("sqp", "clipped"))
+        self.terminal = choice("terminal", terminal, ("riccati", "none"))
+        self.road_expectation = choice(
+            "road_expectation", road_expectation, ("conditional", "zero")
+        )
+        self.sqp_iterations = integer("sqp_iterations", sqp_iterations, low=1, high=50)
+        self.weights = {
+            "q_body_acc": _weight("q_body_acc", q_body_acc),
+            "q_tire_load": _weight("q_tire_load", q_tire_load),
+            "q_susp_defl": _weight("q_susp_defl", q_susp_defl),
+            "r_force": _weight("r_force", r_force),
+        }
+        if self.weights["q_body_acc"] == 0 and self.weights["r_force"] == 0:
+            # x2'' = ... - u/m2 is the only term that makes the QP strictly convex in u
+            raise ValueError("q_body_acc and r_force cannot both be 0 (the QP is then singular)")
+        self.speed = real("speed", speed, low=0.0, low_open=True, high=1e3, unit="m/s")
+        self.control_dt = real("control_dt", control_dt, low=0.0, low_open=True, high=1.0, unit="s")
+        self.preview_distance = real(
+            "preview_distance", preview_distance, low=0.0, low_open=True, high=50.0, unit="m"
+        )
+        self.preview_points = integer("preview_points", preview_points, low=1, high=64)
+        self.road = RoadParams(road_class=road_class, speed=self.speed)
+        self.env_kwargs: dict = {}
+        if self.preview:
+            self.env_kwargs = {
+                "preview_distance": self.preview_distance,
+                "preview_points": self.preview_points,
+            }
+        if self.control_dt != 0.005:
+            self.env_kwargs["control_dt"] = self.control_dt
+        self._build()
+        self._solvers: list = []
+        self.qp_solves = 0  # QP solves so far (the SQP's cost per decision, for benchmarks)
+
+    # --- the condensed problem ------------------------------------------------------------
+
+    def _build(self) -> None:
+        p, h, n = self.params, self.control_dt, self.horizon
+        A, B, G, C_acc, D_acc = lqr_model(p)
+        # z' = A z + B u + G y' over one period with u and y' held: one exponential
+        M = np.zeros((8, 8))
+        M[:6, :6], M[:6, 6], M[:6, 7] = A, B, G
+        E = scipy.linalg.expm(M * h)
+        Ad, Bd, Gd = E[:6, :6], E[:6, 6], E[:6, 7]
+        self.Ad, self.Bd, self.Gd = Ad, Bd, Gd
+        ref = model.passive_stationary_rms(p, self.road)
+        w = self.weights
+        Ce = np.vstack(
+            [
+                C_acc / ref["body_acc"],
+                np.eye(6)[5] * p.k1 / ref["tire_load"],
+                np.eye(6)[3] / ref["susp_defl"],
+            ]
+        )
+        De = np.array([D_acc / ref["body_acc"], 0.0, 0.0])
+        Wq = np.diag([w["q_body_acc"], w["q_tire_load"], w["q_susp_defl"]])
+        self.u_ref = u_ref = p.c2 * ref["susp_vel"]
+        rho = w["r_force"] / u_ref**2
+        # stage cost of period k on (z_k, u_k): e_{k+1} = Ce (Ad z + Bd u + Gd w) + De u
+        Cz, Cu = Ce @ Ad, Ce @ Bd + De
+        if self.terminal == "riccati":
+            Q = Cz.T @ Wq @ Cz
+            R = np.array([[Cu @ Wq @ Cu + rho]])
+            S = (Cz.T @ Wq @ Cu)[:, None]
+            P = scipy.linalg.solve_discrete_are(Ad, Bd[:, None], Q, R, s=S)
+        else:
+            P = np.zeros((6, 6))
+        self.P = P
+        self._stage = (Ce, De, Wq, rho)
+        # z_k = Pz[k] z0 + Pu[k] U + Pw[k] W, k = 0..n
+        Pz = np.zeros((n + 1, 6, 6))
+        Pu = np.zeros((n + 1, 6, n))
+        Pw = np.zeros((n + 1, 6, n))
+        Pz[0] = np.eye(6)
+        for k in range(n):
+            Pz[k + 1] = Ad @ Pz[k]
+            Pu[k + 1] = Ad @ Pu[k]
+            Pw[k + 1] = Ad @ Pw[k]
+            Pu[k + 1][:, k] += Bd
+            Pw[k + 1][:, k] += Gd
+        H = rho * np.eye(n) + Pu[n].T @ P @ Pu[n]
+        Fz = Pu[n].T @ P @ Pz[n]
+        Fw = Pu[n].T @ P @ Pw[n]
+        for k in range(n):
+            eu = Ce @ Pu[k + 1]
+            eu[:, k] += De
+            H += eu.T @ Wq @ eu
+            Fz += eu.T @ Wq @ Ce @ Pz[k + 1]
+            Fw += eu.T @ Wq @ Ce @ Pw[k + 1]
+        H = 0.5 * (H + H.T)
+        # W = Lz z0 + Lp preview: the expected road velocity of each period
+        Lz, Lp = self._road_maps()
+        # gradient of 0.5 U'HU + g'U: g = Gz z0 + Gp preview; in scaled units U = u_ref V
+        self._H, self._Gz, self._Gp = H, Fz + Fw @ Lz, Fw @ Lp
+        rel = np.eye(6)[1] - np.eye(6)[0]  # x2' - x1'
+        # predicted relative velocity at the start of periods 0..n-1
+        self._Vz = np.stack([rel @ (Pz[k] + Pw[k] @ Lz) for k in range(n)])
+        self._Vu = np.stack([rel @ Pu[k] for k in range(n)])
+        self._Vp = np.stack([rel @ Pw[k] @ Lp for k in range(n)])
+        self._H_scaled = u_ref**2 * H
+        self._unconstrained = -np.linalg.solve(H, np.hstack([self._Gz, self._Gp]))
+
+    def _road_maps(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(Lz, Lp)`` with the expected road velocity of the periods ``W = Lz z + Lp r``.
+
+        Road of paper eq. 1: ``y' = -a y + sigma w`` (``a = 2 pi f0``), so
+        ``E[y(t) | now] = E[y(0) | now] exp(-a t)``: the future road velocity's mean is the
+        decay of the current elevation's estimate ``y_hat``, not of any road velocity (the
+        white part has none). ``y_hat = g' z`` is the conditional mean of ``y`` given ``z``
+        under the passive car's stationary distribution (a Gaussian conditioning); with a
+        preview ``r_j`` (elevations relative to the road under the tire) the relative road
+        ``y(t) - y(0)`` is linear between the points and decays from the last one on.
+        """
+        n, h, a = self.horizon, self.control_dt, self.road.decay_rate
+        t = h * np.arange(n + 1)
+        n_p = self.preview_points if self.preview else 0
+        # relative road y(t_k) - y(0) = Rz[k] y_hat + Rp[k] r
+        Ry = np.zeros(n + 1)
+        Rp = np.zeros((n + 1, n_p))
+        if n_p:
+            tp = self.preview_distance / self.speed * np.arange(1, n_p + 1) / n_p
+            knots = np.concatenate([[0.0], tp])
+            inside = t <= tp[-1]
+            eye = np.vstack([np.zeros(n_p), np.eye(n_p)])
+            for k in np.flatnonzero(inside):
+                Rp[k] = [np.interp(t[k], knots, eye[:, j]) for j in range(n_p)]
+            decay = np.exp(-a * (t[~inside] - tp[-1]))
+            # E[y(t)] - y(0) = (y_hat + r_P) exp(-a (t - t_P)) - y_hat
+            Rp[~inside, -1] = decay
+            Ry[~inside] = decay - 1.0
+        else:
+            Ry[:] = np.exp(-a * t) - 1.0
+        if self.road_expectation == "conditional":
+            g = self._elevation_estimate()
+        else:
+            g = np.zeros(6)
+        Lz = np.outer(np.diff(Ry), g) / h
+        Lp = np.diff(Rp, axis=0) / h
+        return Lz, Lp
+
+    def _elevation_estimate(self) -> np.ndarray:
+        """``g`` of ``E[y | z] = g' z``: the road elevation regressed on the observed state in
+        the passive car's stationary joint distribution of car and road (Lyapunov)."""
+        P = model.stationary_covariance(self.params, self.road.decay_rate, self.road.diffusion)
+        # z = T [X; y] (the coordinates of lqr_model)
+        T = np.zeros((6, 7))
+        T[:3, :3] = np.eye(3)
+        T[3, [4, 3]] = 1.0, -1.0
+        T[4, [5, 3]] = 1.0, -1.0
+        T[5, [3, 6]] = 1.0, -1.0
+        return np.linalg.solve(T @ P @ T.T, T @ P[:, 6])
+
+    # --- decisions --------------------------------------------------------------------------
+
+    def _split(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        z = obs[:, _Z_INDEX]
+        if not self.preview:
+            return z, np.zeros((obs.shape[0], 0))
+        need = _N_OBS + self.preview_points
+        if obs.shape[1] != need:
+            raise ValueError(
+                f"MPC(preview=True) needs observations of {need} entries (9 states and "
+                f"{self.preview_points} preview points; run the env with .env_kwargs "
+                f"{self.env_kwargs}), got {obs.shape[1]}"
+            )
+        return z, obs[:, _N_OBS:need]
+
+    def plan(self, obs: np.ndarray) -> dict[str, np.ndarray]:
+        """The planned forces of a batch ``(N, 9[+P])`` of raw observations.
+
+        Returns ``u`` (N, horizon): the forces on the wheel, N, of the formulation's last QP
+        (for ``"clipped"`` the unconstrained optimum); ``unconstrained`` (N, horizon);
+        ``sign`` (N, horizon) the predicted relative-velocity signs the last QP held
+        (``"sqp"`` only, else zeros); ``qp_solves`` (N,).
+        """
+        obs = np.atleast_2d(np.asarray(obs, dtype=np.float64))
+        z, r = self._split(obs)
+        x = np.hstack([z, r])
+        u_free = x @ self._unconstrained.T
+        n_cars = obs.shape[0]
+        if self.formulation == "clipped":
+            zeros = np.zeros_like(u_free)
+            return {
+                "u": u_free,
+                "unconstrained": u_free,
+                "sign": zeros,
+                "qp_solves": np.zeros(n_cars, int),
+            }
+        grad = z @ self._Gz.T + r @ self._Gp.T
+        v_free = z @ self._Vz.T + r @ self._Vp.T  # relative velocity without any force
+        v0 = obs[:, SUSP_VEL]
+        u = np.empty_like(u_free)
+        signs = np.empty_like(u_free)
+        solves = np.zeros(n_cars, int)
+        for i in range(n_cars):
+            u[i], signs[i], solves[i] = self._sqp(i, grad[i], v_free[i], v0[i], u_free[i])
+        return {"u": u, "unconstrained": u_free, "sign": signs, "qp_solves": solves}
+
+    def _sqp(self, i, grad, v_free, v0, u_guess):
+        solver = self._solver(i)
+        fmax = self.max_yield_force / self.u_ref
+        q = self.u_ref * grad
+        sign = np.sign(v_free + self._Vu @ u_guess)
+        sign[0] = 1.0 if v0 >= 0 else -1.0
+        solves = 0
+        for _ in range(self.sqp_iterations):
+            sign[sign == 0] = 1.0
+            lo = np.where(sign > 0, 0.0, -fmax)
+            hi = np.where(sign > 0, fmax, 0.0)
+            solver.update(q=q, l=lo, u=hi)
+            res = solver.solve()
+            solves += 1
+            # an inaccurate solve still lies near the box: project it into it
+            u = self.u_ref * np.clip(res.x, lo, hi)
+            new = np.sign(v_free + self._Vu @ u)
+            new[0] = sign[0]
+            # a period planned with Fy = 0 is realisable with either sign: keep it
+            new[u == 0] = sign[u == 0]
+            new[new == 0] = sign[new == 0]
+            if np.array_equal(new, sign):
+                break
+            sign = new
+        self.qp_solves += solves
+        return u, sign, solves
+
+    def _solver(self, i: int):
+        import osqp
+
+        while len(self._solvers) <= i:
+            n = self.horizon
+            s = osqp.OSQP()
+            s.setup(
+                P=scipy.sparse.csc_matrix(np.triu(self._H_scaled)),
+                q=np.zeros(n),
+                A=scipy.sparse.identity(n, format="csc"),
+                l=np.zeros(n),
+                u=np.zeros(n),
+                verbose=False,
+                eps_abs=1e-6,
+                eps_rel=1e-6,
+                polishing=True,
+                warm_starting=True,
+            )
+            self._solvers.append(s)
+        return self._solvers[i]
+
+    def yield_force(self, obs):
+        u0 = self.plan(obs)["u"][:, 0]
+        return realisable_yield_force(u0, obs[:, SUSP_VEL])
+
+    def _gains(self):
+        return {
+            "horizon": self.horizon,
+            "preview": self.preview,
+            "formulation": self.formulation,
+            **self.weights,
+        }
+
+    def __repr__(self) -> str:
+        g = self._gains()
+        return (
+            f"MPC(horizon={g['horizon']}, preview={g['preview']}, "
+            f"formulation={g['formulation']!r}, "
+            + ", ".join(f"{k}={self.weights[k]:g}" for k in self.weights)
+            + ")"
+        )
+
