@@ -50,7 +50,7 @@ from .baselines import (
     realisable_yield_force,
 )
 
-__all__ = ["MPC", "SHIPPED_PREVIEW"]
+__all__ = ["DEFAULT_HORIZON", "MPC", "SHIPPED_PREVIEW", "box_qp"]
 
 # The shipped preview policy's road preview (agents/pretrained/preview/config.yml), so that
 # MPC(preview=True) sees exactly what that policy sees.
@@ -58,10 +58,86 @@ SHIPPED_PREVIEW = {"preview_distance": 4.0, "preview_points": 16}
 _Z_INDEX = [WHEEL_VEL, BODY_VEL, MOTOR_VEL, SUSP_DEFL, MOTOR_DEFL, TIRE_DEFL]
 _N_OBS = 9
 MAX_HORIZON = 400
+# chosen on validation roads (benchmarks/mpc_validation.py, docs/mpc.md)
+DEFAULT_HORIZON = {"causal": 20, "preview": 40}
 
 
 def _weight(name: str, value: float) -> float:
     return real(name, value, low=0.0, high=1e12)
+
+
+def box_qp(
+    H: np.ndarray,
+    g: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    H_inv: np.ndarray | None = None,
+    max_iter: int = 30,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``argmin_v 0.5 v'Hv + g'v`` subject to ``lo <= v <= hi``, for each row of ``g, lo, hi``
+    (``(N, n)``; ``H`` (n, n) symmetric positive definite, shared by the rows).
+
+    The primal-dual active-set method of Hintermueller, Ito & Kunisch (2002, SIAM J. Optim.
+    13(3)) with exact solves of the free block, batched over the rows: guess the bounds that
+    hold, solve the equality-constrained QP, re-guess from the primal and dual values. When a
+    guess repeats, its solution satisfies the KKT conditions exactly (free entries inside the
+    box, bound multipliers of the right sign). Returns ``(v, converged)``; rows that have not
+    converged within ``max_iter`` guesses (the iteration may cycle on general ``H``) are
+    flagged ``False`` for the caller to solve otherwise.
+    """
+    n_rows, n = g.shape
+    if H_inv is None:
+        H_inv = np.linalg.inv(H)
+    if n_rows == 1:
+        v, ok = _box_qp_one(H, g[0], lo[0], hi[0], H_inv, max_iter)
+        return v[None], np.array([ok])
+    v = np.minimum(np.maximum(-g @ H_inv, lo), hi)
+    d = np.diag(H)
+    lam = -(v @ H + g)
+    at_hi = at_lo = np.zeros((n_rows, n), bool)
+    converged = np.zeros(n_rows, bool)
+    diag = np.arange(n)
+    for it in range(max_iter + 1):
+        trial = v + lam / d
+        new_hi, new_lo = trial > hi, trial < lo
+        if it:
+            converged |= np.all((new_hi == at_hi) & (new_lo == at_lo), axis=1)
+            if converged.all():
+                break
+        at_hi, at_lo = new_hi, new_lo
+        free = ~(at_hi | at_lo)
+        fixed = np.where(at_hi, hi, np.where(at_lo, lo, 0.0))
+        M = np.where(free[:, :, None] & free[:, None, :], H, 0.0)
+        M[:, diag, diag] += ~free
+        b = np.where(free, -(g + fixed @ H), fixed)
+        sol = np.linalg.solve(M, b[..., None])[..., 0]
+        # rows already at their KKT point keep it
+        v = np.where(converged[:, None], v, sol)
+        lam = np.where(free, 0.0, -(v @ H + g))
+    return v, converged
+
+
+def _box_qp_one(H, g, lo, hi, H_inv, max_iter):
+    """:func:`box_qp` for one row: the same iteration on the free block alone (a single
+    car's decision is a chain of small operations, so fewer and smaller ones matter)."""
+    v = np.minimum(np.maximum(H_inv @ -g, lo), hi)
+    d = H.diagonal()
+    lam = -(H @ v + g)
+    at_hi = at_lo = None
+    for _ in range(max_iter + 1):
+        trial = v + lam / d
+        new_hi, new_lo = trial > hi, trial < lo
+        if at_hi is not None and np.array_equal(new_hi, at_hi) and np.array_equal(new_lo, at_lo):
+            return v, True
+        at_hi, at_lo = new_hi, new_lo
+        v = np.where(at_hi, hi, np.where(at_lo, lo, 0.0))
+        free = np.flatnonzero(~(at_hi | at_lo))
+        if free.size:
+            rhs = -(g[free] + H[free] @ v)
+            v[free] = np.linalg.solve(H[np.ix_(free, free)], rhs)
+        lam = -(H @ v + g)
+        lam[free] = 0.0
+    return v, False
 
 
 class MPC(BaselineController):
@@ -69,8 +145,9 @@ class MPC(BaselineController):
 
     Parameters
     ----------
-    horizon : int
-        Control periods predicted, in [1, 400].
+    horizon : int, optional
+        Control periods predicted, in [1, 400]. Default :data:`DEFAULT_HORIZON`: 40 with a
+        preview (the shipped preview's 4 m at 20 m/s), 20 without (``docs/mpc.md``).
     preview : bool
         Read the road ahead from the observation's ``road_ahead_*`` entries (the env run with
         :attr:`env_kwargs`); beyond the last previewed point the road's conditional mean.
@@ -81,13 +158,19 @@ class MPC(BaselineController):
         each in [0, 1e12]; 1 each is the env's default reward.
     r_force : float
         Weight of ``(u/u_ref)^2``, ``u_ref`` the passive damper's RMS force, in [0, 1e12].
-    terminal : {"riccati", "none"}
-        Cost after the horizon: the discrete LQR's cost-to-go, or nothing.
+        Not in the env's reward; default 1, the best of 0.3, 1, 3 on validation roads (it
+        keeps the plan from forces the model overrates: stick, mid-period sign changes).
+    terminal : {"riccati", "passive", "none"}
+        Cost after the horizon: the discrete LQR's cost-to-go (what an active force could
+        still do), the passive car's (``Fy = 0`` from then on), or nothing.
     road_expectation : {"conditional", "zero"}
         The road velocity beyond what is previewed: its conditional mean given the observation
         under the road's own model (``docs/mpc.md``), or zero.
     sqp_iterations : int
         Most sign updates (QP solves) per decision, in [1, 50].
+    solver : {"active-set", "osqp"}
+        The box QP's solver: :func:`box_qp` (exact, batched over the cars; OSQP for a car
+        where it does not converge) or OSQP alone (one solver per car).
     road_class, speed : str, float
         Design road: the references of the cost, the road model and (preview) the speed that
         turns preview distances into times, m/s in (0, 1000].
@@ -102,16 +185,17 @@ class MPC(BaselineController):
 
     def __init__(
         self,
-        horizon: int = 10,
+        horizon: int | None = None,
         preview: bool = False,
         formulation: str = "sqp",
         q_body_acc: float = 1.0,
         q_tire_load: float = 1.0,
         q_susp_defl: float = 1.0,
-        r_force: float = 0.0,
+        r_force: float = 1.0,
         terminal: str = "riccati",
         road_expectation: str = "conditional",
         sqp_iterations: int = 5,
+        solver: str = "active-set",
         road_class: str = "C",
         speed: float = 20.0,
         control_dt: float = 0.005,
@@ -120,16 +204,19 @@ class MPC(BaselineController):
         params: QuarterCarParams | None = None,
     ) -> None:
         super().__init__(params)
-        self.horizon = integer("horizon", horizon, low=1, high=MAX_HORIZON)
         if not isinstance(preview, (bool, np.bool_)):
             raise TypeError(f"preview must be a bool, got {preview!r}")
         self.preview = bool(preview)
+        if horizon is None:
+            horizon = DEFAULT_HORIZON["preview" if self.preview else "causal"]
+        self.horizon = integer("horizon", horizon, low=1, high=MAX_HORIZON)
         self.formulation = choice("formulation", formulation, ("sqp", "clipped"))
-        self.terminal = choice("terminal", terminal, ("riccati", "none"))
+        self.terminal = choice("terminal", terminal, ("riccati", "passive", "none"))
         self.road_expectation = choice(
             "road_expectation", road_expectation, ("conditional", "zero")
         )
         self.sqp_iterations = integer("sqp_iterations", sqp_iterations, low=1, high=50)
+        self.solver = choice("solver", solver, ("active-set", "osqp"))
         self.weights = {
             "q_body_acc": _weight("q_body_acc", q_body_acc),
             "q_tire_load": _weight("q_tire_load", q_tire_load),
@@ -157,6 +244,7 @@ class MPC(BaselineController):
         self._build()
         self._solvers: list = []
         self.qp_solves = 0  # QP solves so far (the SQP's cost per decision, for benchmarks)
+        self.fallbacks = 0  # box QPs handed to OSQP because the active-set method cycled
 
     # --- the condensed problem ------------------------------------------------------------
 
@@ -189,6 +277,9 @@ class MPC(BaselineController):
             R = np.array([[Cu @ Wq @ Cu + rho]])
             S = (Cz.T @ Wq @ Cu)[:, None]
             P = scipy.linalg.solve_discrete_are(Ad, Bd[:, None], Q, R, s=S)
+        elif self.terminal == "passive":
+            # the passive car's cost from z_n on: sum_k (Cz Ad^k z)' Wq (Cz Ad^k z)
+            P = scipy.linalg.solve_discrete_lyapunov(Ad.T, Cz.T @ Wq @ Cz)
         else:
             P = np.zeros((6, 6))
         self.P = P
@@ -224,6 +315,7 @@ class MPC(BaselineController):
         self._Vu = np.stack([rel @ Pu[k] for k in range(n)])
         self._Vp = np.stack([rel @ Pw[k] @ Lp for k in range(n)])
         self._H_scaled = u_ref**2 * H
+        self._H_scaled_inv = np.linalg.inv(self._H_scaled)
         self._unconstrained = -np.linalg.solve(H, np.hstack([self._Gz, self._Gp]))
 
     def _road_maps(self) -> tuple[np.ndarray, np.ndarray]:
@@ -256,10 +348,8 @@ class MPC(BaselineController):
             Ry[~inside] = decay - 1.0
         else:
             Ry[:] = np.exp(-a * t) - 1.0
-        if self.road_expectation == "conditional":
-            g = self._elevation_estimate()
-        else:
-            g = np.zeros(6)
+        conditional = self.road_expectation == "conditional"
+        g = self._elevation_estimate() if conditional else np.zeros(6)
         Lz = np.outer(np.diff(Ry), g) / h
         Lp = np.diff(Rp, axis=0) / h
         return Lz, Lp
@@ -312,44 +402,56 @@ class MPC(BaselineController):
                 "sign": zeros,
                 "qp_solves": np.zeros(n_cars, int),
             }
-        grad = z @ self._Gz.T + r @ self._Gp.T
+        grad = self.u_ref * (z @ self._Gz.T + r @ self._Gp.T)  # scaled: U = u_ref V
         v_free = z @ self._Vz.T + r @ self._Vp.T  # relative velocity without any force
-        v0 = obs[:, SUSP_VEL]
-        u = np.empty_like(u_free)
-        signs = np.empty_like(u_free)
-        solves = np.zeros(n_cars, int)
-        for i in range(n_cars):
-            u[i], signs[i], solves[i] = self._sqp(i, grad[i], v_free[i], v0[i], u_free[i])
-        return {"u": u, "unconstrained": u_free, "sign": signs, "qp_solves": solves}
-
-    def _sqp(self, i, grad, v_free, v0, u_guess):
-        solver = self._solver(i)
         fmax = self.max_yield_force / self.u_ref
-        q = self.u_ref * grad
-        sign = np.sign(v_free + self._Vu @ u_guess)
-        sign[0] = 1.0 if v0 >= 0 else -1.0
-        solves = 0
+        sign = np.sign(v_free + u_free @ self._Vu.T)
+        sign[:, 0] = np.where(obs[:, SUSP_VEL] >= 0, 1.0, -1.0)  # measured
+        sign[sign == 0] = 1.0
+        u = np.zeros_like(u_free)
+        solves = np.zeros(n_cars, int)
+        todo = np.arange(n_cars)
         for _ in range(self.sqp_iterations):
-            sign[sign == 0] = 1.0
-            lo = np.where(sign > 0, 0.0, -fmax)
-            hi = np.where(sign > 0, fmax, 0.0)
-            solver.update(q=q, l=lo, u=hi)
-            res = solver.solve()
-            solves += 1
-            # an inaccurate solve still lies near the box: project it into it
-            u = self.u_ref * np.clip(res.x, lo, hi)
-            new = np.sign(v_free + self._Vu @ u)
-            new[0] = sign[0]
-            # a period planned with Fy = 0 is realisable with either sign: keep it
-            new[u == 0] = sign[u == 0]
-            new[new == 0] = sign[new == 0]
-            if np.array_equal(new, sign):
+            s = sign[todo]
+            lo = np.where(s > 0, 0.0, -fmax)
+            hi = np.where(s > 0, fmax, 0.0)
+            v = self._solve_box(todo, grad[todo], lo, hi)
+            solves[todo] += 1
+            u[todo] = self.u_ref * v
+            new = np.sign(v_free[todo] + u[todo] @ self._Vu.T)
+            new[:, 0] = s[:, 0]
+            # a period planned with Fy = 0 is realisable with either sign: keep it (a
+            # tolerance for OSQP, whose zeros are only near zero)
+            keep = (np.abs(v) <= 1e-9 * fmax) | (new == 0)
+            new[keep] = s[keep]
+            changed = np.any(new != s, axis=1)
+            sign[todo] = new
+            todo = todo[changed]
+            if todo.size == 0:
                 break
-            sign = new
-        self.qp_solves += solves
-        return u, sign, solves
+        self.qp_solves += int(solves.sum())
+        return {"u": u, "unconstrained": u_free, "sign": sign, "qp_solves": solves}
 
-    def _solver(self, i: int):
+    def _solve_box(self, cars, g, lo, hi):
+        """``argmin 0.5 V'HV + g'V`` over ``lo <= V <= hi`` (scaled forces) for each row."""
+        if self.solver == "osqp":
+            return np.stack(
+                [self._osqp(c, *args) for c, *args in zip(cars, g, lo, hi, strict=True)]
+            )
+        v, ok = box_qp(self._H_scaled, g, lo, hi, self._H_scaled_inv)
+        if not ok.all():  # rare: the active-set iteration cycled; the maintained solver
+            bad = np.flatnonzero(~ok)
+            self.fallbacks += bad.size
+            v[bad] = [self._osqp(cars[i], g[i], lo[i], hi[i]) for i in bad]
+        return v
+
+    def _osqp(self, car, g, lo, hi):
+        s = self._osqp_solver(int(car))
+        s.update(q=g, l=lo, u=hi)
+        # an inaccurate solve still lies near the box: project it into it
+        return np.clip(s.solve(raise_error=False).x, lo, hi)
+
+    def _osqp_solver(self, i: int):
         import osqp
 
         while len(self._solvers) <= i:
@@ -362,9 +464,10 @@ class MPC(BaselineController):
                 l=np.zeros(n),
                 u=np.zeros(n),
                 verbose=False,
-                eps_abs=1e-6,
-                eps_rel=1e-6,
-                polishing=True,
+                eps_abs=1e-7,
+                eps_rel=1e-7,
+                max_iter=20000,
+                polishing=False,  # its "not needed" notice is printed even with verbose off
                 warm_starting=True,
             )
             self._solvers.append(s)
@@ -390,4 +493,3 @@ class MPC(BaselineController):
             + ", ".join(f"{k}={self.weights[k]:g}" for k in self.weights)
             + ")"
         )
-
