@@ -96,6 +96,24 @@ def _add_benchmark_flags(p: argparse.ArgumentParser, roads: str = "evaluation") 
     )
 
 
+def _add_mpc_flag(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--mpc",
+        action="store_true",
+        help="add the model-predictive controllers (agents.mpc: causal and with the road "
+        "preview) as rows; about a minute each on 20 roads, more with the robustness table "
+        "(default: off)",
+    )
+
+
+def _mpc_rows(args) -> dict[str, Any]:
+    if not args.mpc:
+        return {}
+    from .mpc import benchmark_policies
+
+    return benchmark_policies()
+
+
 def _add_train_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--algo",
@@ -193,12 +211,20 @@ def _parser() -> argparse.ArgumentParser:
         help="add the clairvoyant bound as a row and the share of the sky-hook -> bound gap "
         "closed as a column (minutes the first time; cached in results/oracle) (default: off)",
     )
+    _add_mpc_flag(ev)
 
     bl = sub.add_parser("baselines", help="standard benchmark of the eight baselines alone")
     bl.add_argument(
         "--out", default="results/baselines", help="output folder (default: results/baselines)"
     )
     _add_benchmark_flags(bl)
+    _add_mpc_flag(bl)
+    bl.add_argument(
+        "--bound",
+        action="store_true",
+        help="add the clairvoyant bound as a row and the share of the sky-hook -> bound gap "
+        "closed as a column, as evaluate --bound (default: off)",
+    )
 
     rp = sub.add_parser("report", help="figures and report (results/report/report.md)")
     rp.add_argument("--model", default=None, help=MODEL_HELP)
@@ -458,17 +484,24 @@ def _evaluate(args) -> int:
     policy = _load(args.model)  # first: a bad --model leaves no output folder
     out = Path(args.out)
     model_dir = None if args.model is None else Path(args.model)
-    extend = None
-    if args.bound:
-        from .evaluate import BENCHMARK_METRICS
-        from .oracle import GAP_COLUMN, bound, bound_rows
-
-        def extend(rows):
-            return bound_rows(rows, bound(args.n_roads)), {**BENCHMARK_METRICS, **GAP_COLUMN}
-
-    _benchmark(policy, "learned", out, args, "evaluation", _teacher_of(model_dir), extend)
+    extend = _bound_extend(args)
+    extra = {**_teacher_of(model_dir), **_mpc_rows(args)}
+    _benchmark(policy, "learned", out, args, "evaluation", extra, extend)
     print(f"\nresults in {out}/")
     return 0
+
+
+def _bound_extend(args):
+    """``benchmark``'s ``extend`` that adds the clairvoyant bound's row (``--bound``)."""
+    if not args.bound:
+        return None
+    from .evaluate import BENCHMARK_METRICS
+    from .oracle import GAP_COLUMN, bound, bound_rows
+
+    def extend(rows):
+        return bound_rows(rows, bound(args.n_roads)), {**BENCHMARK_METRICS, **GAP_COLUMN}
+
+    return extend
 
 
 def _baselines(args) -> int:
@@ -476,7 +509,9 @@ def _baselines(args) -> int:
 
     _positive("--n-roads", args.n_roads)
     start = time.perf_counter()
-    benchmark(all_baselines(), None, args.out, args.n_roads, not args.no_robustness)
+    policies = {**all_baselines(), **_mpc_rows(args)}
+    robust = not args.no_robustness
+    benchmark(policies, None, args.out, args.n_roads, robust, extend=_bound_extend(args))
     print(f"\nresults in {args.out}/ ({time.perf_counter() - start:.1f} s)")
     return 0
 

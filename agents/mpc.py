@@ -12,11 +12,13 @@ over the period, as the env's first-order hold treats it between its samples). C
 the horizon ``n``: ``z_k = Phi_k z_0 + Gamma_k U + Omega_k W`` with ``U`` the forces and ``W``
 the expected road velocities of the periods.
 
-Cost: the env's reward, summed over the horizon. Per period, at its end (where the env samples
-its reward), ``q_a (x2''/a_ref)^2 + q_t (k1 (x1 - y)/F_ref)^2 + q_d ((x2 - x1)/d_ref)^2`` with
-``x2'' = C_acc z + D_acc u`` and the passive car's stationary RMS as references (those of the
-env and of :class:`~agents.baselines.ClippedLQR`), plus ``r (u/u_ref)^2``; after the horizon
-the cost-to-go ``z_n' P z_n`` of the discrete LQR of the same stage cost (``scipy``'s DARE).
+Cost: the env's reward over the horizon, ``e = q_a (x2''/a_ref)^2 + q_t (k1 (x1 - y)/F_ref)^2
++ q_d ((x2 - x1)/d_ref)^2`` with ``x2'' = C_acc z + D_acc u`` and the passive car's stationary
+RMS as references (those of the env and of :class:`~agents.baselines.ClippedLQR`), plus
+``r (u/u_ref)^2``. Per period either its mean over the period (``stage_cost="mean"``, the
+default, integrated exactly) or its value at the period's end, where the env samples it
+(``"sampled"``). After the horizon a cost-to-go ``z_n' P z_n``: the passive car's (default) or
+the discrete LQR's of the same stage cost (``scipy``'s DARE).
 
 Semi-active constraint. The realisable set of a period is ``u (x2' - x1') >= 0``,
 ``|u| <= Fy_max``. ``formulation="sqp"`` fixes the sign ``s_k`` of each period's predicted
@@ -50,7 +52,7 @@ from .baselines import (
     realisable_yield_force,
 )
 
-__all__ = ["DEFAULT_HORIZON", "MPC", "SHIPPED_PREVIEW", "box_qp"]
+__all__ = ["DEFAULT_HORIZON", "MPC", "SHIPPED_PREVIEW", "benchmark_policies", "box_qp"]
 
 # The shipped preview policy's road preview (agents/pretrained/preview/config.yml), so that
 # MPC(preview=True) sees exactly what that policy sees.
@@ -60,6 +62,12 @@ _N_OBS = 9
 MAX_HORIZON = 400
 # chosen on validation roads (benchmarks/mpc_validation.py, docs/mpc.md)
 DEFAULT_HORIZON = {"causal": 20, "preview": 40}
+
+
+def benchmark_policies(params: QuarterCarParams | None = None) -> dict[str, MPC]:
+    """The benchmark's MPC rows by name: ``"mpc"`` (causal) and ``"mpc_preview"`` (the shipped
+    preview policy's road preview), both with the defaults."""
+    return {"mpc": MPC(params=params), "mpc_preview": MPC(preview=True, params=params)}
 
 
 def _weight(name: str, value: float) -> float:
@@ -160,9 +168,14 @@ class MPC(BaselineController):
         Weight of ``(u/u_ref)^2``, ``u_ref`` the passive damper's RMS force, in [0, 1e12].
         Not in the env's reward; default 1, the best of 0.3, 1, 3 on validation roads (it
         keeps the plan from forces the model overrates: stick, mid-period sign changes).
-    terminal : {"riccati", "passive", "none"}
-        Cost after the horizon: the discrete LQR's cost-to-go (what an active force could
-        still do), the passive car's (``Fy = 0`` from then on), or nothing.
+    terminal : {"passive", "riccati", "none"}
+        Cost after the horizon: the passive car's cost-to-go (``Fy = 0`` from then on, what
+        the damper can surely do), the discrete LQR's (what an active force could still do),
+        or nothing.
+    stage_cost : {"mean", "sampled"}
+        Each period's cost: the reward's mean over the period (the continuous cost of
+        :class:`~agents.baselines.ClippedLQR`, integrated exactly for the held force), or
+        the reward at the period's end, where the env samples it.
     road_expectation : {"conditional", "zero"}
         The road velocity beyond what is previewed: its conditional mean given the observation
         under the road's own model (``docs/mpc.md``), or zero.
@@ -192,7 +205,8 @@ class MPC(BaselineController):
         q_tire_load: float = 1.0,
         q_susp_defl: float = 1.0,
         r_force: float = 1.0,
-        terminal: str = "riccati",
+        terminal: str = "passive",
+        stage_cost: str = "mean",
         road_expectation: str = "conditional",
         sqp_iterations: int = 5,
         solver: str = "active-set",
@@ -211,7 +225,8 @@ class MPC(BaselineController):
             horizon = DEFAULT_HORIZON["preview" if self.preview else "causal"]
         self.horizon = integer("horizon", horizon, low=1, high=MAX_HORIZON)
         self.formulation = choice("formulation", formulation, ("sqp", "clipped"))
-        self.terminal = choice("terminal", terminal, ("riccati", "passive", "none"))
+        self.terminal = choice("terminal", terminal, ("passive", "riccati", "none"))
+        self.stage_cost = choice("stage_cost", stage_cost, ("mean", "sampled"))
         self.road_expectation = choice(
             "road_expectation", road_expectation, ("conditional", "zero")
         )
@@ -270,20 +285,31 @@ class MPC(BaselineController):
         Wq = np.diag([w["q_body_acc"], w["q_tire_load"], w["q_susp_defl"]])
         self.u_ref = u_ref = p.c2 * ref["susp_vel"]
         rho = w["r_force"] / u_ref**2
-        # stage cost of period k on (z_k, u_k): e_{k+1} = Ce (Ad z + Bd u + Gd w) + De u
-        Cz, Cu = Ce @ Ad, Ce @ Bd + De
+        # stage cost of period k: x' Qst x with x = [z_k, u_k, w_k]
+        if self.stage_cost == "sampled":
+            # the env's reward: e at the period's end, e_{k+1} = Ce (Ad z + Bd u + Gd w) + De u
+            Cx = np.hstack([Ce @ Ad, (Ce @ Bd + De)[:, None], (Ce @ Gd)[:, None]])
+            Qst = Cx.T @ Wq @ Cx
+        else:
+            # its mean over the period, (1/h) int_0^h e(t)' Wq e(t) dt (Van Loan 1978)
+            Cc = np.hstack([Ce, De[:, None], np.zeros((3, 1))])
+            VL = np.zeros((16, 16))
+            VL[:8, :8], VL[:8, 8:], VL[8:, 8:] = -M.T, Cc.T @ Wq @ Cc, M
+            E2 = scipy.linalg.expm(VL * h)
+            Qst = E2[8:, 8:].T @ E2[:8, 8:] / h
+        Qst = 0.5 * (Qst + Qst.T)
+        Qst[6, 6] += rho
+        self.stage_matrix = Qst
         if self.terminal == "riccati":
-            Q = Cz.T @ Wq @ Cz
-            R = np.array([[Cu @ Wq @ Cu + rho]])
-            S = (Cz.T @ Wq @ Cu)[:, None]
-            P = scipy.linalg.solve_discrete_are(Ad, Bd[:, None], Q, R, s=S)
+            P = scipy.linalg.solve_discrete_are(
+                Ad, Bd[:, None], Qst[:6, :6], Qst[6:7, 6:7], s=Qst[:6, 6:7]
+            )
         elif self.terminal == "passive":
-            # the passive car's cost from z_n on: sum_k (Cz Ad^k z)' Wq (Cz Ad^k z)
-            P = scipy.linalg.solve_discrete_lyapunov(Ad.T, Cz.T @ Wq @ Cz)
+            # the passive car's cost from z_n on: sum_k (Ad^k z)' Qzz (Ad^k z)
+            P = scipy.linalg.solve_discrete_lyapunov(Ad.T, Qst[:6, :6])
         else:
             P = np.zeros((6, 6))
         self.P = P
-        self._stage = (Ce, De, Wq, rho)
         # z_k = Pz[k] z0 + Pu[k] U + Pw[k] W, k = 0..n
         Pz = np.zeros((n + 1, 6, 6))
         Pu = np.zeros((n + 1, 6, n))
@@ -295,15 +321,18 @@ class MPC(BaselineController):
             Pw[k + 1] = Ad @ Pw[k]
             Pu[k + 1][:, k] += Bd
             Pw[k + 1][:, k] += Gd
-        H = rho * np.eye(n) + Pu[n].T @ P @ Pu[n]
-        Fz = Pu[n].T @ P @ Pz[n]
-        Fw = Pu[n].T @ P @ Pw[n]
+        # the cost as a quadratic form of theta = [z0, U, W]
+        dim = 6 + 2 * n
+        cost = np.zeros((dim, dim))
         for k in range(n):
-            eu = Ce @ Pu[k + 1]
-            eu[:, k] += De
-            H += eu.T @ Wq @ eu
-            Fz += eu.T @ Wq @ Ce @ Pz[k + 1]
-            Fw += eu.T @ Wq @ Ce @ Pw[k + 1]
+            Sx = np.zeros((8, dim))
+            Sx[:6] = np.hstack([Pz[k], Pu[k], Pw[k]])
+            Sx[6, 6 + k] = Sx[7, 6 + n + k] = 1.0
+            cost += Sx.T @ Qst @ Sx
+        Sn = np.hstack([Pz[n], Pu[n], Pw[n]])
+        cost += Sn.T @ P @ Sn
+        iu, iw = slice(6, 6 + n), slice(6 + n, dim)
+        H, Fz, Fw = cost[iu, iu], cost[iu, :6], cost[iu, iw]
         H = 0.5 * (H + H.T)
         # W = Lz z0 + Lp preview: the expected road velocity of each period
         Lz, Lp = self._road_maps()

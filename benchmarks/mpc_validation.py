@@ -20,9 +20,9 @@ from agents.evaluate import evaluate
 from agents.mpc import MPC
 
 SETTINGS = [
-    ("causal", dict(formulation="clipped", r_force=0.3)),
-    ("causal", dict(formulation="clipped", r_force=1.0)),
-    ("causal", dict(formulation="clipped", r_force=3.0)),
+    ("causal", dict(formulation="clipped", horizon=10, r_force=0.3)),
+    ("causal", dict(formulation="clipped", horizon=10, r_force=1.0)),
+    ("causal", dict(formulation="clipped", horizon=10, r_force=3.0)),
     ("causal", dict(formulation="sqp", horizon=10, r_force=1.0)),
     ("causal", dict(formulation="sqp", horizon=20, r_force=1.0)),
     ("causal", dict(formulation="sqp", horizon=40, r_force=1.0)),

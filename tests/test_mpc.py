@@ -49,7 +49,13 @@ def test_riccati_terminal_makes_the_horizon_irrelevant_unconstrained():
     # horizon starts with the infinite-horizon LQR force (principle of optimality).
     o = observations(20)
     first = [
-        MPC(horizon=n, formulation="clipped", r_force=0.5, road_expectation="zero").plan(o)
+        MPC(
+            horizon=n,
+            formulation="clipped",
+            r_force=0.5,
+            road_expectation="zero",
+            terminal="riccati",
+        ).plan(o)
         for n in (1, 7, 30)
     ]
     u0 = [p["unconstrained"][:, 0] for p in first]
@@ -58,15 +64,20 @@ def test_riccati_terminal_makes_the_horizon_irrelevant_unconstrained():
     np.testing.assert_allclose(u0[2], u0[0], rtol=1e-7, atol=1e-6)
 
 
-def test_condensed_qp_equals_the_riccati_recursion():
+@pytest.mark.parametrize("stage_cost", ["sampled", "mean"])
+def test_condensed_qp_equals_the_riccati_recursion(stage_cost):
     # finite horizon, no terminal cost: the backward Riccati recursion of the same stage cost
     n = 12
-    mpc = MPC(horizon=n, formulation="clipped", terminal="none", r_force=0.5,
-              road_expectation="zero")  # fmt: skip
-    Ce, De, Wq, rho = mpc._stage
-    A, B = mpc.Ad, mpc.Bd[:, None]
-    Cz, Cu = Ce @ A, (Ce @ mpc.Bd + De)[:, None]
-    Q, S, R = Cz.T @ Wq @ Cz, Cz.T @ Wq @ Cu, Cu.T @ Wq @ Cu + rho
+    mpc = MPC(
+        horizon=n,
+        formulation="clipped",
+        terminal="none",
+        r_force=0.5,
+        road_expectation="zero",
+        stage_cost=stage_cost,
+    )
+    A, B, X = mpc.Ad, mpc.Bd[:, None], mpc.stage_matrix
+    Q, S, R = X[:6, :6], X[:6, 6:7], X[6:7, 6:7]
     V = np.zeros((6, 6))
     for _ in range(n):
         K = np.linalg.solve(R + B.T @ V @ B, S.T + B.T @ V @ A)
@@ -75,30 +86,51 @@ def test_condensed_qp_equals_the_riccati_recursion():
     expected = -z_of(o) @ K[0]
     np.testing.assert_allclose(mpc.plan(o)["unconstrained"][:, 0], expected, rtol=1e-8)
     # and the horizon matters here (else the check above would be vacuous)
-    short = MPC(horizon=2, formulation="clipped", terminal="none", r_force=0.5,
-                road_expectation="zero").plan(o)["unconstrained"][:, 0]  # fmt: skip
+    short = MPC(
+        horizon=2,
+        formulation="clipped",
+        terminal="none",
+        r_force=0.5,
+        road_expectation="zero",
+        stage_cost=stage_cost,
+    ).plan(o)["unconstrained"][:, 0]
     assert np.abs(short - expected).max() > 1e-3 * np.abs(expected).max()
 
 
+@pytest.mark.parametrize("stage_cost", ["sampled", "mean"])
 @pytest.mark.parametrize("dt", [2e-4, 1e-4])
-def test_converges_to_clipped_lqr_as_the_period_shrinks(dt):
+def test_converges_to_clipped_lqr_as_the_period_shrinks(dt, stage_cost):
     # The sampled cost of the env's reward tends to ClippedLQR's integral as h -> 0, at first
     # order: the error halves with the period, so ClippedLQR's force is the limit.
     o = observations(30, seed=2)
     lqr = ClippedLQR().desired_force(o)
 
     def error(h):
-        mpc = MPC(horizon=1, formulation="clipped", r_force=1.0, road_expectation="zero",
-                  control_dt=h)  # fmt: skip
+        mpc = MPC(
+            horizon=1,
+            formulation="clipped",
+            r_force=1.0,
+            road_expectation="zero",
+            control_dt=h,
+            terminal="riccati",
+            stage_cost=stage_cost,
+        )
         return np.linalg.norm(mpc.plan(o)["u"][:, 0] - lqr) / np.linalg.norm(lqr)
 
     e1, e2 = error(dt), error(dt / 2)
-    # measured: relative error ~115 h/s (49 % at the env's 5 ms: the sampled cost differs)
+    # measured: relative error ~115 h/s sampled, ~40 h/s mean (49 % and 18 % at 5 ms)
     assert e1 < 150 * dt
     assert 0.4 < e2 / e1 < 0.6
     # and the yield force is ClippedLQR's clipping of that force
-    mpc = MPC(horizon=1, formulation="clipped", r_force=1.0, road_expectation="zero",
-              control_dt=dt / 2)  # fmt: skip
+    mpc = MPC(
+        horizon=1,
+        formulation="clipped",
+        r_force=1.0,
+        road_expectation="zero",
+        control_dt=dt / 2,
+        terminal="riccati",
+        stage_cost=stage_cost,
+    )
     fy = mpc.predict(o)[0][:, 0]
     lqr_fy = ClippedLQR().predict(o)[0][:, 0]
     same = np.sign(mpc.plan(o)["u"][:, 0]) == np.sign(lqr)
@@ -128,8 +160,9 @@ def test_force_finite_in_range_and_realisable(kwargs, scale):
     u0 = plan["u"][:, 0]
     # the damper's force Fy sgn(x2' - x1') is the first planned force where that is realisable
     realisable = u0 * v0 >= 0
-    np.testing.assert_allclose(fy[realisable], np.minimum(np.abs(u0[realisable]), FY_MAX),
-                               rtol=1e-6)  # fmt: skip
+    np.testing.assert_allclose(
+        fy[realisable], np.minimum(np.abs(u0[realisable]), FY_MAX), rtol=1e-6
+    )
     assert np.all(fy[~realisable] == 0)
     if kwargs["formulation"] == "sqp":
         assert realisable.all()  # the SQP plans within the realisable set
@@ -212,9 +245,18 @@ def test_box_qp_is_exact_against_kkt_and_osqp():
     assert np.all(grad[v <= lo + 1e-12] >= -1e-9) and np.all(grad[v >= hi - 1e-12] <= 1e-9)
     assert (~free).sum() > rows  # the bounds are active: not an unconstrained problem
     s = osqp.OSQP()
-    s.setup(P=scipy.sparse.csc_matrix(np.triu(H)), q=g[0], A=scipy.sparse.identity(n, format="csc"),
-            l=lo[0], u=hi[0], verbose=False, eps_abs=1e-10, eps_rel=1e-10,
-            polishing=False, max_iter=100000)  # fmt: skip
+    s.setup(
+        P=scipy.sparse.csc_matrix(np.triu(H)),
+        q=g[0],
+        A=scipy.sparse.identity(n, format="csc"),
+        l=lo[0],
+        u=hi[0],
+        verbose=False,
+        eps_abs=1e-10,
+        eps_rel=1e-10,
+        polishing=False,
+        max_iter=100000,
+    )
     for i in range(rows):
         s.update(q=g[i], l=lo[i], u=hi[i])
         np.testing.assert_allclose(v[i], s.solve(raise_error=True).x, atol=1e-6)
@@ -295,3 +337,17 @@ def test_preview_beats_causal_on_validation_roads():
     causal = evaluate(MPC(horizon=40), **kw)["mean_return"]
     preview = evaluate(MPC(horizon=40, preview=True), **kw)["mean_return"]
     assert preview > causal * 0.97  # returns are negative: at least 3 % lower cost
+
+
+def test_cli_baselines_adds_the_mpc_rows(tmp_path, monkeypatch):
+    import json
+
+    from agents.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    argv = ["baselines", "--mpc", "--n-roads", "1", "--no-robustness", "--out", "out"]
+    assert main(argv) == 0
+    rows = {r["policy"]: r for r in json.loads((tmp_path / "out/benchmark.json").read_text())}
+    assert {"mpc", "mpc_preview", "skyhook", "clipped_lqr"} <= set(rows)
+    # the preview row ran with the preview in its observation: it must differ from causal
+    assert rows["mpc_preview"]["mean_return"] != rows["mpc"]["mean_return"]
