@@ -61,7 +61,7 @@ _Z_INDEX = [WHEEL_VEL, BODY_VEL, MOTOR_VEL, SUSP_DEFL, MOTOR_DEFL, TIRE_DEFL]
 _N_OBS = 9
 MAX_HORIZON = 400
 # chosen on validation roads (benchmarks/mpc_validation.py, docs/mpc.md)
-DEFAULT_HORIZON = {"causal": 20, "preview": 40}
+DEFAULT_HORIZON = {"causal": 10, "preview": 40}
 
 
 def benchmark_policies(params: QuarterCarParams | None = None) -> dict[str, MPC]:
@@ -155,7 +155,7 @@ class MPC(BaselineController):
     ----------
     horizon : int, optional
         Control periods predicted, in [1, 400]. Default :data:`DEFAULT_HORIZON`: 40 with a
-        preview (the shipped preview's 4 m at 20 m/s), 20 without (``docs/mpc.md``).
+        preview (the shipped preview's 4 m at 20 m/s), 10 without (``docs/mpc.md``).
     preview : bool
         Read the road ahead from the observation's ``road_ahead_*`` entries (the env run with
         :attr:`env_kwargs`); beyond the last previewed point the road's conditional mean.

@@ -29,11 +29,11 @@ from agents.mpc import MPC, SHIPPED_PREVIEW  # noqa: E402
 from agents.seeds import VALIDATION_SEED  # noqa: E402
 
 SETTINGS = {
-    "causal, sqp, h=20 (MPC())": {},
+    "causal, sqp, h=10 (MPC())": {},
     "preview, sqp, h=40 (MPC(preview=True))": {"preview": True},
     "causal, clipped": {"formulation": "clipped"},
     "preview, clipped, h=40": {"preview": True, "formulation": "clipped"},
-    "causal, sqp, h=20, OSQP": {"solver": "osqp"},
+    "causal, sqp, h=10, OSQP": {"solver": "osqp"},
     "preview, sqp, h=40, OSQP": {"preview": True, "solver": "osqp"},
 }
 

@@ -2,7 +2,7 @@
 weight and terminal cost, on validation roads only (seeds ``VALIDATION_SEED`` +
 ``0 .. n_roads-1``), with the decision time of each setting.
 
-    python -m benchmarks.mpc_validation [n_roads]      # default 20; ~10 min on one core
+    python -m benchmarks.mpc_validation [n_roads]   # default 20; 38 settings, ~10 min
 
 Prints one Markdown row per setting: mean return, RMS body acceleration / tire load / travel
 and the mean wall time per decision of the batched run (all cars at once; CPU time of
@@ -19,22 +19,56 @@ from agents.baselines import ClippedLQR, Skyhook
 from agents.evaluate import evaluate
 from agents.mpc import MPC
 
+# Every setting spells out the choices that later became defaults, so rows do not move when a
+# default does. "sampled"/"riccati" rows: the first sweep; "mean"/"passive": the second.
+_A = {"stage_cost": "sampled", "terminal": "riccati"}
+_B = {"stage_cost": "mean", "terminal": "riccati"}
+_C = {"stage_cost": "mean", "terminal": "passive"}
 SETTINGS = [
-    ("causal", dict(formulation="clipped", horizon=10, r_force=0.3)),
-    ("causal", dict(formulation="clipped", horizon=10, r_force=1.0)),
-    ("causal", dict(formulation="clipped", horizon=10, r_force=3.0)),
-    ("causal", dict(formulation="sqp", horizon=10, r_force=1.0)),
-    ("causal", dict(formulation="sqp", horizon=20, r_force=1.0)),
-    ("causal", dict(formulation="sqp", horizon=40, r_force=1.0)),
-    ("causal", dict(formulation="sqp", horizon=40, r_force=1.0, terminal="passive")),
-    ("causal", dict(formulation="sqp", horizon=20, r_force=1.0, road_expectation="zero")),
-    ("preview", dict(formulation="clipped", horizon=40, r_force=1.0)),
-    ("preview", dict(formulation="sqp", horizon=20, r_force=1.0)),
-    ("preview", dict(formulation="sqp", horizon=40, r_force=0.3)),
-    ("preview", dict(formulation="sqp", horizon=40, r_force=1.0)),
-    ("preview", dict(formulation="sqp", horizon=40, r_force=3.0)),
-    ("preview", dict(formulation="sqp", horizon=40, r_force=1.0, terminal="passive")),
-    ("preview", dict(formulation="sqp", horizon=60, r_force=1.0)),
+    ("causal", dict(formulation="clipped", horizon=10, r_force=0.3, **_A)),
+    ("causal", dict(formulation="clipped", horizon=10, r_force=1.0, **_A)),
+    ("causal", dict(formulation="clipped", horizon=10, r_force=3.0, **_A)),
+    ("causal", dict(formulation="sqp", horizon=10, r_force=1.0, **_A)),
+    ("causal", dict(formulation="sqp", horizon=20, r_force=1.0, **_A)),
+    ("causal", dict(formulation="sqp", horizon=40, r_force=1.0, **_A)),
+    (
+        "causal",
+        dict(formulation="sqp", horizon=40, r_force=1.0, stage_cost="sampled", terminal="passive"),
+    ),
+    ("causal", dict(formulation="sqp", horizon=20, r_force=1.0, road_expectation="zero", **_A)),
+    ("causal", dict(formulation="clipped", horizon=20, r_force=0.3, **_B)),
+    ("causal", dict(formulation="clipped", horizon=20, r_force=1.0, **_B)),
+    ("causal", dict(formulation="sqp", horizon=10, r_force=1.0, **_B)),
+    ("causal", dict(formulation="sqp", horizon=20, r_force=0.3, **_B)),
+    ("causal", dict(formulation="sqp", horizon=20, r_force=0.6, **_B)),
+    ("causal", dict(formulation="sqp", horizon=20, r_force=1.0, **_B)),
+    ("causal", dict(formulation="sqp", horizon=20, r_force=1.5, **_B)),
+    ("causal", dict(formulation="sqp", horizon=20, r_force=3.0, **_B)),
+    ("causal", dict(formulation="sqp", horizon=40, r_force=1.0, **_B)),
+    ("causal", dict(formulation="sqp", horizon=10, r_force=1.0, **_C)),
+    ("causal", dict(formulation="sqp", horizon=20, r_force=1.0, **_C)),
+    ("causal", dict(formulation="sqp", horizon=40, r_force=1.0, **_C)),
+    ("causal", dict(formulation="sqp", horizon=20, r_force=1.0, road_expectation="zero", **_C)),
+    ("preview", dict(formulation="clipped", horizon=40, r_force=1.0, **_A)),
+    ("preview", dict(formulation="sqp", horizon=20, r_force=1.0, **_A)),
+    ("preview", dict(formulation="sqp", horizon=40, r_force=0.3, **_A)),
+    ("preview", dict(formulation="sqp", horizon=40, r_force=1.0, **_A)),
+    ("preview", dict(formulation="sqp", horizon=40, r_force=3.0, **_A)),
+    (
+        "preview",
+        dict(formulation="sqp", horizon=40, r_force=1.0, stage_cost="sampled", terminal="passive"),
+    ),
+    ("preview", dict(formulation="sqp", horizon=60, r_force=1.0, **_A)),
+    ("preview", dict(formulation="clipped", horizon=40, r_force=1.0, **_B)),
+    ("preview", dict(formulation="sqp", horizon=40, r_force=0.3, **_B)),
+    ("preview", dict(formulation="sqp", horizon=40, r_force=0.6, **_B)),
+    ("preview", dict(formulation="sqp", horizon=40, r_force=1.0, **_B)),
+    ("preview", dict(formulation="sqp", horizon=40, r_force=1.5, **_B)),
+    ("preview", dict(formulation="sqp", horizon=40, r_force=3.0, **_B)),
+    ("preview", dict(formulation="sqp", horizon=60, r_force=1.0, **_B)),
+    ("preview", dict(formulation="sqp", horizon=20, r_force=1.0, **_C)),
+    ("preview", dict(formulation="sqp", horizon=40, r_force=1.0, **_C)),
+    ("preview", dict(formulation="sqp", horizon=60, r_force=1.0, **_C)),
 ]
 
 
