@@ -24,6 +24,7 @@ nav:
       - The generalist: generalist.md
       - PPO from scratch: ppo_from_scratch.md
       - The clairvoyant bound: oracle.md
+      - Model-predictive control: mpc.md
       - Sim-to-real: sim_to_real.md
       - The Bouc-Wen damper: bouc_wen.md
   - Model and numerics:
