@@ -351,3 +351,43 @@ def test_cli_baselines_adds_the_mpc_rows(tmp_path, monkeypatch):
     assert {"mpc", "mpc_preview", "skyhook", "clipped_lqr"} <= set(rows)
     # the preview row ran with the preview in its observation: it must differ from causal
     assert rows["mpc_preview"]["mean_return"] != rows["mpc"]["mean_return"]
+
+
+@pytest.mark.slow
+def test_docs_evaluation_table_is_what_the_benchmark_gives():
+    # docs/mpc.md's evaluation-road table, recomputed cell by cell at its printed precision
+    # (the bound is read from results/oracle when cached, else optimised: minutes)
+    import re
+
+    from agents.baselines import Passive, Skyhook
+    from agents.evaluate import compare
+    from agents.mpc import benchmark_policies
+    from agents.oracle import bound, bound_rows
+
+    text = (Path(__file__).parents[1] / "docs/mpc.md").read_text()
+    section = text.split("## Results on the evaluation roads")[1].split("## Model mismatch")[0]
+    printed = {}
+    for line in section.splitlines():
+        cells = [re.sub(r"[*`]", "", c).strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 6 and cells[0] not in ("policy", "---"):
+            printed[cells[0]] = [c.replace("−", "-") for c in cells[1:]]
+    names = {
+        "passive": "passive",
+        "sky-hook": "skyhook",
+        "clipped LQR": "clipped_lqr",
+        "MPC (causal)": "mpc",
+        "MPC, preview": "mpc_preview",
+        "clairvoyant bound": "bound",
+    }
+    policies = {"passive": Passive(), "skyhook": Skyhook(), "clipped_lqr": ClippedLQR()}
+    rows = bound_rows(compare({**policies, **benchmark_policies()}), bound(20))
+    by = {r["policy"]: r for r in rows}
+    sky = by["skyhook"]
+    for label, name in names.items():
+        r, cells = by[name], printed[label]
+        if name != "skyhook":
+            keys = ("rms_body_acc", "rms_tire_load", "rms_susp_defl")
+            for cell, key in zip(cells[:3], keys, strict=True):
+                assert cell == f"{100 * (r[key] / sky[key] - 1):+.1f}", (label, key)
+            assert cells[4] == f"{r['gap_closed']:.3f}" or name == "bound", label
+        assert cells[3].startswith(f"{r['mean_return']:.1f}"), label
