@@ -181,6 +181,9 @@ class MPC(BaselineController):
         under the road's own model (``docs/mpc.md``), or zero.
     sqp_iterations : int
         Most sign updates (QP solves) per decision, in [1, 50].
+    sign_start : {"unconstrained", "passive"}
+        The SQP's first sign guess for periods 1 to n-1: the relative velocity predicted under
+        the unconstrained optimum, or under ``Fy = 0``.
     solver : {"active-set", "osqp"}
         The box QP's solver: :func:`box_qp` (exact, batched over the cars; OSQP for a car
         where it does not converge) or OSQP alone (one solver per car).
@@ -210,6 +213,7 @@ class MPC(BaselineController):
         road_expectation: str = "conditional",
         sqp_iterations: int = 5,
         solver: str = "active-set",
+        sign_start: str = "unconstrained",
         road_class: str = "C",
         speed: float = 20.0,
         control_dt: float = 0.005,
@@ -232,6 +236,7 @@ class MPC(BaselineController):
         )
         self.sqp_iterations = integer("sqp_iterations", sqp_iterations, low=1, high=50)
         self.solver = choice("solver", solver, ("active-set", "osqp"))
+        self.sign_start = choice("sign_start", sign_start, ("unconstrained", "passive"))
         self.weights = {
             "q_body_acc": _weight("q_body_acc", q_body_acc),
             "q_tire_load": _weight("q_tire_load", q_tire_load),
@@ -433,15 +438,27 @@ class MPC(BaselineController):
             }
         grad = self.u_ref * (z @ self._Gz.T + r @ self._Gp.T)  # scaled: U = u_ref V
         v_free = z @ self._Vz.T + r @ self._Vp.T  # relative velocity without any force
-        fmax = self.max_yield_force / self.u_ref
-        sign = np.sign(v_free + u_free @ self._Vu.T)
-        sign[:, 0] = np.where(obs[:, SUSP_VEL] >= 0, 1.0, -1.0)  # measured
+        # initial signs: the relative velocity predicted under the unconstrained optimum, or
+        # under no force at all; the first one is measured
+        guess = u_free if self.sign_start == "unconstrained" else np.zeros_like(u_free)
+        sign = np.sign(v_free + guess @ self._Vu.T)
+        sign[:, 0] = np.where(obs[:, SUSP_VEL] >= 0, 1.0, -1.0)
         sign[sign == 0] = 1.0
-        u = np.zeros_like(u_free)
-        solves = np.zeros(n_cars, int)
-        todo = np.arange(n_cars)
+        u, held, solves = self._sqp(grad, v_free, sign)
+        self.qp_solves += int(solves.sum())
+        return {"u": u, "unconstrained": u_free, "sign": held, "qp_solves": solves}
+
+    def _sqp(self, grad, v_free, sign):
+        """The sign-fixing iteration from the signs ``sign`` (N, n): the last QP's forces
+        (N), the signs it held and the QP solves per car."""
+        fmax = self.max_yield_force / self.u_ref
+        u = np.zeros_like(sign)
+        held = sign.copy()
+        solves = np.zeros(sign.shape[0], int)
+        todo = np.arange(sign.shape[0])
         for _ in range(self.sqp_iterations):
             s = sign[todo]
+            held[todo] = s
             lo = np.where(s > 0, 0.0, -fmax)
             hi = np.where(s > 0, fmax, 0.0)
             v = self._solve_box(todo, grad[todo], lo, hi)
@@ -458,8 +475,7 @@ class MPC(BaselineController):
             todo = todo[changed]
             if todo.size == 0:
                 break
-        self.qp_solves += int(solves.sum())
-        return {"u": u, "unconstrained": u_free, "sign": sign, "qp_solves": solves}
+        return u, held, solves
 
     def _solve_box(self, cars, g, lo, hi):
         """``argmin 0.5 V'HV + g'V`` over ``lo <= V <= hi`` (scaled forces) for each row."""

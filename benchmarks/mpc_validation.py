@@ -2,7 +2,7 @@
 weight and terminal cost, on validation roads only (seeds ``VALIDATION_SEED`` +
 ``0 .. n_roads-1``), with the decision time of each setting.
 
-    python -m benchmarks.mpc_validation [n_roads]   # default 20; 40 settings, ~3 min
+    python -m benchmarks.mpc_validation [n_roads]   # default 20; 42 settings, ~3 min
 
 Prints first how far the discrete unconstrained design is from ClippedLQR's continuous one
 (:func:`lqr_limit`), then one Markdown row per setting: mean return, RMS body acceleration /
@@ -55,6 +55,7 @@ SETTINGS = [
     ("causal", dict(formulation="sqp", horizon=40, r_force=1.0, **_B)),
     ("causal", dict(formulation="sqp", horizon=10, r_force=0.0, **_C)),
     ("causal", dict(formulation="sqp", horizon=10, r_force=1.0, **_C)),
+    ("causal", dict(formulation="sqp", horizon=10, r_force=1.0, sign_start="passive", **_C)),
     ("causal", dict(formulation="sqp", horizon=20, r_force=1.0, **_C)),
     ("causal", dict(formulation="sqp", horizon=40, r_force=1.0, **_C)),
     ("causal", dict(formulation="sqp", horizon=20, r_force=1.0, road_expectation="zero", **_C)),
@@ -78,6 +79,7 @@ SETTINGS = [
     ("preview", dict(formulation="sqp", horizon=20, r_force=1.0, **_C)),
     ("preview", dict(formulation="sqp", horizon=40, r_force=0.0, **_C)),
     ("preview", dict(formulation="sqp", horizon=40, r_force=1.0, **_C)),
+    ("preview", dict(formulation="sqp", horizon=40, r_force=1.0, sign_start="passive", **_C)),
     ("preview", dict(formulation="sqp", horizon=60, r_force=1.0, **_C)),
 ]
 

@@ -319,6 +319,7 @@ def test_preview_observation_of_the_wrong_size_is_refused():
         ({"sqp_iterations": 0}, "sqp_iterations must be an integer >= 1 and <= 50"),
         ({"formulation": "qp"}, "formulation must be one of"),
         ({"solver": "cvx"}, "solver must be one of"),
+        ({"sign_start": "random"}, "sign_start must be one of"),
         ({"terminal": "lqr"}, "terminal must be one of"),
         ({"preview_points": 0}, "preview_points must be an integer >= 1 and <= 64"),
         ({"preview_distance": 0.0}, "preview_distance must be > 0"),
