@@ -300,6 +300,8 @@ def test_env_kwargs_are_the_shipped_preview_policys():
     shipped = {k: config["env_kwargs"][k] for k in ("preview_distance", "preview_points")}
     assert MPC(preview=True).env_kwargs == shipped
     assert MPC().env_kwargs == {}
+    # a controller designed for another period runs the env at that period
+    assert MPC(control_dt=0.01).env_kwargs == {"control_dt": 0.01}
 
 
 def test_preview_observation_of_the_wrong_size_is_refused():
