@@ -23,10 +23,11 @@ the discrete LQR's of the same stage cost (``scipy``'s DARE).
 Semi-active constraint. The realisable set of a period is ``u (x2' - x1') >= 0``,
 ``|u| <= Fy_max``. ``formulation="sqp"`` fixes the sign ``s_k`` of each period's predicted
 relative velocity (the first one is measured), so the set becomes the box ``s_k u_k in [0,
-Fy_max]``; it solves that box QP (OSQP), re-predicts the signs from the new forces and repeats
-until they settle. ``formulation="clipped"`` takes the unconstrained optimum's first force and
-clips it to the realisable set: with the Riccati terminal cost it is the discrete LQR (plus a
-road feedforward) for every horizon, clipped.
+Fy_max]``; it solves that box QP (:func:`box_qp`; OSQP where that does not converge, or with
+``solver="osqp"``), re-predicts the signs from the new forces and repeats until they settle.
+``formulation="clipped"`` takes the unconstrained optimum's first force and clips it to the
+realisable set: with the Riccati terminal cost it is the discrete LQR (plus a road
+feedforward) for every horizon, clipped.
 """
 
 from __future__ import annotations
@@ -166,8 +167,9 @@ class MPC(BaselineController):
         each in [0, 1e12]; 1 each is the env's default reward.
     r_force : float
         Weight of ``(u/u_ref)^2``, ``u_ref`` the passive damper's RMS force, in [0, 1e12].
-        Not in the env's reward; default 1, the best of 0.3, 1, 3 on validation roads (it
-        keeps the plan from forces the model overrates: stick, mid-period sign changes).
+        Not in the env's reward; default 1, the best of 0, 0.3, 0.6, 1, 1.5, 3 on validation
+        roads (it keeps the plan from forces the model overrates: stick, mid-period sign
+        changes).
     terminal : {"passive", "riccati", "none"}
         Cost after the horizon: the passive car's cost-to-go (``Fy = 0`` from then on, what
         the damper can surely do), the discrete LQR's (what an active force could still do),
@@ -244,8 +246,10 @@ class MPC(BaselineController):
             "r_force": _weight("r_force", r_force),
         }
         if self.weights["q_body_acc"] == 0 and self.weights["r_force"] == 0:
-            # x2'' = ... - u/m2 is the only term that makes the QP strictly convex in u
-            raise ValueError("q_body_acc and r_force cannot both be 0 (the QP is then singular)")
+            # x2'' = ... - u/m2 is the one term that surely makes the QP strictly convex in u
+            raise ValueError(
+                "q_body_acc and r_force cannot both be 0 (the QP may then be singular)"
+            )
         self.speed = real("speed", speed, low=0.0, low_open=True, high=1e3, unit="m/s")
         self.control_dt = real("control_dt", control_dt, low=0.0, low_open=True, high=1.0, unit="s")
         self.preview_distance = real(
