@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import csv
 import math
+import time
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -48,12 +49,16 @@ CURVE_COLUMNS = (
     "skyhook_return",
     "n_roads",
     "seed",
+    "train_seconds",
 )
 """Columns of ``learning_curve.csv``: environment steps; mean return (env's default reward)
 and RMS body acceleration (m/s²), dynamic tire load (N), suspension deflection (m) of the
 policy; each in % against sky-hook on the same roads (negative is better; for the return, the
 ratio of the costs ``-return``); the passive and sky-hook returns on those roads; the number
-of roads and the first road's seed."""
+of roads and the first road's seed; the training wall time so far in seconds, the
+evaluations themselves left out (a resumed run counts from where it resumed)."""
+# columns a curve written before they existed may lack (read as NaN)
+_OPTIONAL = ("train_seconds",)
 
 
 def planned_timesteps(model, start: int, target: int) -> int:
@@ -189,6 +194,9 @@ class BenchmarkCallback(BaseCallback):
         self.csv_path = None if csv_path is None else Path(csv_path)
         self.references: dict[str, dict[str, float]] | None = None
         self.rows: list[dict[str, float]] = []
+        self._clock_start: float | None = None
+        self._eval_seconds = 0.0
+        self._seconds_before = 0.0  # of a resumed run, from its curve
 
     def _score(self, policy) -> dict[str, float]:
         return evaluate(policy, n_roads=self.n_roads, seed=self.seed, **self.env_kwargs)
@@ -207,6 +215,10 @@ class BenchmarkCallback(BaseCallback):
             # resumed: the rows a killed run wrote past its last checkpoint are dropped
             self.rows = [r for r in read_learning_curve(self.csv_path) if r["timesteps"] <= n]
         self._last = self.rows[-1]["timesteps"] if self.rows else None
+        if self.rows and math.isfinite(self.rows[-1]["train_seconds"]):
+            self._seconds_before = self.rows[-1]["train_seconds"]
+        self._clock_start = time.perf_counter()
+        self._eval_seconds = 0.0
         if self._last != n:
             self.evaluate()
 
@@ -224,6 +236,10 @@ class BenchmarkCallback(BaseCallback):
 
     def evaluate(self) -> dict[str, float]:
         """Score the current policy now; returns (and records) its row."""
+        start = time.perf_counter()
+        trained = self._seconds_before
+        if self._clock_start is not None:
+            trained += start - self._clock_start - self._eval_seconds
         policy = LearnedPolicy.from_vec_normalize(
             self.model, self.model.get_vec_normalize_env(), self.force_map, self.observation
         )
@@ -238,6 +254,7 @@ class BenchmarkCallback(BaseCallback):
         row["skyhook_return"] = sky["mean_return"]
         row["n_roads"] = self.n_roads
         row["seed"] = self.seed
+        row["train_seconds"] = trained
         self.rows.append(row)
         self._last = n
         for key in _LOGGED:
@@ -245,6 +262,7 @@ class BenchmarkCallback(BaseCallback):
         self.logger.dump(step=n)  # at the step of the policy scored, not of the next dump
         if self.csv_path is not None:
             _write_rows(self.csv_path, self.rows)
+        self._eval_seconds += time.perf_counter() - start
         return row
 
 
@@ -266,13 +284,14 @@ def read_learning_curve(path: str | Path) -> list[dict[str, float]]:
     path = Path(path)
     with open(path, newline="") as f:
         reader = csv.DictReader(f)
-        missing = [c for c in CURVE_COLUMNS if c not in (reader.fieldnames or ())]
+        fields = reader.fieldnames or ()
+        missing = [c for c in CURVE_COLUMNS if c not in fields and c not in _OPTIONAL]
         if missing:
             raise ValueError(f"{path} is not a learning curve: missing columns {missing}")
         rows = []
         for line, raw in enumerate(reader, start=2):
             try:
-                row = {c: float(raw[c]) for c in CURVE_COLUMNS}
+                row = {c: float(raw[c]) if c in raw else math.nan for c in CURVE_COLUMNS}
             except (TypeError, ValueError) as e:
                 raise ValueError(f"{path}, line {line}: not a number ({e})") from e
             for c in ("timesteps", "n_roads", "seed"):

@@ -220,6 +220,23 @@ def _parser() -> argparse.ArgumentParser:
         "(python -m benchmarks.learning_curves writes them) (default: results/curves)",
     )
 
+    se = sub.add_parser(
+        "seeds", help="train seeds 0..n-1 with one recipe, then benchmark every one of them"
+    )
+    se.add_argument("--n", type=int, default=10, help="number of seeds (default: 10)")
+    se.add_argument("--first", type=int, default=0, help="first training seed (default: 0)")
+    se.add_argument(
+        "--jobs", type=int, default=None, help="trainings at once (default: one per CPU)"
+    )
+    se.add_argument(
+        "--out",
+        default=None,
+        help="folder of the runs (default: a fresh results/seeds-<algo>_N)",
+    )
+    for flag in ("--algo", "--conf-file", "--timesteps", "--set"):
+        se._add_action(next(a for a in tr._actions if flag in a.option_strings))
+    _add_benchmark_flags(se)
+
     tu = sub.add_parser("tune", help="Optuna search over PPO hyperparameters and reward weights")
     tu.add_argument("--trials", type=int, default=20, help="trials this worker runs (default: 20)")
     tu.add_argument(
@@ -481,6 +498,48 @@ def _baselines(args) -> int:
     return 0
 
 
+def _seeds(args) -> int:
+    """Train ``--n`` seeds (subprocesses, ``--jobs`` at a time), then, with every training
+    finished, benchmark each final policy on the evaluation roads."""
+    from .multiseed import format_seed_table, seed_rows, summary, train_seeds
+    from .runs import fresh_run_dir
+    from .tables import save_results
+
+    _positive("--n", args.n)
+    _positive("--jobs", args.jobs)
+    _positive("--timesteps", args.timesteps)
+    _positive("--n-roads", args.n_roads)
+    seed_list = list(range(args.first, args.first + args.n))
+    seeds.check("training", args.first, args.n, name="--first")
+    algo = args.algo or "ppo"
+    train_args = ["--algo", algo]
+    if args.conf_file:
+        train_args += ["--conf-file", args.conf_file]
+    if args.timesteps:
+        train_args += ["--timesteps", str(args.timesteps)]
+    for item in args.set or []:
+        train_args += ["--set", item]
+    out = Path(args.out) if args.out else fresh_run_dir(f"results/seeds-{algo}")
+    if out.exists() and any(out.glob("seed*")):
+        raise UserError(f"{out} already holds seed runs; pick another --out")
+    start = time.perf_counter()
+    print(f"training {algo} seeds {seed_list[0]}-{seed_list[-1]} into {out}/")
+    run_dirs = train_seeds(out, seed_list, train_args, args.jobs)
+    print(f"trained {len(seed_list)} seeds in {time.perf_counter() - start:.0f} s")
+    rows, _ = seed_rows(run_dirs, args.n_roads)
+    stats = summary(rows)
+    table = format_seed_table(rows, stats)
+    save_results(rows, out, "seeds")
+    (out / "seeds.json").write_text(json.dumps({"rows": rows, "summary": stats}, indent=2))
+    (out / "seeds.md").write_text(table + "\n")
+    print(
+        f"\n{algo}, {len(rows)} seeds, standard benchmark on {args.n_roads} evaluation roads "
+        f"(seeds {seeds.EVAL_SEED}-{seeds.EVAL_SEED + args.n_roads - 1}):\n\n{table}"
+    )
+    print(f"\nresults in {out}/ (total {time.perf_counter() - start:.0f} s)")
+    return 0
+
+
 def _report(args) -> int:
     from .report import find_learning_curves, make_report
 
@@ -593,6 +652,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "evaluate": _evaluate,
         "baselines": _baselines,
         "report": _report,
+        "seeds": _seeds,
         "tune": _tune,
         "export": _export,
     }[command]

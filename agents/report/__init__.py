@@ -133,7 +133,12 @@ def make_report(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     optimum = _bound(not fast if bound is None else bound, plan)
-    learning = {label: _curve_file(path) for label, path in (curves or {}).items()}
+    learning = {
+        label: [_curve_file(p) for p in path]
+        if isinstance(path, list | tuple)
+        else _curve_file(path)
+        for label, path in (curves or {}).items()
+    }
 
     results = simulate.run(policy, policy_name, plan, optimum)
 
@@ -202,21 +207,30 @@ def _curve_file(path: str | Path) -> Path:
     return path
 
 
-def find_learning_curves(folder: str | Path) -> dict[str, Path]:
-    """The ``learning_curve.csv`` of each run folder directly under ``folder`` (e.g.
-    ``results/curves``, written by ``benchmarks/learning_curves.py``), labelled by the run's
-    algorithm (``"PPO"``, ``"SAC"``; the folder name when two runs share one). Empty when
-    ``folder`` holds none."""
+def find_learning_curves(folder: str | Path) -> dict[str, Path | list[Path]]:
+    """The learning curves under ``folder`` (e.g. ``results/curves``, written by
+    ``benchmarks/learning_curves.py``): a run folder directly under it gives one
+    ``learning_curve.csv``; a folder of seed runs (``<name>/seed<S>/``, as ``train.py seeds``
+    writes them) gives the list of its seeds' curves. Labelled by the runs' algorithm
+    (``"PPO"``, ``"SAC"``; the folder name when two share one). Empty when ``folder`` holds
+    none."""
     import yaml
 
-    found: dict[str, Path] = {}
-    for csv_path in sorted(Path(folder).glob("*/learning_curve.csv")):
-        label = csv_path.parent.name
-        config = csv_path.parent / "config.yml"
-        if config.is_file():
-            algo = (yaml.safe_load(config.read_text()) or {}).get("algo")
-            label = str(algo).upper() if algo else label
-        found[label if label not in found else csv_path.parent.name] = csv_path
+    def label_of(run: Path) -> str:
+        config = run / "config.yml"
+        algo = (yaml.safe_load(config.read_text()) or {}).get("algo") if config.is_file() else None
+        return str(algo).upper() if algo else run.name
+
+    found: dict[str, Path | list[Path]] = {}
+    for entry in sorted(p for p in Path(folder).glob("*") if p.is_dir()):
+        if (entry / "learning_curve.csv").is_file():
+            label, value = label_of(entry), entry / "learning_curve.csv"
+        else:
+            seeds = sorted(entry.glob("seed*/learning_curve.csv"), key=lambda q: q.parent.name)
+            if not seeds:
+                continue
+            label, value = label_of(seeds[0].parent), seeds
+        found[label if label not in found else entry.name] = value
     return found
 
 

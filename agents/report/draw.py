@@ -379,16 +379,47 @@ def bump(out: Path, r: Results) -> None:
     _save(fig, out / "bump.png")
 
 
-def plot_learning_curves(curves: Mapping[str, str | Path], path: str | Path) -> dict[str, dict]:
-    """Validation return against environment steps, one column per run, saved to ``path``.
+def _mean_curve(runs: list[list[dict]]) -> list[dict]:
+    """One curve from the curves of several seeds: at the steps every run has, the mean of
+    each column, the 95 % bootstrap band of the mean return and the share of seeds that are
+    better than sky-hook on all three metrics."""
+    from ..multiseed import SHORT, curve_band
 
-    Top row: the return (shared axis), sky-hook and passive on the same roads as horizontal
-    lines. Bottom row: the cost and the three RMS metrics in % against sky-hook (0 = sky-hook,
-    below is better), the axis cut at the range of the second half of the runs (the first
-    evaluations of a run from scratch are tens of % off and would flatten the rest).
+    if len(runs) == 1:
+        return [{**r, "runs": 1} for r in runs[0]]
+    band = curve_band(runs, "mean_return")
+    by_step = [{int(r["timesteps"]): r for r in run} for run in runs]
+    rows = []
+    for i, step in enumerate(band["timesteps"]):
+        at = [b[int(step)] for b in by_step]
+        row = {k: float(np.mean([r[k] for r in at])) for k in at[0]}
+        row["timesteps"], row["n_roads"], row["seed"] = int(step), at[0]["n_roads"], at[0]["seed"]
+        row["return_low"], row["return_high"] = band["low"][i], band["high"][i]
+        dominating = [all(r[f"{s}_vs_skyhook_pct"] < 0 for s in SHORT.values()) for r in at]
+        row["dominating_share"] = float(np.mean(dominating))
+        row["runs"] = len(runs)
+        rows.append(row)
+    return rows
 
-    ``curves`` maps a label to a ``learning_curve.csv``. Returns, per label, the final and the
-    best row (by return) and the number of evaluations."""
+
+def plot_learning_curves(
+    curves: Mapping[str, str | Path | list],
+    path: str | Path,
+    references: Mapping[str, float] | None = None,
+) -> dict[str, dict]:
+    """Validation return against environment steps, one column per label, saved to ``path``.
+
+    ``curves`` maps a label to a ``learning_curve.csv`` or to a list of them (the seeds of one
+    recipe: drawn as their mean with a 95 % bootstrap band of the mean return, the metrics as
+    the mean over seeds). Top row: the return (shared axis), sky-hook and passive on the same
+    roads as horizontal lines, and ``references`` (name -> return on those roads, e.g. the
+    clairvoyant bound) as more lines. Bottom row: the cost and the three RMS metrics in %
+    against sky-hook (0 = sky-hook, below is better), the axis cut at the range of the second
+    half of the runs (the first evaluations of a run from scratch are tens of % off and would
+    flatten the rest).
+
+    Returns, per label, the final and the best row (by mean return), the number of
+    evaluations and of seeds."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -399,10 +430,14 @@ def plot_learning_curves(curves: Mapping[str, str | Path], path: str | Path) -> 
 
     if not curves:
         raise ValueError("curves must name at least one learning_curve.csv")
-    data = {label: read_learning_curve(p) for label, p in curves.items()}
-    empty = [label for label, rows in data.items() if not rows]
+    runs = {
+        label: [read_learning_curve(q) for q in (p if isinstance(p, list | tuple) else [p])]
+        for label, p in curves.items()
+    }
+    empty = [label for label, rs in runs.items() if not rs or not all(rs)]
     if empty:
-        raise ValueError(f"curves {empty}: the learning_curve.csv holds no evaluation")
+        raise ValueError(f"curves {empty}: a learning_curve.csv holds no evaluation")
+    data = {label: _mean_curve(rs) for label, rs in runs.items()}
     fig, axes = plt.subplots(
         2,
         len(data),
@@ -421,22 +456,43 @@ def plot_learning_curves(curves: Mapping[str, str | Path], path: str | Path) -> 
     colours = plt.cm.tab10(np.arange(len(data)) % 10)
     for (top, bottom), (label, rows), colour in zip(axes.T, data.items(), colours, strict=True):
         steps = [r["timesteps"] for r in rows]
-        top.plot(steps, [r["mean_return"] for r in rows], "o-", color=colour, ms=3.5, label=label)
+        n = rows[0]["runs"]
+        name = label if n == 1 else f"{label}: mean of {n} seeds, 95 % CI"
+        top.plot(steps, [r["mean_return"] for r in rows], "o-", color=colour, ms=3.5, label=name)
+        if n > 1:
+            low, high = [r["return_low"] for r in rows], [r["return_high"] for r in rows]
+            top.fill_between(steps, low, high, color=colour, alpha=0.25, lw=0)
         # the references of each run's own roads (runs may differ in roads or scenario)
-        for key, name, style in (
+        for key, ref, style in (
             ("skyhook_return", "sky-hook", "--"),
             ("passive_return", "passive", ":"),
         ):
-            top.axhline(rows[0][key], color="0.3", ls=style, lw=1.2, label=name)
+            top.axhline(rows[0][key], color="0.3", ls=style, lw=1.2, label=ref)
+        for (ref, value), style in zip(
+            (references or {}).items(), ("-.", (0, (1, 3))), strict=False
+        ):
+            top.axhline(value, color="tab:olive", ls=style, lw=1.2, label=ref)
         first = rows[0]
         top.set_title(
             f"{label}: {first['n_roads']} validation roads (seeds {first['seed']}–"
             f"{first['seed'] + first['n_roads'] - 1})",
             fontsize=10,
         )
-        for key, name, c, ls in metrics_pct:
-            bottom.plot(steps, [r[key] for r in rows], color=c, ls=ls, lw=1.3, label=name)
+        for key, metric, c, ls in metrics_pct:
+            bottom.plot(steps, [r[key] for r in rows], color=c, ls=ls, lw=1.3, label=metric)
             late += [abs(r[key]) for r in rows[len(rows) // 2 :]]
+        if n > 1:
+            share = bottom.twinx()
+            share.step(
+                steps,
+                [r["dominating_share"] for r in rows],
+                where="post",
+                color=colour,
+                lw=1.0,
+                alpha=0.7,
+            )
+            share.set_ylim(0, 1.05)
+            share.set_ylabel("share of seeds dominating sky-hook", fontsize=8, color=colour)
         bottom.axhline(0.0, color="0.3", ls="--", lw=1.2)
         bottom.set_xlabel("environment steps")
         for ax in (top, bottom):
@@ -447,6 +503,7 @@ def plot_learning_curves(curves: Mapping[str, str | Path], path: str | Path) -> 
             "final": rows[-1],
             "best": max(rows, key=lambda r: r["mean_return"]),
             "n_evaluations": len(rows),
+            "seeds": n,
         }
     limit = 1.3 * max(late)
     axes[1][0].set_ylim(-limit, limit)

@@ -175,7 +175,7 @@ def bump(r: Results) -> Figure:
     return Figure("bump.png", "Bump response", caption)
 
 
-def learning_curves(facts: Mapping[str, dict], curves: Mapping[str, Path]) -> Figure:
+def learning_curves(facts: Mapping[str, dict], curves: Mapping[str, Path | list]) -> Figure:
     """The section of :func:`agents.report.draw.plot_learning_curves`'s ``facts`` on
     ``curves``; with none, the section says how to get one."""
     title = "Learning curves"
@@ -191,9 +191,15 @@ def learning_curves(facts: Mapping[str, dict], curves: Mapping[str, Path]) -> Fi
     for label, f in facts.items():
         last, best = f["final"], f["best"]
         verdict = "above" if last["mean_return"] > last["skyhook_return"] else "not above"
+        seeds = ""
+        if f.get("seeds", 1) > 1:
+            seeds = (
+                f" (mean of {f['seeds']} seeds; {last['dominating_share']:.0%} of them dominate "
+                "sky-hook at the last evaluation)"
+            )
         parts.append(
-            f"{label}: {f['n_evaluations']} evaluations up to {last['timesteps']:,} steps; final "
-            f"return {last['mean_return']:.1f} ({verdict} sky-hook's "
+            f"{label}{seeds}: {f['n_evaluations']} evaluations up to {last['timesteps']:,} "
+            f"steps; final return {last['mean_return']:.1f} ({verdict} sky-hook's "
             f"{last['skyhook_return']:.1f}; passive {last['passive_return']:.1f}; cost "
             f"{last['return_vs_skyhook_pct']:+.1f} % vs sky-hook, body acc "
             f"{last['body_acc_vs_skyhook_pct']:+.1f} %, tire load "
@@ -209,7 +215,10 @@ def learning_curves(facts: Mapping[str, dict], curves: Mapping[str, Path]) -> Fi
         "sky-hook (the axis cut to the later evaluations' range). "
         + "; ".join(parts)
         + ". Sources: "
-        + ", ".join(f"`{p}`" for p in curves.values())
+        + ", ".join(
+            f"`{p[0].parent.parent}/seed*/`" if isinstance(p, list | tuple) else f"`{p}`"
+            for p in curves.values()
+        )
         + "."
     )
     return Figure("learning_curves.png", title, caption)
