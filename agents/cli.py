@@ -549,6 +549,10 @@ def _report(args) -> int:
     curves = find_learning_curves(args.curves)
     if not curves:
         print(f"no learning_curve.csv under {args.curves}/: the report has no learning curve")
+    # benchmarks.learning_curves leaves the bound on the curves' validation roads there
+    summary = Path(args.curves) / "summary.json"
+    bound = json.loads(summary.read_text()).get("bound_return") if summary.is_file() else None
+    references = {} if bound is None else {"clairvoyant bound": bound}
     path = make_report(
         policy,
         args.out,
@@ -556,6 +560,7 @@ def _report(args) -> int:
         source=source,
         bound=not args.no_bound,
         curves=curves,
+        curve_references=references,
     )
     print(f"report written to {path}")
     return 0

@@ -8,6 +8,7 @@ curve, the behaviour-cloning warm start), sit under the file's ``project:`` key.
 
 from __future__ import annotations
 
+import ast
 import copy
 import dataclasses
 import difflib
@@ -36,6 +37,7 @@ __all__ = [
     "check_env_kwargs",
     "check_hyperparams",
     "load_hyperparams",
+    "policy_kwargs",
     "load_run_config",
     "resolve_config",
     "schedule",
@@ -49,6 +51,7 @@ _WRAPPER_MODES = {
     "mr_suspension_env.wrappers.ForceMapAction": "force",
     "mr_suspension_env.wrappers.DampingMapAction": "damping",
     "mr_suspension_env.wrappers.SkyhookMapAction": "skyhook",
+    "mr_suspension_env.wrappers.ClippedForceMapAction": "clipped",
     "mr_suspension_env.wrappers.YieldForceAction": None,
 }
 _OBS_WRAPPERS = {"mr_suspension_env.wrappers.ScaleFreeObservation": "scale_free"}
@@ -187,6 +190,56 @@ def load_hyperparams(
     return hp
 
 
+# the activations a zoo ``policy_kwargs`` string may name as ``nn.<Name>``
+_ACTIVATIONS = ("ELU", "GELU", "LeakyReLU", "ReLU", "SiLU", "Tanh")
+
+
+def policy_kwargs(value: Any) -> dict[str, Any]:
+    """The ``policy_kwargs`` the algorithm gets from a hyperparameter entry: a mapping of
+    literal values, or the zoo's string form ``"dict(net_arch=[64, 64], activation_fn=nn.ReLU)"``
+    (rl-baselines3-zoo evaluates it; here it is parsed with :mod:`ast` and never evaluated: the
+    values must be literals, or ``nn.<Name>`` for one of the activations ``ELU, GELU, LeakyReLU,
+    ReLU, SiLU, Tanh``). Raises :class:`UserError` naming what it cannot read."""
+    if value is None:
+        return {}
+    if isinstance(value, dict):
+        return dict(value)
+    if not isinstance(value, str):
+        raise UserError(f"policy_kwargs must be a mapping or a 'dict(...)' string, got {value!r}")
+    try:
+        tree = ast.parse(value.strip(), mode="eval").body
+    except SyntaxError as e:
+        raise UserError(f"policy_kwargs {value!r} is not a dict(...) expression: {e.msg}") from e
+    if not (
+        isinstance(tree, ast.Call)
+        and isinstance(tree.func, ast.Name)
+        and tree.func.id == "dict"
+        and not tree.args
+        and all(kw.arg for kw in tree.keywords)
+    ):
+        raise UserError(f"policy_kwargs {value!r} must read dict(key=value, ...)")
+    out: dict[str, Any] = {}
+    for kw in tree.keywords:
+        node = kw.value
+        if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name):
+            if node.value.id != "nn" or node.attr not in _ACTIVATIONS:
+                raise UserError(
+                    f"policy_kwargs {kw.arg}={ast.unparse(node)}: only nn.<activation> is "
+                    f"accepted, one of {', '.join('nn.' + a for a in _ACTIVATIONS)}"
+                )
+            import torch.nn
+
+            out[kw.arg] = getattr(torch.nn, node.attr)
+            continue
+        try:
+            out[kw.arg] = ast.literal_eval(node)
+        except ValueError as e:
+            raise UserError(
+                f"policy_kwargs {kw.arg}={ast.unparse(node)} is not a literal value"
+            ) from e
+    return out
+
+
 def _algo_keys(algo: str) -> set[str]:
     params = inspect.signature(algo_class(algo).__init__).parameters
     # the pipeline sets these itself (seed from --seed, cpu, quiet, its own log folder)
@@ -268,6 +321,7 @@ def resolve_config(
     hp = load_hyperparams(algo, path=conf)
     hp.update(overrides or {})
     check_hyperparams(algo, hp)
+    policy_kwargs(hp.get("policy_kwargs"))  # config.yml keeps the zoo's form; train parses it
     n_envs = hp.pop("n_envs")
     if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
         raise UserError(f"n_envs must be an integer >= 1, got {n_envs!r}")

@@ -180,6 +180,9 @@ def _graph_module(policy: LearnedPolicy, horizon: float = 0.0):
                 v2 = obs[:, BODY_VEL_INDEX : BODY_VEL_INDEX + 1]
                 gain = fm.cap * torch.exp2(fm.exponent * a)
                 force = torch.where(v2 * dv >= 0.0, gain * torch.abs(v2), 0.0)
+            elif fm.mode == "clipped":
+                u = fm.cap * torch.sign(a) * torch.abs(a) ** fm.exponent
+                force = torch.where(u * dv >= 0.0, torch.abs(u), 0.0)
             else:
                 force = fm.cap * ((a + 1.0) * 0.5) ** fm.exponent
                 if fm.mode == "damping":

@@ -10,7 +10,7 @@ from __future__ import annotations
 import inspect
 import shutil
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +24,7 @@ from .config import (
     algo_class,
     load_hyperparams,
     load_run_config,
+    policy_kwargs,
     resolve_config,
     schedule,
 )
@@ -83,6 +84,7 @@ def train(
     tensorboard: bool = True,
     overwrite: bool = False,
     log: Callable[[str], None] = print,
+    callbacks: Sequence[Any] = (),
 ):
     """Train ``config`` into ``run_dir`` (model.zip, vecnormalize.pkl, config.yml, TensorBoard
     logs, checkpoints, learning_curve.csv).
@@ -97,6 +99,8 @@ def train(
     newest *valid* checkpoint, falling back past corrupt ones) or ``overwrite`` (replace it;
     only a folder that looks like a run folder is deleted). The environment and the model are
     built before anything is written, so a bad configuration leaves no folder behind.
+
+    ``callbacks``: more SB3 callbacks for ``model.learn``, after the pipeline's own.
 
     Returns ``(policy, seconds)``: a :class:`LearnedPolicy` and the training wall time.
     """
@@ -114,6 +118,8 @@ def train(
     for key in SCHEDULES:  # config.yml keeps the string; the model gets the schedule
         if key in kwargs:
             kwargs[key] = schedule(key, kwargs[key])
+    if "policy_kwargs" in kwargs:  # likewise the zoo's "dict(..., activation_fn=nn.ReLU)"
+        kwargs["policy_kwargs"] = policy_kwargs(kwargs["policy_kwargs"])
     try:
         venv = _make_env(config)
     except (TypeError, ValueError) as e:
@@ -169,7 +175,7 @@ def train(
         if remaining > 0:
             model.learn(
                 remaining,
-                callback=_learn_callbacks(config, run_dir, force_map, progress),
+                callback=[_learn_callbacks(config, run_dir, force_map, progress), *callbacks],
                 reset_num_timesteps=fresh and not config.get("pretrain"),
                 tb_log_name=config["algo"],
             )

@@ -1,90 +1,133 @@
-"""Learning curves of PPO and SAC: train each with its shipped hyperparameters for a given
-budget, scoring the policy on validation roads along the way, and plot return vs steps.
+"""Learning curves of PPO and SAC over several training seeds: train each algorithm's
+shipped recipe for a given budget on seeds 0..n-1, scoring the policy on validation roads
+along the way, and plot the mean return over seeds with its 95 % bootstrap band, sky-hook,
+passive and the clairvoyant bound on the same roads as lines, and the share of seeds that
+dominate sky-hook.
 
-    python -m benchmarks.learning_curves                       # ~10 min on 2 cores
-    python -m benchmarks.learning_curves --ppo-steps 1000000 --sac-steps 0
+    python -m benchmarks.learning_curves                    # 5 seeds of each, both cores
+    python -m benchmarks.learning_curves --sac-steps 0      # PPO only
     python -m benchmarks.learning_curves --figure docs/figures/learning_curves.png
 
-PPO reads ``hyperparams/ppo.yml``, SAC ``hyperparams/sac.yml``; only ``n_timesteps`` and the
-evaluation interval (``eval_freq``: ``--points`` evaluations per run) change. Each run goes to
-``OUT/<algo>/`` (replaced if it exists), its curve to ``OUT/<algo>/learning_curve.csv``
-(:class:`agents.callbacks.BenchmarkCallback`: ``eval_roads`` validation roads from seed
-``agents.tuning.VALIDATION_SEED``, the env's default reward, sky-hook and passive on the same
-roads), the figure to ``--figure``. ``python train.py report`` plots the curves it finds in
-``results/curves/``. Prints each run's wall time (training plus its evaluations) and its last
-row.
+PPO reads ``hyperparams/ppo.yml``, SAC ``hyperparams/sac.yml``; only ``n_timesteps`` (PPO:
+the recipe's own unless ``--ppo-steps``) and the evaluation interval (``eval_freq``,
+``--points`` evaluations per run) change. The runs go to ``OUT/<algo>/seed<S>/`` (a fresh
+``OUT`` is required), each with its ``learning_curve.csv`` (:class:`agents.callbacks.
+BenchmarkCallback`: ``eval_roads`` validation roads from ``agents.seeds.VALIDATION_SEED``, the
+env's default reward). ``python train.py report`` draws the groups it finds in
+``results/curves/``. Prints per algorithm the IQM of the final validation return with its 95 %
+bootstrap interval, the share of seeds dominating sky-hook at the end, and the steps and
+training seconds to each seed's first dominance. Nothing here reads the evaluation roads.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import statistics
 import time
 from pathlib import Path
 
+from agents import seeds
 from agents.callbacks import read_learning_curve
+from agents.config import resolve_config
+from agents.multiseed import first_dominance, interval, iqm, train_seeds
 from agents.report import plot_learning_curves
-from agents.training import resolve_config, train
-
-
-def run(algo: str, steps: int, points: int, out: Path, seed: int) -> tuple[Path, float]:
-    """Train ``algo`` for ``steps`` with ``points`` evaluations; (its CSV, wall seconds)."""
-    overrides = {"eval_freq": max(1, steps // points)}
-    config = resolve_config(algo, seed=seed, timesteps=steps, overrides=overrides)
-    run_dir = out / algo
-    start = time.perf_counter()
-    train(config, run_dir, overwrite=run_dir.exists(), progress_bar=True)
-    return run_dir / "learning_curve.csv", time.perf_counter() - start
 
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], allow_abbrev=False)
+    parser.add_argument("--seeds", type=int, default=5, help="seeds per algorithm (default: 5)")
     parser.add_argument(
-        "--ppo-steps", type=int, default=3_000_000, help="PPO budget (default: 3000000; 0 skips)"
+        "--ppo-steps",
+        type=int,
+        default=None,
+        help="PPO budget (default: hyperparams/ppo.yml's n_timesteps; 0 skips)",
     )
     parser.add_argument(
-        "--sac-steps", type=int, default=200_000, help="SAC budget (default: 200000; 0 skips)"
+        "--sac-steps", type=int, default=300_000, help="SAC budget (default: 300000; 0 skips)"
     )
     parser.add_argument(
-        "--points", type=int, default=20, help="evaluations per run after the first (default: 20)"
+        "--points", type=int, default=10, help="evaluations per run after the first (default: 10)"
     )
-    parser.add_argument("--seed", type=int, default=0, help="training seed (default: 0)")
+    parser.add_argument("--jobs", type=int, default=None, help="trainings at once (default: CPUs)")
     parser.add_argument(
         "--out", default="results/curves", help="folder of the runs (default: results/curves)"
     )
     parser.add_argument(
-        "--figure",
-        default=None,
-        help="PNG to write (default: OUT/learning_curves.png)",
+        "--no-bound", action="store_true", help="no clairvoyant-bound line (default: drawn)"
     )
+    parser.add_argument("--figure", default=None, help="PNG (default: OUT/learning_curves.png)")
     args = parser.parse_args(argv)
-    for name in ("ppo_steps", "sac_steps"):
-        if getattr(args, name) < 0:
-            parser.error(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
-    if args.points < 1:
-        parser.error(f"--points must be >= 1, got {args.points}")
+    for name in ("seeds", "points"):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name} must be >= 1, got {getattr(args, name)}")
+    seeds.check("training", 0, args.seeds, name="--seeds")
+    budgets = {
+        "ppo": resolve_config("ppo")["n_timesteps"] if args.ppo_steps is None else args.ppo_steps,
+        "sac": args.sac_steps,
+    }
+    if any(v < 0 for v in budgets.values()):
+        parser.error(f"budgets must be >= 0, got {budgets}")
+    if not any(budgets.values()):
+        parser.error("nothing to train: --ppo-steps and --sac-steps are both 0")
     out = Path(args.out)
-    curves = {}
-    for algo, steps in (("ppo", args.ppo_steps), ("sac", args.sac_steps)):
-        if steps == 0:
+    taken = [a for a in budgets if budgets[a] and (out / a).exists()]
+    if taken:
+        parser.error(f"{out}/{taken[0]} exists: pick a fresh --out (runs are never overwritten)")
+    groups, summary = {}, {}
+    for algo, steps in budgets.items():
+        if not steps:
             continue
-        path, seconds = run(algo, steps, args.points, out, args.seed)
-        last = read_learning_curve(path)[-1]
+        start = time.perf_counter()
+        extra = ["--algo", algo, "--timesteps", str(steps)]
+        extra += ["--set", f"eval_freq={max(1, steps // args.points)}"]
+        runs = train_seeds(out / algo, list(range(args.seeds)), extra, args.jobs)
+        curves = [read_learning_curve(d / "learning_curve.csv") for d in runs.values()]
+        finals = [c[-1]["mean_return"] for c in curves]
+        firsts = [first_dominance(c) for c in curves]
+        reached = [f for f in firsts if f is not None]
+        dominating = sum(
+            all(c[-1][f"{m}_vs_skyhook_pct"] < 0 for m in ("body_acc", "tire_load", "susp_defl"))
+            for c in curves
+        )
+        summary[algo] = {
+            "seeds": args.seeds,
+            "steps": steps,
+            "final_return_iqm": iqm(finals),
+            "final_return_ci95": interval(finals),
+            "dominating_at_end": dominating,
+            "first_dominance": firsts,
+            "wall_seconds": time.perf_counter() - start,
+        }
+        lo, hi = summary[algo]["final_return_ci95"]
+        median = (
+            f"median {statistics.median(f[0] for f in reached) / 1e6:.2f} M steps / "
+            f"{statistics.median(f[1] for f in reached):.0f} s of training"
+            if reached
+            else "none"
+        )
         print(
-            f"{algo}: {steps} steps in {seconds:.0f} s; last row at {last['timesteps']} steps: "
-            f"return {last['mean_return']:.1f} (sky-hook {last['skyhook_return']:.1f}, passive "
-            f"{last['passive_return']:.1f}); vs sky-hook: cost "
-            f"{last['return_vs_skyhook_pct']:+.2f} %, body {last['body_acc_vs_skyhook_pct']:+.2f} "
-            f"%, tire {last['tire_load_vs_skyhook_pct']:+.2f} %, travel "
-            f"{last['susp_defl_vs_skyhook_pct']:+.2f} %",
+            f"{algo}: {args.seeds} seeds x {steps} steps in {summary[algo]['wall_seconds']:.0f} s; "
+            f"final validation return IQM {summary[algo]['final_return_iqm']:.1f} "
+            f"[{lo:.1f}, {hi:.1f}] (sky-hook {curves[0][-1]['skyhook_return']:.1f}); "
+            f"{dominating}/{args.seeds} dominate sky-hook at the end; first dominance in "
+            f"{len(reached)}/{args.seeds} seeds, {median}",
             flush=True,
         )
-        curves[algo.upper()] = path
-    if not curves:
-        parser.error("nothing to train: --ppo-steps and --sac-steps are both 0")
+        groups[algo.upper()] = [d / "learning_curve.csv" for d in runs.values()]
+    references = {}
+    if not args.no_bound:
+        from agents.oracle import bound
+
+        first = read_learning_curve(next(iter(groups.values()))[0])[0]
+        result = bound(first["n_roads"], first["seed"])
+        references["clairvoyant bound"] = result["mean_return"]
+        summary["bound_return"] = result["mean_return"]
     figure = Path(args.figure) if args.figure else out / "learning_curves.png"
     figure.parent.mkdir(parents=True, exist_ok=True)
-    plot_learning_curves(curves, figure)
-    print(f"figure: {figure}")
+    plot_learning_curves(groups, figure, references)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    print(f"figure: {figure}; summary: {out}/summary.json")
 
 
 if __name__ == "__main__":

@@ -44,6 +44,8 @@ from .model import passive_stationary_rms
 from .params import QuarterCarParams, RoadParams
 
 __all__ = [
+    "ClippedForceMapAction",
+    "ClippedForceMapVectorAction",
     "DampingMapAction",
     "DampingMapVectorAction",
     "ForceMapAction",
@@ -62,7 +64,7 @@ __all__ = [
 
 SUSP_VEL_INDEX = OBSERVATION_NAMES.index("susp_vel")
 BODY_VEL_INDEX = OBSERVATION_NAMES.index("body_vel")
-_MODES = ("force", "damping", "skyhook")
+_MODES = ("force", "damping", "skyhook", "clipped")
 
 
 def _positive(name: str, value: Any) -> float:
@@ -86,6 +88,11 @@ class YieldForceMap:
     ``mode="skyhook"``: the policy scales the sky-hook law (paper eq. 17),
     ``Fy = cap 2^(p a) |x2'|`` where ``x2' (x2' - x1') >= 0`` and 0 elsewhere (``cap`` is the
     sky-hook gain in N s/m, ``p`` the range in octaves): ``a = 0`` is sky-hook itself.
+    ``mode="clipped"``: the policy asks for a force ``u = cap sgn(a) |a|^p`` on the wheel
+    (``-u`` on the body) and the damper gives what it can: ``Fy = |u|`` where
+    ``u (x2' - x1') >= 0``, else 0 (the clipped-optimal rule of sky-hook, paper eq. 17, and of
+    :class:`agents.baselines.ClippedLQR`; with ``p = 1`` a policy linear in the state is a
+    clipped linear law). ``a = 0`` is the passive car.
 
     ``a`` outside [-1, 1] is clipped (SAC squashes, PPO's Gaussian does not). Forces beyond
     ``Fy_max`` are clipped by the env.
@@ -97,7 +104,7 @@ class YieldForceMap:
         at ``a = 0``; finite, > 0.
     exponent : float
         ``p`` above; finite, > 0 (``p > 1`` gives finer resolution near zero force).
-    mode : {"force", "damping", "skyhook"}
+    mode : {"force", "damping", "skyhook", "clipped"}
         What the policy output sets.
     """
 
@@ -125,6 +132,10 @@ class YieldForceMap:
             v2, dv = o[:, BODY_VEL_INDEX], o[:, SUSP_VEL_INDEX]
             gain = self.cap * np.exp2(self.exponent * a)
             return np.where(v2 * dv >= 0.0, gain * np.abs(v2), 0.0)
+        if self.mode == "clipped":
+            dv = np.asarray(obs, dtype=np.float64).reshape(a.size, -1)[:, SUSP_VEL_INDEX]
+            u = self.cap * np.sign(a) * np.abs(a) ** self.exponent
+            return np.where(u * dv >= 0.0, np.abs(u), 0.0)
         level = self.cap * ((a + 1.0) / 2.0) ** self.exponent
         if self.mode == "force":
             return level
@@ -139,6 +150,10 @@ class YieldForceMap:
             v2 = np.abs(np.asarray(obs, dtype=np.float64).reshape(f.size, -1)[:, BODY_VEL_INDEX])
             ratio = np.divide(f, self.cap * v2, out=np.ones_like(f), where=(v2 > 0) & (f > 0))
             return np.clip(np.log2(np.maximum(ratio, 1e-300)) / self.exponent, -1.0, 1.0)
+        if self.mode == "clipped":  # the sign the damper gives the force
+            dv = np.asarray(obs, dtype=np.float64).reshape(f.size, -1)[:, SUSP_VEL_INDEX]
+            level = np.clip(f / self.cap, 0.0, 1.0) ** (1.0 / self.exponent)
+            return np.where(dv >= 0.0, level, -level)
         if self.mode == "damping":
             v = np.abs(np.asarray(obs, dtype=np.float64).reshape(f.size, -1)[:, SUSP_VEL_INDEX])
             f = np.divide(f, v, out=np.zeros_like(f), where=v > 0)
@@ -213,6 +228,15 @@ class DampingMapAction(YieldForceAction):
         super().__init__(env, cap, exponent, "damping")
 
 
+class ClippedForceMapAction(YieldForceAction):
+    """:class:`YieldForceAction` with the clipped desired-force map: ``u = cap sgn(a) |a|^p``
+    N on the wheel, ``Fy = |u|`` where ``u (x2' - x1') >= 0``, else 0."""
+
+    def __init__(self, env: gym.Env, cap: float = 2000.0, exponent: float = 1.0) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, cap=cap, exponent=exponent)
+        super().__init__(env, cap, exponent, "clipped")
+
+
 class SkyhookMapAction(YieldForceAction):
     """:class:`YieldForceAction` with the sky-hook map, ``Fy = cap 2^(exponent a) |x2'|``
     where sky-hook would act (``cap``: the sky-hook gain in N s/m; ``a = 0`` is sky-hook)."""
@@ -272,6 +296,15 @@ class DampingMapVectorAction(YieldForceVectorAction):
     def __init__(self, env: VectorEnv, cap: float = 4000.0, exponent: float = 1.0) -> None:
         gym.utils.RecordConstructorArgs.__init__(self, cap=cap, exponent=exponent)
         super().__init__(env, cap, exponent, "damping")
+
+
+class ClippedForceMapVectorAction(YieldForceVectorAction):
+    """:class:`YieldForceVectorAction` with the clipped desired-force map (see
+    :class:`ClippedForceMapAction`)."""
+
+    def __init__(self, env: VectorEnv, cap: float = 2000.0, exponent: float = 1.0) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, cap=cap, exponent=exponent)
+        super().__init__(env, cap, exponent, "clipped")
 
 
 class SkyhookMapVectorAction(YieldForceVectorAction):

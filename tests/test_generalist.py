@@ -326,3 +326,22 @@ def test_running_rms_command_input_is_homogeneous_of_degree_zero():
     force_scale = observation_scales()[-1]  # the MR force's
     expected = memory[:, 2] / force_scale / np.sqrt(memory[:, 0])
     np.testing.assert_allclose(z[:, -1], expected, rtol=1e-6)
+
+
+def test_the_clipped_map_of_a_linear_policy_is_clipped_lqr_and_round_trips():
+    """u = cap a: with a = -K z / cap the map gives exactly ClippedLQR's yield force (the
+    clipped-optimal rule, paper eq. 17), a = 0 is passive, and to_action inverts it."""
+    from agents.baselines import ClippedLQR
+
+    lqr = ClippedLQR()
+    obs = np.random.default_rng(5).normal(size=(256, 9)) * observation_scales()
+    fm = YieldForceMap(5000.0, 1.0, "clipped")
+    a = lqr.desired_force(obs) / fm.cap
+    assert np.all(np.abs(a) <= 1)  # the cap reaches every force of these states
+    np.testing.assert_allclose(fm.to_force(a, obs), lqr.yield_force(obs), rtol=1e-12, atol=1e-9)
+    assert np.all(fm.to_force(np.zeros(256), obs) == 0)
+    f = fm.to_force(np.random.default_rng(6).uniform(-1, 1, 256), obs)
+    assert np.mean(f > 0) == pytest.approx(0.5, abs=0.1)  # half the asks have the wrong sign
+    np.testing.assert_allclose(fm.to_force(fm.to_action(f, obs), obs), f, rtol=1e-12)
+    with pytest.raises(ValueError, match="mode"):
+        YieldForceMap(1.0, 1.0, "clip")

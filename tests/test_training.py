@@ -4,6 +4,7 @@ shipped policy's contract."""
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -115,6 +116,36 @@ def test_zoo_linear_schedule_anneals_the_learning_rate_to_zero(tmp_path):
     assert model.clip_range(0.5) == pytest.approx(0.1)
     # the last update ran at the end of the budget, where the schedule reaches 0
     assert model.policy.optimizer.param_groups[0]["lr"] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_the_zoo_policy_kwargs_string_builds_the_named_activation(tmp_path):
+    import torch.nn as nn
+    from stable_baselines3 import PPO
+
+    text = "dict(net_arch=[8, 8], log_std_init=-1.0, activation_fn=nn.ReLU)"
+    over = {**TINY, "pretrain": {}, "policy_kwargs": text}
+    cfg = resolve_config("ppo", seed=1, timesteps=256, env_kwargs=SHORT, overrides=over)
+    assert cfg["algo_kwargs"]["policy_kwargs"] == text  # config.yml keeps the zoo's form
+    train(cfg, tmp_path, progress_bar=False, tensorboard=False)
+    net = PPO.load(tmp_path / "model.zip", device="cpu").policy.mlp_extractor.policy_net
+    kinds = [type(m) for m in net]
+    assert kinds == [nn.Linear, nn.ReLU, nn.Linear, nn.ReLU]
+    assert net[0].out_features == 8
+
+
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ("dict(activation_fn=os.system)", "only nn.<activation>"),
+        ("dict(activation_fn=nn.Sigmoidal)", "only nn.<activation>"),
+        ("dict(net_arch=[64, x])", "not a literal"),
+        ("list(net_arch=[64])", "must read dict"),
+        ("dict(net_arch=[64]", "not a dict"),
+    ],
+)
+def test_bad_policy_kwargs_strings_are_refused_without_evaluating_them(text, words):
+    with pytest.raises(ValueError, match=re.escape(words)):
+        resolve_config("ppo", overrides={"policy_kwargs": text})
 
 
 @pytest.mark.parametrize("value", ["exp_3e-4", "lin_", "lin_-1e-3", "lin_nan", "3e-4"])

@@ -77,7 +77,8 @@ def make_report(
     source: str | None = None,
     command: str | None = None,
     bound: bool | Mapping[str, Any] | None = None,
-    curves: Mapping[str, str | Path] | None = None,
+    curves: Mapping[str, str | Path | list] | None = None,
+    curve_references: Mapping[str, float] | None = None,
 ) -> Path:
     """Write ``out_dir/report.md`` with its figures, all computed in this run.
 
@@ -112,9 +113,13 @@ def make_report(
         exactly those roads (``n_roads`` roads of ``seconds`` from ``EVAL_SEED``); False: left
         out. Default: True, False with ``fast``.
     curves : mapping, optional
-        Label (e.g. ``"PPO"``) → a ``learning_curve.csv`` or the run folder holding one, for
-        the learning-curve figure (:func:`find_learning_curves` gathers them). Default: none;
-        the report then says that it has no learning curve.
+        Label (e.g. ``"PPO"``) → a ``learning_curve.csv``, the run folder holding one, or a
+        list of them (the seeds of one recipe, drawn as their mean with a 95 % band), for the
+        learning-curve figure (:func:`find_learning_curves` gathers them). Default: none; the
+        report then says that it has no learning curve.
+    curve_references : mapping, optional
+        Name → return on the curves' validation roads, drawn as lines (e.g. the clairvoyant
+        bound, from ``benchmarks.learning_curves``'s ``summary.json``).
 
     Returns
     -------
@@ -148,7 +153,9 @@ def make_report(
     draw.rms_bars(out, results)
     draw.pareto(out, results)
     draw.bump(out, results)
-    facts = plot_learning_curves(learning, out / "learning_curves.png") if learning else {}
+    facts = {}
+    if learning:
+        facts = plot_learning_curves(learning, out / "learning_curves.png", curve_references)
     draw.bouc_wen(out, results.loops)
     draw.animation(out, results.animation)
 
