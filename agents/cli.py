@@ -1,5 +1,5 @@
 """The ``train.py`` command line, the project's only one: train / evaluate / baselines /
-report / tune / export.
+report / seeds / tune / export.
 
 Safety rules: options are never matched by prefix (``--timestep`` is an error, not
 ``--timesteps``); training never writes into a run folder that exists unless ``--resume``
@@ -7,8 +7,9 @@ Safety rules: options are never matched by prefix (``--timestep`` is an error, n
 ``--run-dir`` each run gets a fresh numbered folder; a user mistake ends in one line on stderr
 naming the culprit and the accepted choices, exit status 2, and no folder left behind.
 
-Seed hygiene: training ends with a benchmark on validation roads; only ``evaluate`` and
-``report`` read the evaluation roads (:mod:`agents.seeds`).
+Seed hygiene: training ends with a benchmark on validation roads; only ``evaluate``,
+``seeds`` (after every training has ended) and ``report`` read the evaluation roads
+(:mod:`agents.seeds`).
 """
 
 from __future__ import annotations
@@ -233,7 +234,19 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help="folder of the runs (default: a fresh results/seeds-<algo>_N)",
     )
-    for flag in ("--algo", "--conf-file", "--timesteps", "--set"):
+    se.add_argument(
+        "--validation",
+        action="store_true",
+        help="benchmark on the validation roads (seeds 2000+), to choose a recipe, instead of "
+        "the evaluation roads (default: off)",
+    )
+    se.add_argument(
+        "--no-train",
+        action="store_true",
+        help="benchmark the seed runs already in --out (required) instead of training "
+        "(default: off)",
+    )
+    for flag in ("--algo", "--conf-file", "--timesteps", "--env-kwargs", "--set"):
         se._add_action(next(a for a in tr._actions if flag in a.option_strings))
     _add_benchmark_flags(se)
 
@@ -501,6 +514,7 @@ def _baselines(args) -> int:
 def _seeds(args) -> int:
     """Train ``--n`` seeds (subprocesses, ``--jobs`` at a time), then, with every training
     finished, benchmark each final policy on the evaluation roads."""
+    from .config import resolve_config
     from .multiseed import format_seed_table, seed_rows, summary, train_seeds
     from .runs import fresh_run_dir
     from .tables import save_results
@@ -511,30 +525,60 @@ def _seeds(args) -> int:
     _positive("--n-roads", args.n_roads)
     seed_list = list(range(args.first, args.first + args.n))
     seeds.check("training", args.first, args.n, name="--first")
+    kind = "validation" if args.validation else "evaluation"
+    first_road = seeds.VALIDATION_SEED if args.validation else seeds.EVAL_SEED
+    seeds.check(kind, first_road, args.n_roads, name="--n-roads")
     algo = args.algo or "ppo"
+    # the whole recipe checked here (the last seed has the highest cars), so that a mistake
+    # costs no training and leaves no folder
+    resolve_config(
+        algo,
+        seed_list[-1],
+        args.timesteps,
+        parse_env_kwargs(args.env_kwargs),
+        _overrides(algo, parse_set(args.set), args.conf_file),
+        conf=args.conf_file,
+    )
     train_args = ["--algo", algo]
     if args.conf_file:
         train_args += ["--conf-file", args.conf_file]
     if args.timesteps:
         train_args += ["--timesteps", str(args.timesteps)]
+    if args.env_kwargs:
+        train_args += ["--env-kwargs", json.dumps(parse_env_kwargs(args.env_kwargs))]
     for item in args.set or []:
         train_args += ["--set", item]
-    out = Path(args.out) if args.out else fresh_run_dir(f"results/seeds-{algo}")
-    if out.exists() and any(out.glob("seed*")):
-        raise UserError(f"{out} already holds seed runs; pick another --out")
     start = time.perf_counter()
-    print(f"training {algo} seeds {seed_list[0]}-{seed_list[-1]} into {out}/")
-    run_dirs = train_seeds(out, seed_list, train_args, args.jobs)
-    print(f"trained {len(seed_list)} seeds in {time.perf_counter() - start:.0f} s")
-    rows, _ = seed_rows(run_dirs, args.n_roads)
+    if args.no_train:
+        if args.out is None:
+            raise UserError("--no-train needs --out, the folder of the seed runs")
+        out = Path(args.out)
+        run_dirs = {s: out / f"seed{s}" for s in seed_list}
+        missing = [s for s, d in run_dirs.items() if not (d / "model.zip").is_file()]
+        if missing:
+            raise UserError(f"--no-train: no finished run of seed(s) {missing} in {out}/")
+    else:
+        out = Path(args.out) if args.out else fresh_run_dir(f"results/seeds-{algo}")
+        if out.exists() and any(out.glob("seed*")):
+            raise UserError(f"{out} already holds seed runs; pick another --out or --no-train")
+        print(f"training {algo} seeds {seed_list[0]}-{seed_list[-1]} into {out}/")
+        run_dirs = train_seeds(out, seed_list, train_args, args.jobs)
+        print(f"trained {len(seed_list)} seeds in {time.perf_counter() - start:.0f} s")
+    rows, baselines = seed_rows(run_dirs, args.n_roads, first_road)
     stats = summary(rows)
     table = format_seed_table(rows, stats)
-    save_results(rows, out, "seeds")
-    (out / "seeds.json").write_text(json.dumps({"rows": rows, "summary": stats}, indent=2))
-    (out / "seeds.md").write_text(table + "\n")
+    name = f"seeds_{kind}"
+    save_results(rows, out, name)
+    (out / f"{name}.json").write_text(json.dumps({"rows": rows, "summary": stats}, indent=2))
+    (out / f"{name}.md").write_text(table + "\n")
     print(
-        f"\n{algo}, {len(rows)} seeds, standard benchmark on {args.n_roads} evaluation roads "
-        f"(seeds {seeds.EVAL_SEED}-{seeds.EVAL_SEED + args.n_roads - 1}):\n\n{table}"
+        f"\n{algo}, {len(rows)} seeds, standard benchmark on {args.n_roads} {kind} roads "
+        f"(seeds {first_road}-{first_road + args.n_roads - 1}):\n\n{table}"
+    )
+    best = max(baselines, key=lambda name: baselines[name]["mean_return"])
+    print(
+        f"\non these roads sky-hook's return is {baselines['skyhook']['mean_return']:.1f}, the "
+        f"best baseline's ({best}) {baselines[best]['mean_return']:.1f}"
     )
     print(f"\nresults in {out}/ (total {time.perf_counter() - start:.0f} s)")
     return 0

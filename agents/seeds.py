@@ -9,8 +9,9 @@ can ever be an evaluation road:
   tuning trial's training seed;
 - validation ``[2000, 10000)``: the learning curve of a run, the benchmark that ends it, the
   tuning objective and every selection script (``VALIDATION_SEED`` is its first road);
-- evaluation ``[10000, ...)``: the reported numbers, read only by ``train.py evaluate`` and
-  ``train.py report`` (``EVAL_SEED`` is its first road).
+- evaluation ``[10000, ...)``: the reported numbers, read only by ``train.py evaluate``,
+  ``train.py seeds`` (once every seed has finished training) and ``train.py report``
+  (``EVAL_SEED`` is its first road).
 
 This module imports nothing beyond the standard library, so scripts can check seeds before
 they load torch.

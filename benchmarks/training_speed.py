@@ -26,18 +26,9 @@ from stable_baselines3.common.callbacks import BaseCallback
 from agents.config import resolve_config
 from agents.training import one_torch_thread, train
 
-# hyperparams/ppo.yml up to version 0.9: 16 envs x 512 steps, minibatch 2048, 10 epochs,
-# lr 3e-4 constant, tanh, damping map c = 4000 (a + 1) / 2, training travel weight 1.7
-BEFORE = {
-    "n_envs": 16,
-    "n_steps": 512,
-    "batch_size": 2048,
-    "n_epochs": 10,
-    "learning_rate": 3.0e-4,
-    "policy_kwargs": {"net_arch": [64, 64], "log_std_init": -1.0},
-    "force_map": {"cap": 4000.0, "exponent": 1.0, "mode": "damping"},
-    "env_kwargs": {"reward_weights": {"travel": 1.7}},
-}
+# the layout of hyperparams/ppo.yml before the 2 M-step recipe (which trained 3 M steps):
+# 16 envs x 512 steps, minibatch 2048, 10 epochs; everything else as now
+BEFORE = {"n_envs": 16, "n_steps": 512, "batch_size": 2048, "n_epochs": 10}
 
 
 class _Stopwatch(BaseCallback):
@@ -93,7 +84,7 @@ def main(argv=None) -> None:
         if getattr(args, name) < 1:
             parser.error(f"--{name} must be >= 1, got {getattr(args, name)}")
     one_torch_thread()
-    recipes = {"before (16 x 512, 10 epochs, tanh)": BEFORE, "make run (hyperparams/ppo.yml)": {}}
+    recipes = {"before (16 x 512, 10 epochs)": BEFORE, "make run (hyperparams/ppo.yml)": {}}
     runs: dict[str, list[dict[str, float]]] = {name: [] for name in recipes}
     for _ in range(args.repeats):
         for name, overrides in recipes.items():

@@ -9,10 +9,10 @@
 MRQuarterCar-v0:
   policy: MlpPolicy
   n_timesteps: 3_000_000
-  n_envs: 16
-  n_steps: 512
-  batch_size: 2048
-  n_epochs: 10
+  n_envs: 64
+  n_steps: 128
+  batch_size: 1024
+  n_epochs: 5
   learning_rate: 3.0e-4
   gamma: 0.99
   gae_lambda: 0.95
@@ -36,5 +36,6 @@ MRQuarterCar-v0:
 # train.py's own settings, which rl-baselines3-zoo never reads.
 project:
   MRQuarterCar-v0:
-    checkpoint_freq: 500_000
+    checkpoint_freq: 250_000
+    eval_roads: 20  # the learning curve on 20 validation roads: the seeds' verdicts read it
     pretrain: {}  # nothing is cloned

@@ -53,7 +53,7 @@ def test_every_flag_has_help_with_its_default():
         if isinstance(action, argparse._SubParsersAction):
             parsers += list(action.choices.values())
     assert {p.prog.split()[-1] for p in parsers[1:]} == {
-        "train", "evaluate", "baselines", "report", "tune", "export"
+        "train", "evaluate", "baselines", "report", "seeds", "tune", "export"
     }  # fmt: skip
     for p in parsers:
         assert p.allow_abbrev is False
@@ -86,6 +86,10 @@ def test_every_flag_has_help_with_its_default():
         (["evaluate", "--model", "/nonexistent/run"], ["/nonexistent/run"]),
         (["report", "--model", "/nonexistent/run"], ["/nonexistent/run"]),
         (["--resume", "--run-dir", "missing_run"], ["missing_run", "does not exist"]),
+        (["seeds", "--n", "0"], ["--n "]),
+        (["seeds", "--first", "1995", "--n", "10"], ["--first", "training"]),
+        (["seeds", "--validation", "--n-roads", "8001"], ["--n-roads", "validation"]),
+        (["seeds", "--set", "n_epoch=3"], ["n_epoch"]),
     ],
 )
 def test_user_mistakes_give_one_line_exit_2_and_leave_nothing(cwd, capsys, argv, culprits):
@@ -178,3 +182,32 @@ def test_training_reads_validation_roads_and_evaluate_the_evaluation_roads(cwd, 
     assert main(["evaluate", *common]) == 0
     assert {seed for seed, _ in seen if seed is not None} == {seeds.EVAL_SEED}
     assert (cwd / "run" / "benchmark.json").is_file()
+
+
+def test_seeds_trains_every_seed_then_tables_them(cwd, capsys):
+    """Two tiny trainings side by side, then one row per seed, the IQM row and the files; a
+    second call into the same folder is refused."""
+    tiny = [a for a in TINY if a not in ("--no-progress", "--no-benchmark")]
+    argv = ["seeds", "--n", "2", "--first", "3", "--timesteps", "256", *tiny]
+    argv += ["--set", "eval_freq=128", "--validation", "--n-roads", "1", "--out", "many"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "validation roads (seeds 2000-2000)" in out
+    for seed in (3, 4):
+        assert f"| {seed} |" in out
+        assert (cwd / "many" / f"seed{seed}" / "model.zip").is_file()
+        assert (cwd / "many" / f"seed{seed}" / "learning_curve.csv").is_file()
+    assert "IQM [95 % CI]" in out and "/2 |" in out
+    files = {p.name for p in (cwd / "many").iterdir()}
+    assert {"seeds_validation.md", "seeds_validation.json", "seeds_validation.csv"} <= files
+    code, err = _run(argv, capsys)
+    assert code == 2 and "already holds seed runs" in _one_line(err)
+    # the same runs benchmarked again without training: the same table
+    assert main([*argv, "--no-train"]) == 0
+    again = capsys.readouterr().out
+    def table(text):
+        return [line for line in text.splitlines() if line.startswith("|")]
+
+    assert table(out) == table(again) and len(table(out)) == 5
+    code, err = _run(["seeds", "--no-train", "--n", "3", "--first", "3", "--out", "many"], capsys)
+    assert code == 2 and "seed(s) [5]" in _one_line(err)
