@@ -61,7 +61,7 @@ SHIPPED_PREVIEW = {"preview_distance": 4.0, "preview_points": 16}
 _Z_INDEX = [WHEEL_VEL, BODY_VEL, MOTOR_VEL, SUSP_DEFL, MOTOR_DEFL, TIRE_DEFL]
 _N_OBS = 9
 MAX_HORIZON = 400
-# chosen on validation roads (benchmarks/mpc_validation.py, docs/mpc.md)
+# chosen on validation roads (experiments/mpc_validation.py, docs/mpc.md)
 DEFAULT_HORIZON = {"causal": 10, "preview": 40}
 
 

@@ -2,7 +2,7 @@
 weight and terminal cost, on validation roads only (seeds ``VALIDATION_SEED`` +
 ``0 .. n_roads-1``), with the decision time of each setting.
 
-    python -m benchmarks.mpc_validation [n_roads]   # default 20; 42 settings, ~3 min
+    python -m experiments.mpc_validation [n_roads]   # default 20; 42 settings, ~3 min
 
 Prints first how far the discrete unconstrained design is from ClippedLQR's continuous one
 (:func:`lqr_limit`), then one Markdown row per setting: mean return, RMS body acceleration /
