@@ -15,11 +15,12 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 # Training ends on validation roads; the benchmark it prints last, on the evaluation roads, is
-# train.py evaluate's, on a fresh folder each time so that a second run does not meet the first.
+# train.py evaluate's, of the policy the run kept (best/: its best validation evaluation), on a
+# fresh folder each time so that a second run does not meet the first.
 run: $(STAMP)
 	dir=$$($(BIN)/python -c 'from agents.runs import fresh_run_dir; print(fresh_run_dir("results/ppo-seed0"))') && \
 	$(BIN)/python train.py --run-dir $$dir && \
-	$(BIN)/python train.py evaluate --model $$dir --out $$dir
+	$(BIN)/python train.py evaluate --model $$dir/best --out $$dir
 
 # one pytest worker per CPU; a file's tests stay on one worker (they share module fixtures)
 PYTEST := $(BIN)/python -m pytest -n auto --dist loadfile

@@ -34,6 +34,7 @@ __all__ = [
     "BenchmarkCallback",
     "ProgressCallback",
     "RunProgress",
+    "dominates_skyhook",
     "planned_timesteps",
     "read_learning_curve",
 ]
@@ -167,6 +168,12 @@ class BenchmarkCallback(BaseCallback):
     observation : str
         What the network reads (``"raw"``, ``"scale_free"``, ...; the run config's
         ``observation``), as :class:`agents.sb3.LearnedPolicy` takes it.
+    best_dir : path, optional
+        Keep there, as a run folder (``model.zip``, ``vecnormalize.pkl``, the run's
+        ``config.yml`` and ``selected.json``, the row it was kept for), the policy of the best
+        evaluation so far, as SB3's ``EvalCallback`` keeps its best model: one that is better
+        than sky-hook on all three metrics before one that is not, then the higher return.
+        The choice reads these validation roads only. None: nothing is kept.
     """
 
     def __init__(
@@ -178,6 +185,7 @@ class BenchmarkCallback(BaseCallback):
         env_kwargs: Mapping[str, Any] | None = None,
         csv_path: str | Path | None = None,
         observation: str = "raw",
+        best_dir: str | Path | None = None,
     ) -> None:
         super().__init__(verbose=0)
         if int(eval_freq) != eval_freq or eval_freq < 1:
@@ -194,6 +202,8 @@ class BenchmarkCallback(BaseCallback):
         self.csv_path = None if csv_path is None else Path(csv_path)
         self.references: dict[str, dict[str, float]] | None = None
         self.rows: list[dict[str, float]] = []
+        self.best_dir = None if best_dir is None else Path(best_dir)
+        self.best: dict[str, float] | None = None
         self._clock_start: float | None = None
         self._eval_seconds = 0.0
         self._seconds_before = 0.0  # of a resumed run, from its curve
@@ -217,6 +227,11 @@ class BenchmarkCallback(BaseCallback):
         self._last = self.rows[-1]["timesteps"] if self.rows else None
         if self.rows and math.isfinite(self.rows[-1]["train_seconds"]):
             self._seconds_before = self.rows[-1]["train_seconds"]
+        chosen = None if self.best_dir is None else self.best_dir / "selected.json"
+        if self.best is None and chosen is not None and chosen.is_file():
+            import json
+
+            self.best = json.loads(chosen.read_text())  # resumed: the choice so far stands
         self._clock_start = time.perf_counter()
         self._eval_seconds = 0.0
         if self._last != n:
@@ -262,8 +277,39 @@ class BenchmarkCallback(BaseCallback):
         self.logger.dump(step=n)  # at the step of the policy scored, not of the next dump
         if self.csv_path is not None:
             _write_rows(self.csv_path, self.rows)
+        if self.best_dir is not None and (self.best is None or _rank(row) > _rank(self.best)):
+            self._keep(row)
         self._eval_seconds += time.perf_counter() - start
         return row
+
+    def _keep(self, row: dict[str, float]) -> None:
+        import json
+        import shutil
+
+        from .runs import save_model, save_pickle
+
+        self.best_dir.mkdir(parents=True, exist_ok=True)
+        save_model(self.model, self.best_dir / "model.zip")
+        venv = self.model.get_vec_normalize_env()
+        if venv is not None:
+            save_pickle(venv, self.best_dir / "vecnormalize.pkl")
+        config = self.best_dir.parent / "config.yml"
+        if config.is_file():
+            shutil.copyfile(config, self.best_dir / "config.yml")
+        text = json.dumps(row, indent=2)
+        atomic_write(self.best_dir / "selected.json", lambda tmp: tmp.write_text(text))
+        self.best = row
+
+
+def dominates_skyhook(row: Mapping[str, float]) -> bool:
+    """Whether a learning-curve row is better than sky-hook on all three metrics."""
+    return all(
+        row[f"{short}_vs_skyhook_pct"] < 0 for short in _TRACKED.values() if short != "return"
+    )
+
+
+def _rank(row: Mapping[str, float]) -> tuple[bool, float]:
+    return dominates_skyhook(row), row["mean_return"]
 
 
 def _write_rows(path: Path, rows: list[Mapping[str, float]]) -> None:

@@ -492,6 +492,15 @@ def _train(args) -> int:
         progress_bar=not args.no_progress,
     )
     print(f"trained in {seconds:.0f} s")
+    kept = run_dir / "best" / "selected.json"
+    if config.get("keep_best") and kept.is_file():
+        from .runs import load_policy
+
+        policy = load_policy(run_dir / "best")
+        print(
+            f"kept {run_dir}/best: the evaluation at {json.loads(kept.read_text())['timesteps']} "
+            "steps (the best on the validation roads of the learning curve)"
+        )
     if not args.no_benchmark:
         _benchmark(policy, config["algo"], run_dir, args, "validation", _teacher_of(run_dir))
     print(f"\nresults in {run_dir}/ (total {time.perf_counter() - start:.0f} s)")

@@ -66,6 +66,7 @@ _PIPELINE_KEYS = (
     "checkpoint_seconds",
     "eval_freq",
     "eval_roads",
+    "keep_best",
     "randomize",
     "observation",
     "pretrain",
@@ -351,6 +352,9 @@ def resolve_config(
         observation = Observation.parse(hp.pop("observation", "raw")).value
     except ValueError as e:
         raise UserError(str(e)) from e
+    keep_best = hp.pop("keep_best", False)
+    if not isinstance(keep_best, bool):
+        raise UserError(f"keep_best must be true or false, got {keep_best!r}")
     randomize = hp.pop("randomize", False)
     try:
         Randomization.from_config(randomize)
@@ -368,6 +372,8 @@ def resolve_config(
         "checkpoint_seconds": float(hp.pop("checkpoint_seconds", DEFAULT_CHECKPOINT_SECONDS)),
         "eval_freq": eval_freq,
         "eval_roads": eval_roads,
+        # without evaluations (eval_freq 0) there is nothing to choose from
+        "keep_best": keep_best and eval_freq > 0,
         "randomize": randomize if isinstance(randomize, dict) else bool(randomize),
         "observation": observation,
         "pretrain": dict(hp.pop("pretrain", {}) or {}),

@@ -166,7 +166,8 @@ def seed_rows(
     seed: int = seeds.EVAL_SEED,
     log: Callable[[str], None] = print,
 ) -> tuple[list[dict[str, Any]], dict[str, dict[str, float]]]:
-    """Every run's final policy and every baseline on the standard benchmark (``n_roads``
+    """Every run's policy (its ``best/`` one when the run kept one, else its final one) and
+    every baseline on the standard benchmark (``n_roads``
     roads from ``seed``, default the evaluation roads), one row per run: its metrics, each in
     % against sky-hook, its mean return, whether it Pareto-dominates sky-hook, whether its
     return beats every baseline's, and the steps and training seconds to its first dominance
@@ -182,7 +183,9 @@ def seed_rows(
     best_baseline = max(b["mean_return"] for b in baselines.values())
     rows = []
     for s, run_dir in run_dirs.items():
-        scores = evaluate(load_policy(run_dir), n_roads=n_roads, seed=seed)
+        # the policy the run kept (its best validation evaluation) when it kept one
+        chosen = run_dir / "best" if (run_dir / "best" / "model.zip").is_file() else run_dir
+        scores = evaluate(load_policy(chosen), n_roads=n_roads, seed=seed)
         row: dict[str, Any] = {"seed": s}
         for key, short in SHORT.items():
             row[f"{short}_vs_skyhook_pct"] = 100.0 * (scores[key] / sky[key] - 1.0)

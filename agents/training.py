@@ -218,6 +218,7 @@ def _learn_callbacks(config: dict[str, Any], run_dir: Path, force_map: YieldForc
                 env_kwargs=scenario,
                 csv_path=run_dir / "learning_curve.csv",
                 observation=config.get("observation", "raw"),
+                best_dir=run_dir / "best" if config.get("keep_best") else None,
             )
         )
     if progress is not None:

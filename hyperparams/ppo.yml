@@ -37,5 +37,8 @@ MRQuarterCar-v0:
 project:
   MRQuarterCar-v0:
     checkpoint_freq: 250_000
-    eval_roads: 20  # the learning curve on 20 validation roads: the seeds' verdicts read it
+    eval_roads: 20  # the learning curve on 20 validation roads
+    # keep the policy of the best evaluation (dominating sky-hook first, then the return) in
+    # best/, as SB3's EvalCallback keeps its best model; make run benchmarks that one
+    keep_best: true
     pretrain: {}  # nothing is cloned

@@ -17,7 +17,7 @@ from agents.seeds import VALIDATION_SEED
 from agents.training import UserError, load_policy, resolve_config, train
 
 SHORT = {"episode_seconds": 0.5}
-TINY = {"n_envs": 4, "n_steps": 64, "batch_size": 128, "checkpoint_freq": 512}
+TINY = {"n_envs": 4, "n_steps": 64, "batch_size": 128, "checkpoint_freq": 512, "eval_roads": 4}
 ROLLOUT = 4 * 64  # PPO steps per rollout of TINY
 PRETRAIN = {"teacher": "clipped_lqr", "samples": 2000, "epochs": 2, "critic_warmup": 256}
 
@@ -160,3 +160,38 @@ def test_sac_bar_ends_at_100_percent(tmp_path, bars):
     steps = SAC.load(tmp_path / "model.zip", device="cpu").num_timesteps
     assert steps == 302  # 2 transitions per step: one past 301
     assert bars[0].n == bars[0].total == steps
+
+
+def test_keep_best_keeps_the_best_evaluation_and_it_scores_as_its_row(tmp_path):
+    """best/ holds the policy of the row that ranks first (dominating sky-hook before not,
+    then the return), and that policy, loaded as a user loads a run, scores exactly its row;
+    the train_seconds column grows and leaves the evaluations out."""
+    import json
+
+    config = _config(2048, eval_freq=256, keep_best=True)
+    train(config, tmp_path, progress_bar=False, tensorboard=False)
+    rows = read_learning_curve(tmp_path / "learning_curve.csv")
+    assert len(rows) == 9
+    best = max(rows, key=lambda r: (callbacks.dominates_skyhook(r), r["mean_return"]))
+    kept = json.loads((tmp_path / "best" / "selected.json").read_text())
+    assert kept["timesteps"] == best["timesteps"]
+    scored = evaluate(load_policy(tmp_path / "best"), n_roads=4, seed=VALIDATION_SEED, **SHORT)
+    assert scored["mean_return"] == pytest.approx(best["mean_return"], rel=1e-12)
+    seconds = [r["train_seconds"] for r in rows]
+    assert seconds[0] < 0.1 and all(b > a for a, b in zip(seconds, seconds[1:], strict=False))
+
+
+def test_dominating_sky_hook_outranks_a_higher_return():
+    row = {f"{k}_vs_skyhook_pct": -1.0 for k in ("body_acc", "tire_load", "susp_defl")}
+    better_return = {**row, "susp_defl_vs_skyhook_pct": 0.5, "mean_return": -100.0}
+    dominating = {**row, "mean_return": -200.0}
+    assert callbacks.dominates_skyhook(dominating)
+    assert not callbacks.dominates_skyhook(better_return)
+    assert callbacks._rank(dominating) > callbacks._rank(better_return)
+
+
+def test_keep_best_needs_evaluations():
+    assert _config(1024, eval_freq=0, keep_best=True)["keep_best"] is False
+    assert _config(1024, eval_freq=256, keep_best=True)["keep_best"] is True
+    with pytest.raises(UserError, match="keep_best must be"):
+        _config(1024, keep_best="yes")

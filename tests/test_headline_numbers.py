@@ -5,7 +5,7 @@ every printed cell with the value formatted as the table prints it (4 significan
 one decimal of the percentages in the results table, two decimals of the gap share and of
 the robustness table's percentages), so
 a change of any headline number beyond its printed precision fails here. The rows recomputed:
-every baseline, the shipped generalist, specialist and preview policy, and the clairvoyant
+every baseline, the shipped generalist, specialist and preview policy, the two MPCs, and the clairvoyant
 bound (its optimisation takes a few CPU minutes without the ``results/oracle`` cache). The
 ``make run`` row is a fresh training run, not a shipped artefact: ``make run`` prints it.
 """
@@ -19,6 +19,7 @@ import pytest
 
 from agents import all_baselines, load_pretrained
 from agents.evaluate import compare, format_table
+from agents.mpc import benchmark_policies
 from agents.oracle import bound, bound_rows
 
 pytestmark = pytest.mark.slow
@@ -36,6 +37,8 @@ ROWS = {  # the README's row label -> the policy's name in the recomputed table
     "**shipped generalist (PPO)**": "generalist",
     "specialist (SAC, class C only)": "specialist",
     "**shipped preview policy** (road 4 m ahead)": "preview",
+    "MPC, causal (`agents.mpc.MPC()`)": "mpc",
+    "MPC, road 4 m ahead (`MPC(preview=True)`)": "mpc_preview",
     "**clairvoyant bound** (knows the road; not causal)": "bound",
 }
 NOT_RECOMPUTED = {"`make run`: PPO from scratch"}
@@ -61,6 +64,7 @@ def test_the_results_table_is_what_the_benchmark_prints():
     policies = dict(all_baselines())
     for name in ("generalist", "specialist", "preview"):
         policies[name] = load_pretrained(name)
+    policies.update(benchmark_policies())
     rows = bound_rows(compare(policies, n_roads=20), bound(20))
     printed = _markdown_rows(format_table(rows), "| policy")
     gap = {r["policy"]: f"{r['gap_closed']:.2f}" for r in rows}  # the README rounds it to 0.01
