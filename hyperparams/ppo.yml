@@ -3,8 +3,8 @@
 #       --conf-file hyperparams/ppo.yml --num-threads 1
 # and `python train.py` (= `make run`) reads the same entry. PPO from scratch: no teacher, no
 # behaviour cloning, no pretraining of any kind. Every value was chosen on validation roads
-# (seeds 2000-2039), never on the evaluation seeds; the evidence is docs/ppo_from_scratch.md,
-# each row reproducible with experiments/ppo_sweep.py. The resolved config is saved beside every
+# (seeds 2000-2099), never on the evaluation seeds; the evidence is docs/ppo_from_scratch.md
+# (python train.py seeds --validation ...). The resolved config is saved beside every
 # model train.py trains (results/<run>/config.yml).
 MRQuarterCar-v0:
   policy: MlpPolicy
@@ -22,12 +22,12 @@ MRQuarterCar-v0:
     net_arch: [64, 64]
     log_std_init: -1.0
   normalize: true
-  # Training reward only: suspension travel weighted 1.7 (default 1). The benchmark and every
-  # validation score use the env's default weights (1/1/1). With 1.0 PPO lands on the
-  # comfortable, long-travel side of sky-hook; 1.7 is where all validation seeds tried land
-  # better than sky-hook on all three metrics.
+  # Training reward only: suspension travel weighted 2.2 (default 1). The benchmark and every
+  # validation score use the env's default weights (1/1/1). PPO lands on a ridge between
+  # comfort and travel; 2.2 puts the ten seeds' landing points on the dominating side of
+  # sky-hook on 100 validation roads (9 of 10; 1.7 gave 7 of 10).
   env_kwargs:
-    reward_weights: {travel: 1.7}
+    reward_weights: {travel: 2.2}
   # policy output a in [-1, 1] -> damping c = 4000 (a + 1) / 2 N s/m, Fy = c |x2' - x1'|:
   # exploration noise scales with the motion
   env_wrapper:
@@ -37,7 +37,7 @@ MRQuarterCar-v0:
 project:
   MRQuarterCar-v0:
     checkpoint_freq: 250_000
-    eval_roads: 20  # the learning curve on 20 validation roads
+    eval_roads: 50  # the learning curve on 50 validation roads (20 chose too noisily)
     # keep the policy of the best evaluation (dominating sky-hook first, then the return) in
     # best/, as SB3's EvalCallback keeps its best model; make run benchmarks that one
     keep_best: true
