@@ -205,6 +205,7 @@ def test_seeds_trains_every_seed_then_tables_them(cwd, capsys):
     # the same runs benchmarked again without training: the same table
     assert main([*argv, "--no-train"]) == 0
     again = capsys.readouterr().out
+
     def table(text):
         return [line for line in text.splitlines() if line.startswith("|")]
 

@@ -5,9 +5,10 @@ every printed cell with the value formatted as the table prints it (4 significan
 one decimal of the percentages in the results table, two decimals of the gap share and of
 the robustness table's percentages), so
 a change of any headline number beyond its printed precision fails here. The rows recomputed:
-every baseline, the shipped generalist, specialist and preview policy, the two MPCs, and the clairvoyant
-bound (its optimisation takes a few CPU minutes without the ``results/oracle`` cache). The
-``make run`` row is a fresh training run, not a shipped artefact: ``make run`` prints it.
+every baseline, the shipped generalist, specialist and preview policy, the two MPCs, and the
+clairvoyant bound (its optimisation takes a few CPU minutes without the ``results/oracle``
+cache). The ``make run`` row is a fresh training run, not a shipped artefact: ``make run``
+prints it.
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ ROWS = {  # the README's row label -> the policy's name in the recomputed table
     "MPC, road 4 m ahead (`MPC(preview=True)`)": "mpc_preview",
     "**clairvoyant bound** (knows the road; not causal)": "bound",
 }
-NOT_RECOMPUTED = {"`make run`: PPO from scratch"}
+NOT_RECOMPUTED = {"`make run`: PPO from scratch (seed 0)"}
 
 
 def _markdown_rows(text: str, header: str) -> dict[str, list[str]]:
