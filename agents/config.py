@@ -400,4 +400,5 @@ def load_run_config(run_dir: str | Path) -> dict[str, Any]:
         raise UserError(f"{path} is not a run config (missing {', '.join(missing)})")
     if config["algo"] not in ALGOS:
         raise UserError(f"{path}: algo must be one of {ALGOS}, got {config['algo']!r}")
+    config.setdefault("keep_best", False)  # a run from before keep_best kept nothing
     return config

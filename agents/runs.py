@@ -35,7 +35,7 @@ __all__ = [
 ]
 
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
-_RUN_FILES = ("config.yml", "model.zip", "vecnormalize.pkl", "checkpoints", "tb")
+_RUN_FILES = ("config.yml", "model.zip", "vecnormalize.pkl", "checkpoints", "tb", "best")
 
 
 # --- files written so that a kill at any instant leaves either the old or the new file -------

@@ -73,8 +73,8 @@ def test_every_flag_has_help_with_its_default():
         (["--set", "pretrain.sample=10"], ["pretrain.'sample'", "samples"]),
         (["--set", "force_map.mode=torque"], ["mode", "force", "damping"]),
         (["--seed", "10000"], ["seed", "10000"]),
-        # cars 1990-2005 of a 16-car env would drive validation roads 2000-2005
-        (["--seed", "1990"], ["seed", "1990", "[0, 1984]", "training"]),
+        # cars 1990-2053 of a 64-car env would drive validation roads 2000-2053
+        (["--seed", "1990"], ["seed", "1990", "[0, 1936]", "training"]),
         (["--seed", "9990"], ["seed", "9990", "training"]),  # and evaluation roads 10000+
         (["--n-roads", "8001"], ["--n-roads", "validation"]),
         (["tune", "--seed", "1990"], ["seed", "1990", "training"]),
