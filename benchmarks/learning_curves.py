@@ -7,11 +7,13 @@ dominate sky-hook.
     python -m benchmarks.learning_curves                    # 5 seeds of each, both cores
     python -m benchmarks.learning_curves --sac-steps 0      # PPO only
     python -m benchmarks.learning_curves --figure docs/figures/learning_curves.png
+    python -m benchmarks.learning_curves --ppo-steps 0   # SAC, drawn beside an earlier PPO
 
 PPO reads ``hyperparams/ppo.yml``, SAC ``hyperparams/sac.yml``; only ``n_timesteps`` (PPO:
 the recipe's own unless ``--ppo-steps``) and the evaluation interval (``eval_freq``,
 ``--points`` evaluations per run) change. The runs go to ``OUT/<algo>/seed<S>/`` (a fresh
-``OUT`` is required), each with its ``learning_curve.csv`` (:class:`agents.callbacks.
+``OUT/<algo>`` is required; a group an earlier call trained into ``OUT`` is drawn beside the
+new one), each with its ``learning_curve.csv`` (:class:`agents.callbacks.
 BenchmarkCallback`: ``eval_roads`` validation roads from ``agents.seeds.VALIDATION_SEED``, the
 env's default reward). ``python train.py report`` draws the groups it finds in
 ``results/curves/``. Prints per algorithm the IQM of the final validation return with its 95 %
@@ -68,9 +70,9 @@ def main(argv=None) -> None:
     }
     if any(v < 0 for v in budgets.values()):
         parser.error(f"budgets must be >= 0, got {budgets}")
-    if not any(budgets.values()):
-        parser.error("nothing to train: --ppo-steps and --sac-steps are both 0")
     out = Path(args.out)
+    if not any(budgets.values()) and not any(out.glob("*/seed*/learning_curve.csv")):
+        parser.error(f"nothing to train (--ppo-steps and --sac-steps are 0) or draw in {out}/")
     taken = [a for a in budgets if budgets[a] and (out / a).exists()]
     if taken:
         parser.error(f"{out}/{taken[0]} exists: pick a fresh --out (runs are never overwritten)")
@@ -115,6 +117,12 @@ def main(argv=None) -> None:
             flush=True,
         )
         groups[algo.upper()] = [d / "learning_curve.csv" for d in runs.values()]
+    # a group trained by an earlier call into the same OUT (its budget 0 in this one) is drawn too
+    for algo, steps in budgets.items():
+        earlier = sorted((out / algo).glob("seed*/learning_curve.csv"))
+        if not steps and earlier:
+            groups[algo.upper()] = earlier
+    groups = dict(sorted(groups.items()))
     references = {}
     if not args.no_bound:
         from agents.oracle import bound
@@ -126,7 +134,9 @@ def main(argv=None) -> None:
     figure = Path(args.figure) if args.figure else out / "learning_curves.png"
     figure.parent.mkdir(parents=True, exist_ok=True)
     plot_learning_curves(groups, figure, references)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    path = out / "summary.json"  # an earlier call's groups keep their entries
+    earlier = json.loads(path.read_text()) if path.is_file() else {}
+    path.write_text(json.dumps({**earlier, **summary}, indent=2))
     print(f"figure: {figure}; summary: {out}/summary.json")
 
 

@@ -261,3 +261,36 @@ def test_scores_of_the_kept_traces_are_the_evaluate_functions(counted):
     ood = versus_skyhook(policies["learned"], out_of_distribution_scenarios(), 2, EVAL_SEED,
                          episode_seconds=2.0)  # fmt: skip
     assert results.ood == ood
+
+
+def test_seed_groups_are_found_and_drawn_as_their_mean_with_a_band(tmp_path):
+    """A folder of seed runs (train.py seeds, benchmarks.learning_curves) is one label whose
+    curve is the mean over seeds, with the share of seeds dominating sky-hook."""
+    import csv as csv_module
+
+    from agents.callbacks import CURVE_COLUMNS
+    from agents.report import plot_learning_curves
+
+    group = tmp_path / "ppo"
+    for seed, travel in ((0, -1.0), (1, 1.0)):
+        run = group / f"seed{seed}"
+        run.mkdir(parents=True)
+        (run / "config.yml").write_text("algo: ppo\n")
+        with open(run / "learning_curve.csv", "w", newline="") as f:
+            w = csv_module.DictWriter(f, fieldnames=CURVE_COLUMNS)
+            w.writeheader()
+            for step in (0, 100):
+                row = dict.fromkeys(CURVE_COLUMNS, -1.0)
+                row.update(timesteps=step, mean_return=-5000.0 - 10 * seed - step, n_roads=4,
+                           seed=2000, susp_defl_vs_skyhook_pct=travel, skyhook_return=-5600.0,
+                           passive_return=-5800.0)  # fmt: skip
+                w.writerow(row)
+    found = find_learning_curves(tmp_path)
+    assert list(found) == ["PPO"] and len(found["PPO"]) == 2
+    facts = plot_learning_curves(found, tmp_path / "curves.png", {"bound": -4000.0})
+    final = facts["PPO"]["final"]
+    assert facts["PPO"]["seeds"] == 2
+    assert final["mean_return"] == pytest.approx(-5105.0)  # mean of -5100 and -5110
+    assert final["return_low"] <= final["mean_return"] <= final["return_high"]
+    assert final["dominating_share"] == 0.5  # seed 1's travel is worse than sky-hook's
+    assert (tmp_path / "curves.png").stat().st_size > 0
