@@ -559,9 +559,7 @@ def _seeds(args) -> int:
     """Train ``--n`` seeds (subprocesses, ``--jobs`` at a time), then, with every training
     finished, benchmark each final policy on the evaluation roads."""
     from .config import resolve_config
-    from .multiseed import format_seed_table, seed_rows, summary, train_seeds
-    from .runs import fresh_run_dir
-    from .tables import save_results
+    from .multiseed import run_seeds
 
     _positive("--n", args.n)
     _positive("--jobs", args.jobs)
@@ -570,8 +568,7 @@ def _seeds(args) -> int:
     seed_list = list(range(args.first, args.first + args.n))
     seeds.check("training", args.first, args.n, name="--first")
     kind = "validation" if args.validation else "evaluation"
-    first_road = seeds.VALIDATION_SEED if args.validation else seeds.EVAL_SEED
-    seeds.check(kind, first_road, args.n_roads, name="--n-roads")
+    seeds.check(kind, seeds.RANGES[kind][0], args.n_roads, name="--n-roads")
     algo = args.algo or "ppo"
     # the whole recipe checked here (the last seed has the highest cars), so that a mistake
     # costs no training and leaves no folder
@@ -592,39 +589,7 @@ def _seeds(args) -> int:
         train_args += ["--env-kwargs", json.dumps(parse_env_kwargs(args.env_kwargs))]
     for item in args.set or []:
         train_args += ["--set", item]
-    start = time.perf_counter()
-    if args.no_train:
-        if args.out is None:
-            raise UserError("--no-train needs --out, the folder of the seed runs")
-        out = Path(args.out)
-        run_dirs = {s: out / f"seed{s}" for s in seed_list}
-        missing = [s for s, d in run_dirs.items() if not (d / "model.zip").is_file()]
-        if missing:
-            raise UserError(f"--no-train: no finished run of seed(s) {missing} in {out}/")
-    else:
-        out = Path(args.out) if args.out else fresh_run_dir(f"results/seeds-{algo}")
-        if out.exists() and any(out.glob("seed*")):
-            raise UserError(f"{out} already holds seed runs; pick another --out or --no-train")
-        print(f"training {algo} seeds {seed_list[0]}-{seed_list[-1]} into {out}/")
-        run_dirs = train_seeds(out, seed_list, train_args, args.jobs)
-        print(f"trained {len(seed_list)} seeds in {time.perf_counter() - start:.0f} s")
-    rows, baselines = seed_rows(run_dirs, args.n_roads, first_road)
-    stats = summary(rows)
-    table = format_seed_table(rows, stats)
-    name = f"seeds_{kind}"
-    save_results(rows, out, name)
-    (out / f"{name}.json").write_text(json.dumps({"rows": rows, "summary": stats}, indent=2))
-    (out / f"{name}.md").write_text(table + "\n")
-    print(
-        f"\n{algo}, {len(rows)} seeds, standard benchmark on {args.n_roads} {kind} roads "
-        f"(seeds {first_road}-{first_road + args.n_roads - 1}):\n\n{table}"
-    )
-    best = max(baselines, key=lambda name: baselines[name]["mean_return"])
-    print(
-        f"\non these roads sky-hook's return is {baselines['skyhook']['mean_return']:.1f}, the "
-        f"best baseline's ({best}) {baselines[best]['mean_return']:.1f}"
-    )
-    print(f"\nresults in {out}/ (total {time.perf_counter() - start:.0f} s)")
+    run_seeds(args.out, seed_list, algo, train_args, args.jobs, args.n_roads, kind, args.no_train)
     return 0
 
 

@@ -38,8 +38,10 @@ __all__ = [
     "SHORT",
     "curve_band",
     "first_dominance",
+    "format_seed_table",
     "interval",
     "iqm",
+    "run_seeds",
     "seed_rows",
     "summary",
     "train_seeds",
@@ -258,3 +260,58 @@ def format_seed_table(rows: Sequence[Mapping[str, Any]], stats: Mapping[str, Any
         + f" | {stats['dominating']}/{n} | {stats['beating_every_baseline']}/{n} | | |"
     )
     return "\n".join(lines)
+
+
+def run_seeds(
+    out: str | Path | None,
+    seed_list: Sequence[int],
+    algo: str,
+    train_args: Sequence[str],
+    jobs: int | None,
+    n_roads: int,
+    kind: str = "evaluation",
+    no_train: bool = False,
+    log: Callable[[str], None] = print,
+) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """``train.py seeds``: train ``seed_list`` into ``out`` (default a fresh
+    ``results/seeds-<algo>_N``; with ``no_train`` the runs already there), then benchmark each
+    run's policy on ``n_roads`` roads of ``kind`` (``"validation"`` or ``"evaluation"``),
+    write ``out/seeds_<kind>.{csv,json,md}`` and log the table. Returns ``(rows, summary)``."""
+    import json
+
+    from .runs import fresh_run_dir
+    from .tables import save_results
+
+    start = time.perf_counter()
+    if no_train:
+        if out is None:
+            raise UserError("--no-train needs --out, the folder of the seed runs")
+        out = Path(out)
+        run_dirs = {s: out / f"seed{s}" for s in seed_list}
+        missing = [s for s, d in run_dirs.items() if not (d / "model.zip").is_file()]
+        if missing:
+            raise UserError(f"--no-train: no finished run of seed(s) {missing} in {out}/")
+    else:
+        out = Path(out) if out else fresh_run_dir(f"results/seeds-{algo}")
+        if out.exists() and any(out.glob("seed*")):
+            raise UserError(f"{out} already holds seed runs; pick another --out or --no-train")
+        log(f"training {algo} seeds {seed_list[0]}-{seed_list[-1]} into {out}/")
+        run_dirs = train_seeds(out, seed_list, train_args, jobs, log)
+        log(f"trained {len(seed_list)} seeds in {time.perf_counter() - start:.0f} s")
+    first_road = seeds.RANGES[kind][0]
+    rows, baselines = seed_rows(run_dirs, n_roads, first_road, log)
+    stats = summary(rows)
+    table = format_seed_table(rows, stats)
+    name = f"seeds_{kind}"
+    save_results(rows, out, name)
+    (out / f"{name}.json").write_text(json.dumps({"rows": rows, "summary": stats}, indent=2))
+    (out / f"{name}.md").write_text(table + "\n")
+    best = max(baselines, key=lambda b: baselines[b]["mean_return"])
+    log(
+        f"\n{algo}, {len(rows)} seeds, standard benchmark on {n_roads} {kind} roads "
+        f"(seeds {first_road}-{first_road + n_roads - 1}):\n\n{table}\n\non these roads "
+        f"sky-hook's return is {baselines['skyhook']['mean_return']:.1f}, the best "
+        f"baseline's ({best}) {baselines[best]['mean_return']:.1f}"
+    )
+    log(f"\nresults in {out}/ (total {time.perf_counter() - start:.0f} s)")
+    return rows, stats
