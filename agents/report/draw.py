@@ -507,6 +507,12 @@ def plot_learning_curves(
         }
     limit = 1.3 * max(late)
     axes[1][0].set_ylim(-limit, limit)
+    # the return axis, likewise, from the second quarter of every curve on, with the lines
+    values = [r["mean_return"] for rows in data.values() for r in rows[len(rows) // 4 :]]
+    values += [rows[0][k] for rows in data.values() for k in ("skyhook_return", "passive_return")]
+    values += list((references or {}).values())
+    span = max(values) - min(values)
+    axes[0][0].set_ylim(min(values) - 0.15 * span, max(values) + 0.15 * span)
     axes[0][0].set_ylabel("mean return, env's default reward\n(higher is better)")
     axes[1][0].set_ylabel("vs sky-hook on the same roads (%)\n(below 0 is better)")
     fig.suptitle("Learning curves: the policy being trained, scored on validation roads")
