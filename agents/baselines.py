@@ -45,6 +45,7 @@ __all__ = [
     "Skyhook",
     "float32_cap",
     "lqr_model",
+    "performance_outputs",
     "realisable_yield_force",
 ]
 
@@ -336,6 +337,26 @@ def lqr_model(params: QuarterCarParams) -> tuple[np.ndarray, ...]:
     return T @ A_w @ T_pinv, T @ B_w, T @ G_w, C_w @ T_pinv, float(D[0, 0])
 
 
+def performance_outputs(params: QuarterCarParams, road: RoadParams):
+    """The env's three reward terms as outputs of :func:`lqr_model`'s state: ``e = Ce z +
+    De u`` holds body acceleration, dynamic tire load ``k1 (x1 - y)`` and suspension
+    deflection, each divided by the passive car's exact stationary RMS on ``road``
+    (:func:`mr_suspension_env.model.passive_stationary_rms`), so that ``|e|^2`` with unit
+    weights is the env's default reward. Returns ``(Ce, De, u_ref, ref)``: ``u_ref = c2
+    rms(x2' - x1')``, the passive damper's RMS force, and the RMS values."""
+    _, _, _, C_acc, D_acc = lqr_model(params)
+    ref = model.passive_stationary_rms(params, road)
+    Ce = np.vstack(
+        [
+            C_acc / ref["body_acc"],
+            np.eye(6)[5] * params.k1 / ref["tire_load"],
+            np.eye(6)[3] / ref["susp_defl"],
+        ]
+    )
+    De = np.array([D_acc / ref["body_acc"], 0.0, 0.0])
+    return Ce, De, params.c2 * ref["susp_vel"], ref
+
+
 class ClippedLQR(BaselineController):
     """Clipped-optimal LQR (Tseng & Hedrick 1994 "clipped optimal"; Butsuen 1989).
 
@@ -386,20 +407,10 @@ class ClippedLQR(BaselineController):
         if self.weights["r_force"] == 0 and self.weights["q_body_acc"] == 0:
             raise ValueError("r_force and q_body_acc cannot both be 0 (the control is free)")
         self.road_class, self.speed = road_class, float(speed)
-        self.A, self.B, self.G, C_acc, D_acc = lqr_model(self.params)
-        ref = model.passive_stationary_rms(self.params, RoadParams(road_class, speed))
-        p, w = self.params, self.weights
-        # normalised performance outputs e = Ce z + De u: body acc, tire load, deflection
-        Ce = np.vstack(
-            [
-                C_acc / ref["body_acc"],
-                np.eye(6)[5] * p.k1 / ref["tire_load"],
-                np.eye(6)[3] / ref["susp_defl"],
-            ]
-        )
-        De = np.array([D_acc / ref["body_acc"], 0.0, 0.0])
+        self.A, self.B, self.G, _, _ = lqr_model(self.params)
+        w = self.weights
+        Ce, De, u_ref, _ = performance_outputs(self.params, RoadParams(road_class, speed))
         W = np.diag([w["q_body_acc"], w["q_tire_load"], w["q_susp_defl"]])
-        u_ref = p.c2 * ref["susp_vel"]
         Q = Ce.T @ W @ Ce
         R = np.array([[De @ W @ De + w["r_force"] / u_ref**2]])
         N = (Ce.T @ W @ De)[:, None]

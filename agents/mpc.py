@@ -50,6 +50,7 @@ from .baselines import (
     WHEEL_VEL,
     BaselineController,
     lqr_model,
+    performance_outputs,
     realisable_yield_force,
 )
 
@@ -274,25 +275,17 @@ class MPC(BaselineController):
 
     def _build(self) -> None:
         p, h, n = self.params, self.control_dt, self.horizon
-        A, B, G, C_acc, D_acc = lqr_model(p)
+        A, B, G, _, _ = lqr_model(p)
         # z' = A z + B u + G y' over one period with u and y' held: one exponential
         M = np.zeros((8, 8))
         M[:6, :6], M[:6, 6], M[:6, 7] = A, B, G
         E = scipy.linalg.expm(M * h)
         Ad, Bd, Gd = E[:6, :6], E[:6, 6], E[:6, 7]
         self.Ad, self.Bd, self.Gd = Ad, Bd, Gd
-        ref = model.passive_stationary_rms(p, self.road)
         w = self.weights
-        Ce = np.vstack(
-            [
-                C_acc / ref["body_acc"],
-                np.eye(6)[5] * p.k1 / ref["tire_load"],
-                np.eye(6)[3] / ref["susp_defl"],
-            ]
-        )
-        De = np.array([D_acc / ref["body_acc"], 0.0, 0.0])
+        Ce, De, u_ref, ref = performance_outputs(p, self.road)
         Wq = np.diag([w["q_body_acc"], w["q_tire_load"], w["q_susp_defl"]])
-        self.u_ref = u_ref = p.c2 * ref["susp_vel"]
+        self.u_ref = u_ref
         rho = w["r_force"] / u_ref**2
         # stage cost of period k: x' Qst x with x = [z_k, u_k, w_k]
         if self.stage_cost == "sampled":
