@@ -25,6 +25,7 @@ from agents.evaluate import (
     versus_skyhook,
 )
 from agents.oracle import bound
+from agents.mpc import benchmark_policies
 from agents.report import BUMP, C_SKY_BODE, find_learning_curves, make_report, simulate
 from agents.training import resolve_config, train
 from mr_suspension_env import QuarterCarParams
@@ -246,7 +247,8 @@ def test_every_episode_runs_once(counted):
     # The out-of-distribution cells run the policy and sky-hook in each cell but the two
     # dampers, whose episodes are sim-to-real's.
     ood = len(out_of_distribution_scenarios()) - 2
-    assert len(calls) == 3 + n + 2 + n + 1 + 2 * (n + 1) + 2 * ood
+    mpc = 2  # the benchmark table also runs the causal and the preview MPC
+    assert len(calls) == 3 + n + mpc + 2 + n + 1 + 2 * (n + 1) + 2 * ood
 
 
 def test_scores_of_the_kept_traces_are_the_evaluate_functions(counted):
@@ -254,7 +256,8 @@ def test_scores_of_the_kept_traces_are_the_evaluate_functions(counted):
     running the episodes themselves."""
     results, _ = counted
     policies = {**all_baselines(), "learned": Skyhook(1500.0)}
-    assert results.rows == compare(policies, n_roads=2, episode_seconds=2.0)
+    table = {**all_baselines(), **benchmark_policies(), "learned": Skyhook(1500.0)}
+    assert results.rows == compare(table, n_roads=2, episode_seconds=2.0)
     assert results.bump_rows == bump_table(policies, **BUMP)
     predicted = {**policies, results.predicted: StatePredictor(policies["learned"])}
     assert results.transfer == sim_to_real(predicted, n_roads=2, episode_seconds=2.0)

@@ -217,7 +217,11 @@ def run(
     sim-to-real dampers, the out-of-distribution cells, the time window and the animation.
     ``bound``: an :func:`agents.oracle.bound` result on the same roads, added as a row."""
     bench_kw = {"episode_seconds": budget.seconds}
+    from ..mpc import benchmark_policies
+
     policies = {**all_baselines(), policy_name: policy}
+    # the benchmark table and the Pareto figure also hold the two MPCs (not the other figures)
+    table = {**all_baselines(), **benchmark_policies(), policy_name: policy}
     trio = {name: policies[name] for name in ("passive", "skyhook", policy_name)}
 
     time_traces = {
@@ -225,7 +229,7 @@ def run(
         for name, p in trio.items()
     }
     bench = {
-        name: run_episode(p, budget.n_roads, EVAL_SEED, **bench_kw) for name, p in policies.items()
+        name: run_episode(p, budget.n_roads, EVAL_SEED, **bench_kw) for name, p in table.items()
     }
     rows = _rows(bench, score, bench["passive"], BENCHMARK_METRICS)
     if bound is not None:
