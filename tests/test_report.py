@@ -24,8 +24,8 @@ from agents.evaluate import (
     sim_to_real,
     versus_skyhook,
 )
-from agents.oracle import bound
 from agents.mpc import benchmark_policies
+from agents.oracle import bound
 from agents.report import BUMP, C_SKY_BODE, find_learning_curves, make_report, simulate
 from agents.training import resolve_config, train
 from mr_suspension_env import QuarterCarParams
