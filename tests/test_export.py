@@ -47,17 +47,26 @@ def rms_command_ppo(tmp_path_factory):
     return _tiny_damping_ppo(tmp_path_factory, "ppo_rms_command", observation="running_rms_command")
 
 
-def _policies(damping_ppo, rms_command_ppo):
+@pytest.fixture(scope="module")
+def clipped_ppo(tmp_path_factory):
+    """One with the clipped desired-force map: the graph must give the force only where the
+    damper can."""
+    fm = {"cap": 2000.0, "exponent": 1.0, "mode": "clipped"}
+    return _tiny_damping_ppo(tmp_path_factory, "ppo_clipped", force_map=fm)
+
+
+def _policies(damping_ppo, rms_command_ppo, clipped_ppo):
     out = [("ppo_damping", damping_ppo[1]), ("ppo_rms_command", rms_command_ppo[1])]
+    out.append(("ppo_clipped", clipped_ppo[1]))
     # the shipped policies are part of the package: a missing one fails here, never skips
     out += [(n, load_policy(PRETRAINED_DIR / n)) for n in ("generalist", "specialist", "preview")]
     return out
 
 
-def test_onnx_equals_predict_on_real_episodes(tmp_path, damping_ppo, rms_command_ppo):
+def test_onnx_equals_predict_on_real_episodes(tmp_path, damping_ppo, rms_command_ppo, clipped_ppo):
     import onnxruntime as ort
 
-    for name, policy in _policies(damping_ppo, rms_command_ppo):
+    for name, policy in _policies(damping_ppo, rms_command_ppo, clipped_ppo):
         path = export_onnx(policy, tmp_path / f"{name}.onnx")
         report = check_export(policy, path, repeats=20)
         assert report["n_obs"] == 2000
