@@ -11,7 +11,8 @@ import importlib
 import pytest
 
 from agents import seeds
-from agents.cli import _parser, main
+from agents.cli import main
+from agents.cli_args import build_parser
 
 TINY = ["--set", "n_envs=4", "--set", "n_steps=64", "--set", "batch_size=128",
         "--set", "pretrain={}", "--env-kwargs", "episode_seconds=0.5",
@@ -47,7 +48,7 @@ def test_no_prefix_abbreviations(cwd, capsys):
 
 
 def test_every_flag_has_help_with_its_default():
-    parser = _parser()
+    parser = build_parser()
     parsers = [parser]
     for action in parser._actions:
         if isinstance(action, argparse._SubParsersAction):
