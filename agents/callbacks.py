@@ -26,6 +26,7 @@ from tqdm.auto import tqdm
 
 from . import seeds
 from .evaluate import CORE_METRICS, evaluate
+from .multiseed import dominates_skyhook
 from .runs import atomic_write
 from .sb3 import LearnedPolicy, Observation, YieldForceMap
 
@@ -34,7 +35,6 @@ __all__ = [
     "BenchmarkCallback",
     "ProgressCallback",
     "RunProgress",
-    "dominates_skyhook",
     "planned_timesteps",
     "read_learning_curve",
 ]
@@ -299,13 +299,6 @@ class BenchmarkCallback(BaseCallback):
         text = json.dumps(row, indent=2)
         atomic_write(self.best_dir / "selected.json", lambda tmp: tmp.write_text(text))
         self.best = row
-
-
-def dominates_skyhook(row: Mapping[str, float]) -> bool:
-    """Whether a learning-curve row is better than sky-hook on all three metrics."""
-    return all(
-        row[f"{short}_vs_skyhook_pct"] < 0 for short in _TRACKED.values() if short != "return"
-    )
 
 
 def _rank(row: Mapping[str, float]) -> tuple[bool, float]:

@@ -37,6 +37,7 @@ from .tables import CORE_METRICS
 __all__ = [
     "SHORT",
     "curve_band",
+    "dominates_skyhook",
     "first_dominance",
     "format_seed_table",
     "interval",
@@ -76,7 +77,8 @@ def interval(
         return math.nan, math.nan
     res = scipy.stats.bootstrap(
         (values,),
-        lambda x, axis=-1: np.apply_along_axis(statistic, axis, x),
+        statistic,
+        vectorized=False,
         confidence_level=confidence,
         n_resamples=n_resamples,
         method="percentile",
@@ -114,11 +116,17 @@ def curve_band(
     }
 
 
+def dominates_skyhook(row: Mapping[str, float]) -> bool:
+    """Whether a learning-curve row's policy is better than sky-hook on all three metrics
+    (every ``*_vs_skyhook_pct`` below 0)."""
+    return all(row[f"{short}_vs_skyhook_pct"] < 0 for short in SHORT.values())
+
+
 def first_dominance(curve: Sequence[Mapping[str, float]]) -> tuple[int, float] | None:
-    """``(timesteps, train_seconds)`` of the first learning-curve row on which the policy is
-    better than sky-hook on all three metrics (every ``*_vs_skyhook_pct`` below 0), or None."""
+    """``(timesteps, train_seconds)`` of the first learning-curve row that
+    :func:`dominates_skyhook`, or None."""
     for row in curve:
-        if all(row[f"{short}_vs_skyhook_pct"] < 0 for short in SHORT.values()):
+        if dominates_skyhook(row):
             return int(row["timesteps"]), float(row["train_seconds"])
     return None
 

@@ -32,7 +32,7 @@ from pathlib import Path
 from agents import seeds
 from agents.callbacks import read_learning_curve
 from agents.config import resolve_config
-from agents.multiseed import first_dominance, interval, iqm, train_seeds
+from agents.multiseed import dominates_skyhook, first_dominance, interval, iqm, train_seeds
 from agents.report import plot_learning_curves
 
 
@@ -88,10 +88,7 @@ def main(argv=None) -> None:
         finals = [c[-1]["mean_return"] for c in curves]
         firsts = [first_dominance(c) for c in curves]
         reached = [f for f in firsts if f is not None]
-        dominating = sum(
-            all(c[-1][f"{m}_vs_skyhook_pct"] < 0 for m in ("body_acc", "tire_load", "susp_defl"))
-            for c in curves
-        )
+        dominating = sum(dominates_skyhook(c[-1]) for c in curves)
         summary[algo] = {
             "seeds": args.seeds,
             "steps": steps,

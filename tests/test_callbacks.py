@@ -12,6 +12,7 @@ import agents.callbacks as callbacks
 from agents.baselines import Passive, Skyhook
 from agents.callbacks import CURVE_COLUMNS, BenchmarkCallback, read_learning_curve
 from agents.evaluate import evaluate
+from agents.multiseed import dominates_skyhook
 from agents.sb3 import YieldForceMap
 from agents.seeds import VALIDATION_SEED
 from agents.training import UserError, load_policy, resolve_config, train
@@ -172,7 +173,7 @@ def test_keep_best_keeps_the_best_evaluation_and_it_scores_as_its_row(tmp_path):
     train(config, tmp_path, progress_bar=False, tensorboard=False)
     rows = read_learning_curve(tmp_path / "learning_curve.csv")
     assert len(rows) == 9
-    best = max(rows, key=lambda r: (callbacks.dominates_skyhook(r), r["mean_return"]))
+    best = max(rows, key=lambda r: (dominates_skyhook(r), r["mean_return"]))
     kept = json.loads((tmp_path / "best" / "selected.json").read_text())
     assert kept["timesteps"] == best["timesteps"]
     scored = evaluate(load_policy(tmp_path / "best"), n_roads=4, seed=VALIDATION_SEED, **SHORT)
@@ -185,8 +186,8 @@ def test_dominating_sky_hook_outranks_a_higher_return():
     row = {f"{k}_vs_skyhook_pct": -1.0 for k in ("body_acc", "tire_load", "susp_defl")}
     better_return = {**row, "susp_defl_vs_skyhook_pct": 0.5, "mean_return": -100.0}
     dominating = {**row, "mean_return": -200.0}
-    assert callbacks.dominates_skyhook(dominating)
-    assert not callbacks.dominates_skyhook(better_return)
+    assert dominates_skyhook(dominating)
+    assert not dominates_skyhook(better_return)
     assert callbacks._rank(dominating) > callbacks._rank(better_return)
 
 

@@ -383,7 +383,7 @@ def _mean_curve(runs: list[list[dict]]) -> list[dict]:
     """One curve from the curves of several seeds: at the steps every run has, the mean of
     each column, the 95 % bootstrap band of the mean return and the share of seeds that are
     better than sky-hook on all three metrics."""
-    from ..multiseed import SHORT, curve_band
+    from ..multiseed import curve_band, dominates_skyhook
 
     if len(runs) == 1:
         return [{**r, "runs": 1} for r in runs[0]]
@@ -395,8 +395,7 @@ def _mean_curve(runs: list[list[dict]]) -> list[dict]:
         row = {k: float(np.mean([r[k] for r in at])) for k in at[0]}
         row["timesteps"], row["n_roads"], row["seed"] = int(step), at[0]["n_roads"], at[0]["seed"]
         row["return_low"], row["return_high"] = band["low"][i], band["high"][i]
-        dominating = [all(r[f"{s}_vs_skyhook_pct"] < 0 for s in SHORT.values()) for r in at]
-        row["dominating_share"] = float(np.mean(dominating))
+        row["dominating_share"] = float(np.mean([dominates_skyhook(r) for r in at]))
         row["runs"] = len(runs)
         rows.append(row)
     return rows
