@@ -25,8 +25,9 @@ from stable_baselines3.common.type_aliases import TrainFrequencyUnit
 from tqdm.auto import tqdm
 
 from . import seeds
+from .config import BEST_BY
 from .evaluate import CORE_METRICS, evaluate
-from .multiseed import dominates_skyhook
+from .multiseed import selection_rank
 from .runs import atomic_write
 from .sb3 import LearnedPolicy, Observation, YieldForceMap
 
@@ -172,8 +173,12 @@ class BenchmarkCallback(BaseCallback):
         Keep there, as a run folder (``model.zip``, ``vecnormalize.pkl``, the run's
         ``config.yml`` and ``selected.json``, the row it was kept for), the policy of the best
         evaluation so far, as SB3's ``EvalCallback`` keeps its best model: one that is better
-        than sky-hook on all three metrics before one that is not, then the higher return.
-        The choice reads these validation roads only. None: nothing is kept.
+        than sky-hook on all three metrics before one that is not, then by ``best_by``
+        (:func:`agents.multiseed.selection_rank`). The choice reads these validation roads
+        only. None: nothing is kept.
+    best_by : str
+        ``"return"`` (the higher mean return) or ``"margin"`` (among evaluations that
+        dominate sky-hook, the one whose least improvement over it is largest).
     estimator : str, optional
         ``"kalman"`` for a policy trained on the estimate of the sensor observation
         (``env_kwargs`` holds ``observation="sensors"``): the policy and the references run
@@ -191,9 +196,13 @@ class BenchmarkCallback(BaseCallback):
         observation: str = "raw",
         best_dir: str | Path | None = None,
         estimator: str | None = None,
+        best_by: str = "return",
     ) -> None:
         super().__init__(verbose=0)
         self.estimator = estimator
+        if best_by not in BEST_BY:
+            raise ValueError(f"best_by must be one of {BEST_BY}, got {best_by!r}")
+        self.best_by = best_by
         if int(eval_freq) != eval_freq or eval_freq < 1:
             raise ValueError(f"eval_freq must be an integer >= 1 step, got {eval_freq!r}")
         if int(n_roads) != n_roads or n_roads < 1:
@@ -287,10 +296,13 @@ class BenchmarkCallback(BaseCallback):
         self.logger.dump(step=n)  # at the step of the policy scored, not of the next dump
         if self.csv_path is not None:
             _write_rows(self.csv_path, self.rows)
-        if self.best_dir is not None and (self.best is None or _rank(row) > _rank(self.best)):
+        if self.best_dir is not None and (self.best is None or self._better(row)):
             self._keep(row)
         self._eval_seconds += time.perf_counter() - start
         return row
+
+    def _better(self, row: Mapping[str, float]) -> bool:
+        return selection_rank(row, self.best_by) > selection_rank(self.best, self.best_by)
 
     def _keep(self, row: dict[str, float]) -> None:
         import json
@@ -309,10 +321,6 @@ class BenchmarkCallback(BaseCallback):
         text = json.dumps(row, indent=2)
         atomic_write(self.best_dir / "selected.json", lambda tmp: tmp.write_text(text))
         self.best = row
-
-
-def _rank(row: Mapping[str, float]) -> tuple[bool, float]:
-    return dominates_skyhook(row), row["mean_return"]
 
 
 def _write_rows(path: Path, rows: list[Mapping[str, float]]) -> None:

@@ -269,7 +269,8 @@ def _seeds(args) -> int:
     seed_list = list(range(args.first, args.first + args.n))
     seeds.check("training", args.first, args.n, name="--first")
     kind = "validation" if args.validation else "evaluation"
-    seeds.check(kind, seeds.RANGES[kind][0], args.n_roads, name="--n-roads")
+    first_road = seeds.RANGES[kind][0] if args.first_road is None else args.first_road
+    seeds.check(kind, first_road, args.n_roads, name="--first-road and --n-roads")
     algo = args.algo or "ppo"
     # the whole recipe checked here (the last seed has the highest cars), so that a mistake
     # costs no training and leaves no folder
@@ -290,7 +291,17 @@ def _seeds(args) -> int:
         train_args += ["--env-kwargs", json.dumps(parse_env_kwargs(args.env_kwargs))]
     for item in args.set or []:
         train_args += ["--set", item]
-    run_seeds(args.out, seed_list, algo, train_args, args.jobs, args.n_roads, kind, args.no_train)
+    run_seeds(
+        args.out,
+        seed_list,
+        algo,
+        train_args,
+        args.jobs,
+        args.n_roads,
+        kind,
+        args.no_train,
+        first_road=first_road,
+    )
     return 0
 
 

@@ -261,6 +261,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="benchmark the seed runs already in --out (required) instead of training "
         "(default: off)",
     )
+    se.add_argument(
+        "--first-road",
+        type=int,
+        default=None,
+        help="first road of the benchmark, inside the chosen range (default: the range's "
+        "first, 2000 with --validation, else 10000), e.g. validation roads disjoint from "
+        "those the learning curves chose on",
+    )
     for flag in ("--algo", "--conf-file", "--timesteps", "--env-kwargs", "--set"):
         se._add_action(next(a for a in tr._actions if flag in a.option_strings))
     _add_benchmark_flags(se)

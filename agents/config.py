@@ -28,6 +28,7 @@ from .sb3 import Observation, Randomization, YieldForceMap
 
 __all__ = [
     "ALGOS",
+    "BEST_BY",
     "DEFAULT_CHECKPOINT_SECONDS",
     "DEFAULT_EVAL_ROADS",
     "HYPERPARAMS_DIR",
@@ -38,6 +39,7 @@ __all__ = [
     "check_hyperparams",
     "load_hyperparams",
     "policy_kwargs",
+    "repo_path",
     "load_run_config",
     "resolve_config",
     "schedule",
@@ -67,12 +69,17 @@ _PIPELINE_KEYS = (
     "eval_freq",
     "eval_roads",
     "keep_best",
+    "best_by",
     "randomize",
     "observation",
     "pretrain",
+    "init_from",
     "estimator",
     "env_kwargs",
 )
+# How keep_best ranks a run's evaluations (agents.multiseed.selection_rank), the first the
+# default.
+BEST_BY = ("return", "margin")
 # Wall-clock interval between checkpoints whatever checkpoint_freq says, so that a killed run
 # loses at most this much work.
 DEFAULT_CHECKPOINT_SECONDS = 120.0
@@ -306,6 +313,12 @@ def check_env_kwargs(env_kwargs: dict[str, Any]) -> None:
         raise UserError(f"env kwargs {env_kwargs}: {e}") from e
 
 
+def repo_path(path: str | Path) -> Path:
+    """``path`` as given when absolute, else relative to the repository (where the
+    hyperparameter files name shipped runs from, e.g. ``agents/pretrained/generalist``)."""
+    return Path(path) if Path(path).is_absolute() else REPO_ROOT / path
+
+
 def resolve_config(
     algo: str = "ppo",
     seed: int = 0,
@@ -356,6 +369,9 @@ def resolve_config(
     keep_best = hp.pop("keep_best", False)
     if not isinstance(keep_best, bool):
         raise UserError(f"keep_best must be true or false, got {keep_best!r}")
+    best_by = hp.pop("best_by", "return")
+    if best_by not in BEST_BY:
+        raise UserError(f"best_by must be one of {', '.join(BEST_BY)}, got {best_by!r}")
     estimator = hp.pop("estimator", None)
     sensed = env_kw.get("observation") == "sensors"
     if estimator not in (None, "kalman"):
@@ -365,6 +381,20 @@ def resolve_config(
             "env_kwargs observation: sensors needs estimator: kalman (and estimator needs "
             "the sensor observation): the network and the force map read the estimated state"
         )
+    init_from = hp.pop("init_from", None)
+    if init_from is not None:
+        init_from = str(init_from)
+        source = repo_path(init_from)
+        if not (source / "model.zip").is_file():
+            raise UserError(
+                f"init_from must be a run folder with a model.zip (absolute, or relative to "
+                f"{REPO_ROOT}), got {init_from!r}"
+            )
+        source_algo = load_run_config(source)["algo"]
+        if source_algo != algo:
+            raise UserError(f"init_from {init_from!r} holds a {source_algo} run, not {algo}")
+        if hp.get("pretrain"):
+            raise UserError("init_from and pretrain both set the starting policy: use one")
     randomize = hp.pop("randomize", False)
     try:
         Randomization.from_config(randomize)
@@ -384,9 +414,11 @@ def resolve_config(
         "eval_roads": eval_roads,
         # without evaluations (eval_freq 0) there is nothing to choose from
         "keep_best": keep_best and eval_freq > 0,
+        "best_by": best_by,
         "randomize": randomize if isinstance(randomize, dict) else bool(randomize),
         "observation": observation,
         "pretrain": dict(hp.pop("pretrain", {}) or {}),
+        "init_from": init_from,
         "estimator": estimator,
         "env_kwargs": env_kw,
         "algo_kwargs": hp,
@@ -412,4 +444,5 @@ def load_run_config(run_dir: str | Path) -> dict[str, Any]:
     if config["algo"] not in ALGOS:
         raise UserError(f"{path}: algo must be one of {ALGOS}, got {config['algo']!r}")
     config.setdefault("keep_best", False)  # a run from before keep_best kept nothing
+    config.setdefault("best_by", "return")  # and one from before best_by ranked by return
     return config

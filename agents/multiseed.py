@@ -30,7 +30,7 @@ import numpy as np
 import scipy.stats
 
 from . import seeds
-from .config import REPO_ROOT
+from .config import BEST_BY, REPO_ROOT
 from .errors import UserError
 from .tables import CORE_METRICS
 
@@ -44,6 +44,8 @@ __all__ = [
     "iqm",
     "run_seeds",
     "seed_rows",
+    "selection_rank",
+    "smallest_margin",
     "summary",
     "train_seeds",
 ]
@@ -120,6 +122,25 @@ def dominates_skyhook(row: Mapping[str, float]) -> bool:
     """Whether a learning-curve row's policy is better than sky-hook on all three metrics
     (every ``*_vs_skyhook_pct`` below 0)."""
     return all(row[f"{short}_vs_skyhook_pct"] < 0 for short in SHORT.values())
+
+
+def smallest_margin(row: Mapping[str, float]) -> float:
+    """The least of a learning-curve row's three improvements over sky-hook, in % (positive
+    when it :func:`dominates_skyhook`: the metric it beats sky-hook on by the least)."""
+    return -max(row[f"{short}_vs_skyhook_pct"] for short in SHORT.values())
+
+
+def selection_rank(row: Mapping[str, float], best_by: str = "return") -> tuple[bool, float]:
+    """The key keep_best maximises over a run's evaluations: one that dominates sky-hook
+    before one that does not; then, with ``best_by="return"``, the higher mean return, or with
+    ``"margin"`` the larger :func:`smallest_margin` among dominating ones (the policy furthest
+    inside the region that beats sky-hook on all three metrics; the return among the others)."""
+    if best_by not in BEST_BY:
+        raise ValueError(f"best_by must be one of {BEST_BY}, got {best_by!r}")
+    dominating = dominates_skyhook(row)
+    if best_by == "margin" and dominating:
+        return True, smallest_margin(row)
+    return dominating, row["mean_return"]
 
 
 def first_dominance(curve: Sequence[Mapping[str, float]]) -> tuple[int, float] | None:
@@ -280,16 +301,22 @@ def run_seeds(
     kind: str = "evaluation",
     no_train: bool = False,
     log: Callable[[str], None] = print,
+    first_road: int | None = None,
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """``train.py seeds``: train ``seed_list`` into ``out`` (default a fresh
     ``results/seeds-<algo>_N``; with ``no_train`` the runs already there), then benchmark each
-    run's policy on ``n_roads`` roads of ``kind`` (``"validation"`` or ``"evaluation"``),
-    write ``out/seeds_<kind>.{csv,json,md}`` and log the table. Returns ``(rows, summary)``."""
+    run's policy on ``n_roads`` roads of ``kind`` (``"validation"`` or ``"evaluation"``)
+    from ``first_road`` (default the range's first), write ``out/seeds_<kind>.{csv,json,md}``
+    (``seeds_<kind>_<first_road>`` from another first road) and log the table. Returns
+    ``(rows, summary)``."""
     import json
 
     from .runs import fresh_run_dir
     from .tables import save_results
 
+    default_road = seeds.RANGES[kind][0]
+    first_road = default_road if first_road is None else first_road
+    seeds.check(kind, first_road, n_roads, name="first_road")  # before any training
     start = time.perf_counter()
     if no_train:
         if out is None:
@@ -306,11 +333,10 @@ def run_seeds(
         log(f"training {algo} seeds {seed_list[0]}-{seed_list[-1]} into {out}/")
         run_dirs = train_seeds(out, seed_list, train_args, jobs, log)
         log(f"trained {len(seed_list)} seeds in {time.perf_counter() - start:.0f} s")
-    first_road = seeds.RANGES[kind][0]
     rows, baselines = seed_rows(run_dirs, n_roads, first_road, log)
     stats = summary(rows)
     table = format_seed_table(rows, stats)
-    name = f"seeds_{kind}"
+    name = f"seeds_{kind}" + ("" if first_road == default_road else f"_{first_road}")
     save_results(rows, out, name)
     (out / f"{name}.json").write_text(json.dumps({"rows": rows, "summary": stats}, indent=2))
     (out / f"{name}.md").write_text(table + "\n")

@@ -25,6 +25,7 @@ from .config import (
     load_hyperparams,
     load_run_config,
     policy_kwargs,
+    repo_path,
     resolve_config,
     schedule,
 )
@@ -161,6 +162,12 @@ def train(
         if config.get("pretrain") and config["algo"] != "ppo":
             venv.close()
             raise UserError("pretrain (behaviour cloning) is implemented for ppo only")
+        if config.get("init_from"):
+            try:
+                _start_from(model, venv, repo_path(config["init_from"]))
+            except UserError:
+                venv.close()
+                raise
     if overwrite and run_dir.exists():
         shutil.rmtree(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -189,6 +196,34 @@ def train(
     save_model(model, run_dir / "model.zip")
     venv.close()
     return load_policy(run_dir), seconds
+
+
+def _start_from(model, venv, source: Path) -> None:
+    """A fresh model starts from the run in ``source`` (the config's ``init_from``): its
+    network and optimiser (SB3's ``set_parameters``, which needs the same architecture) and
+    its VecNormalize statistics, which go on updating from there."""
+    import copy
+    import pickle
+
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    try:
+        model.set_parameters(str(source / "model.zip"), exact_match=True, device="cpu")
+    except (ValueError, RuntimeError, KeyError) as e:
+        raise UserError(
+            f"init_from {source}: its network does not fit this run's: {one_line(e)}"
+        ) from e
+    stats = source / "vecnormalize.pkl"
+    if isinstance(venv, VecNormalize) and stats.is_file():
+        with open(stats, "rb") as f:
+            old = pickle.load(f)
+        if old.obs_rms.mean.shape != venv.obs_rms.mean.shape:
+            raise UserError(
+                f"init_from {source}: observations of shape {old.obs_rms.mean.shape}, this "
+                f"run's are {venv.obs_rms.mean.shape}"
+            )
+        venv.obs_rms = copy.deepcopy(old.obs_rms)
+        venv.ret_rms = copy.deepcopy(old.ret_rms)
 
 
 def _learn_callbacks(config: dict[str, Any], run_dir: Path, force_map: YieldForceMap, progress):
@@ -221,6 +256,7 @@ def _learn_callbacks(config: dict[str, Any], run_dir: Path, force_map: YieldForc
                 observation=config.get("observation", "raw"),
                 best_dir=run_dir / "best" if config.get("keep_best") else None,
                 estimator=config.get("estimator"),
+                best_by=config.get("best_by", "return"),
             )
         )
     if progress is not None:

@@ -12,7 +12,7 @@ import agents.callbacks as callbacks
 from agents.baselines import Passive, Skyhook
 from agents.callbacks import CURVE_COLUMNS, BenchmarkCallback, read_learning_curve
 from agents.evaluate import evaluate
-from agents.multiseed import dominates_skyhook
+from agents.multiseed import dominates_skyhook, selection_rank, smallest_margin
 from agents.sb3 import YieldForceMap
 from agents.seeds import VALIDATION_SEED
 from agents.training import UserError, load_policy, resolve_config, train
@@ -163,17 +163,18 @@ def test_sac_bar_ends_at_100_percent(tmp_path, bars):
     assert bars[0].n == bars[0].total == steps
 
 
-def test_keep_best_keeps_the_best_evaluation_and_it_scores_as_its_row(tmp_path):
+@pytest.mark.parametrize("best_by", ["return", "margin"])
+def test_keep_best_keeps_the_best_evaluation_and_it_scores_as_its_row(tmp_path, best_by):
     """best/ holds the policy of the row that ranks first (dominating sky-hook before not,
-    then the return), and that policy, loaded as a user loads a run, scores exactly its row;
+    then by best_by), and that policy, loaded as a user loads a run, scores exactly its row;
     the train_seconds column grows and leaves the evaluations out."""
     import json
 
-    config = _config(2048, eval_freq=256, keep_best=True)
+    config = _config(2048, eval_freq=256, keep_best=True, best_by=best_by)
     train(config, tmp_path, progress_bar=False, tensorboard=False)
     rows = read_learning_curve(tmp_path / "learning_curve.csv")
     assert len(rows) == 9
-    best = max(rows, key=lambda r: (dominates_skyhook(r), r["mean_return"]))
+    best = max(rows, key=lambda r: selection_rank(r, best_by))
     kept = json.loads((tmp_path / "best" / "selected.json").read_text())
     assert kept["timesteps"] == best["timesteps"]
     scored = evaluate(load_policy(tmp_path / "best"), n_roads=4, seed=VALIDATION_SEED, **SHORT)
@@ -188,7 +189,27 @@ def test_dominating_sky_hook_outranks_a_higher_return():
     dominating = {**row, "mean_return": -200.0}
     assert dominates_skyhook(dominating)
     assert not dominates_skyhook(better_return)
-    assert callbacks._rank(dominating) > callbacks._rank(better_return)
+    for best_by in ("return", "margin"):
+        assert selection_rank(dominating, best_by) > selection_rank(better_return, best_by)
+
+
+def test_margin_ranks_dominating_rows_by_their_least_improvement():
+    """best_by margin: among rows that dominate sky-hook, the one whose worst metric beats it
+    by the most, whatever the returns; rows that do not dominate still rank by return."""
+
+    def row(body, tire, travel, ret):
+        return {"body_acc_vs_skyhook_pct": body, "tire_load_vs_skyhook_pct": tire,
+                "susp_defl_vs_skyhook_pct": travel, "mean_return": ret}  # fmt: skip
+
+    lopsided = row(-5.0, -3.0, -0.1, -100.0)  # least improvement 0.1 %
+    balanced = row(-1.0, -1.2, -0.9, -150.0)  # least improvement 0.9 %
+    assert smallest_margin(lopsided) == pytest.approx(0.1)
+    assert selection_rank(balanced, "margin") > selection_rank(lopsided, "margin")
+    assert selection_rank(lopsided, "return") > selection_rank(balanced, "return")
+    worse, better = row(-1.0, -1.0, 0.5, -300.0), row(-9.0, -9.0, 0.1, -200.0)
+    assert selection_rank(better, "margin") > selection_rank(worse, "margin")
+    with pytest.raises(ValueError, match="best_by must be one of"):
+        selection_rank(balanced, "median")
 
 
 def test_keep_best_needs_evaluations():
@@ -196,3 +217,60 @@ def test_keep_best_needs_evaluations():
     assert _config(1024, eval_freq=256, keep_best=True)["keep_best"] is True
     with pytest.raises(UserError, match="keep_best must be"):
         _config(1024, keep_best="yes")
+    assert _config(1024, eval_freq=256, keep_best=True)["best_by"] == "return"
+    assert _config(1024, keep_best=True, best_by="margin")["best_by"] == "margin"
+    with pytest.raises(UserError, match="best_by must be one of return, margin"):
+        _config(1024, keep_best=True, best_by="min")
+
+
+def test_init_from_starts_where_the_source_run_ended(tmp_path):
+    """A run started from another (init_from) begins with the source's network, bit for bit,
+    and its VecNormalize statistics (updated since only by the reset SB3's learn starts
+    with: one observation per car)."""
+    import pickle
+
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class AtStart(BaseCallback):
+        def _on_training_start(self):
+            self.weights = {k: v.clone() for k, v in self.model.policy.state_dict().items()}
+            self.obs_rms = self.model.get_vec_normalize_env().obs_rms.copy()
+
+        def _on_step(self):
+            return True
+
+    first = tmp_path / "first"
+    train(_config(512, eval_freq=0), first, progress_bar=False, tensorboard=False)
+    config = _config(256, eval_freq=0, init_from=str(first))
+    assert config["init_from"] == str(first)
+    seen = AtStart()
+    train(config, tmp_path / "second", progress_bar=False, tensorboard=False, callbacks=[seen])
+    source = PPO.load(first / "model.zip", device="cpu").policy.state_dict()
+    assert source.keys() == seen.weights.keys()
+    assert all(torch.equal(source[k], seen.weights[k]) for k in source)
+    with open(first / "vecnormalize.pkl", "rb") as f:
+        stats = pickle.load(f).obs_rms
+    assert seen.obs_rms.count == stats.count + TINY["n_envs"]
+    np.testing.assert_allclose(seen.obs_rms.mean, stats.mean, rtol=0.05, atol=1e-3)
+    # the same seed without init_from starts elsewhere
+    fresh = AtStart()
+    train(_config(256, eval_freq=0), tmp_path / "third", progress_bar=False,
+          tensorboard=False, callbacks=[fresh])  # fmt: skip
+    assert not all(torch.equal(source[k], fresh.weights[k]) for k in source)
+
+
+def test_init_from_is_checked_before_training(tmp_path):
+    with pytest.raises(UserError, match="init_from must be a run folder with a model.zip"):
+        _config(256, init_from=str(tmp_path / "nowhere"))
+    with pytest.raises(UserError, match="holds a ppo run, not sac"):
+        resolve_config("sac", timesteps=8, overrides={"init_from": "agents/pretrained/generalist"})
+    with pytest.raises(UserError, match="init_from and pretrain"):
+        _config(256, init_from="agents/pretrained/generalist", pretrain=PRETRAIN)
+    # another architecture: refused when the model is built, before any folder is written
+    config = _config(256, init_from="agents/pretrained/generalist")
+    config["algo_kwargs"]["policy_kwargs"] = {"net_arch": [8]}
+    with pytest.raises(UserError, match="its network does not fit"):
+        train(config, tmp_path / "run", progress_bar=False, tensorboard=False)
+    assert not (tmp_path / "run").exists()

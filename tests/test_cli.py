@@ -213,3 +213,20 @@ def test_seeds_trains_every_seed_then_tables_them(cwd, capsys):
     assert table(out) == table(again) and len(table(out)) == 5
     code, err = _run(["seeds", "--no-train", "--n", "3", "--first", "3", "--out", "many"], capsys)
     assert code == 2 and "seed(s) [5]" in _one_line(err)
+    # other validation roads (disjoint from the curves' first ones) get their own files
+    assert main([*argv, "--no-train", "--first-road", "2100"]) == 0
+    assert "validation roads (seeds 2100-2100)" in capsys.readouterr().out
+    assert (cwd / "many" / "seeds_validation_2100.md").is_file()
+
+
+@pytest.mark.parametrize(
+    "flags",
+    [
+        ["--validation", "--first-road", "9990"],  # runs into the evaluation roads
+        ["--first-road", "2000"],  # validation roads for the evaluation benchmark
+    ],
+)
+def test_seeds_first_road_stays_inside_its_range_before_any_training(cwd, capsys, flags):
+    code, err = _run(["seeds", "--n", "1", "--n-roads", "20", *flags, "--out", "x"], capsys)
+    assert code == 2 and "--first-road and --n-roads" in _one_line(err)
+    assert not (cwd / "x").exists()
