@@ -49,6 +49,7 @@ CURVE_COLUMNS = (
     *_LOGGED,
     "passive_return",
     "skyhook_return",
+    "best_baseline_return",
     "n_roads",
     "seed",
     "train_seconds",
@@ -56,11 +57,12 @@ CURVE_COLUMNS = (
 """Columns of ``learning_curve.csv``: environment steps; mean return (env's default reward)
 and RMS body acceleration (m/s²), dynamic tire load (N), suspension deflection (m) of the
 policy; each in % against sky-hook on the same roads (negative is better; for the return, the
-ratio of the costs ``-return``); the passive and sky-hook returns on those roads; the number
+ratio of the costs ``-return``); the passive and sky-hook returns on those roads and the
+highest return of the eight baselines (:func:`agents.evaluate.all_baselines`); the number
 of roads and the first road's seed; the training wall time so far in seconds, the
 evaluations themselves left out (a resumed run counts from where it resumed)."""
 # columns a curve written before they existed may lack (read as NaN)
-_OPTIONAL = ("train_seconds",)
+_OPTIONAL = ("train_seconds", "best_baseline_return")
 
 
 def planned_timesteps(model, start: int, target: int) -> int:
@@ -142,7 +144,8 @@ class BenchmarkCallback(BaseCallback):
     Each evaluation drives the current model through :class:`agents.sb3.LearnedPolicy` (the
     wrapper :func:`agents.runs.load_policy` builds; with the current VecNormalize
     statistics) in :func:`agents.evaluate.evaluate` on roads ``seed ... seed + n_roads - 1``;
-    sky-hook (2000 N s/m) and passive are scored once on the same roads. Every row is
+    the eight baselines (:func:`agents.evaluate.all_baselines`) are scored once on the same
+    roads. Every row is
     recorded under ``benchmark/`` in the SB3 logger (TensorBoard) at the step it was taken
     and appended to ``csv_path`` (columns :data:`CURVE_COLUMNS`), rewritten atomically after
     each evaluation. A resumed run keeps the rows of its file up to the step it resumes from.
@@ -178,7 +181,8 @@ class BenchmarkCallback(BaseCallback):
         only. None: nothing is kept.
     best_by : str
         ``"return"`` (the higher mean return) or ``"margin"`` (among evaluations that
-        dominate sky-hook, the one whose least improvement over it is largest).
+        dominate sky-hook and beat every baseline's return, the one whose least improvement
+        over sky-hook is largest).
     estimator : str, optional
         ``"kalman"`` for a policy trained on the estimate of the sensor observation
         (``env_kwargs`` holds ``observation="sensors"``): the policy and the references run
@@ -231,13 +235,12 @@ class BenchmarkCallback(BaseCallback):
         return evaluate(policy, n_roads=self.n_roads, seed=self.seed, **self.env_kwargs)
 
     def _on_training_start(self) -> None:
-        from .baselines import Passive, Skyhook
+        from .evaluate import all_baselines
 
-        if self.references is None:
+        if self.references is None:  # the eight baselines once (about 2 s on 50 roads)
             params = self.env_kwargs.get("params")
             self.references = {
-                "passive": self._score(Passive(params=params)),
-                "skyhook": self._score(Skyhook(params=params)),
+                name: self._score(p) for name, p in all_baselines(params=params).items()
             }
         n = self.model.num_timesteps
         if not self.rows and self.csv_path is not None and self.csv_path.exists():
@@ -286,6 +289,7 @@ class BenchmarkCallback(BaseCallback):
             row[f"{short}_vs_skyhook_pct"] = 100.0 * (scores[key] / sky[key] - 1.0)
         row["passive_return"] = self.references["passive"]["mean_return"]
         row["skyhook_return"] = sky["mean_return"]
+        row["best_baseline_return"] = max(r["mean_return"] for r in self.references.values())
         row["n_roads"] = self.n_roads
         row["seed"] = self.seed
         row["train_seconds"] = trained

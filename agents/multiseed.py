@@ -130,17 +130,25 @@ def smallest_margin(row: Mapping[str, float]) -> float:
     return -max(row[f"{short}_vs_skyhook_pct"] for short in SHORT.values())
 
 
-def selection_rank(row: Mapping[str, float], best_by: str = "return") -> tuple[bool, float]:
-    """The key keep_best maximises over a run's evaluations: one that dominates sky-hook
-    before one that does not; then, with ``best_by="return"``, the higher mean return, or with
-    ``"margin"`` the larger :func:`smallest_margin` among dominating ones (the policy furthest
-    inside the region that beats sky-hook on all three metrics; the return among the others)."""
+def selection_rank(row: Mapping[str, float], best_by: str = "return") -> tuple[int, float]:
+    """The key keep_best maximises over a run's evaluations (learning-curve rows).
+
+    ``best_by="return"``: one that :func:`dominates_skyhook` before one that does not, then
+    the higher mean return. ``"margin"``: first the evaluations that dominate sky-hook *and*
+    beat every baseline's return on the same roads (``best_baseline_return``; a curve
+    written before that column counts as beating it), by the larger :func:`smallest_margin`
+    (the policy furthest inside the region that beats sky-hook on all three metrics); then
+    those that only dominate, then the others, each by return."""
     if best_by not in BEST_BY:
         raise ValueError(f"best_by must be one of {BEST_BY}, got {best_by!r}")
     dominating = dominates_skyhook(row)
-    if best_by == "margin" and dominating:
-        return True, smallest_margin(row)
-    return dominating, row["mean_return"]
+    if best_by == "return":
+        return int(dominating), row["mean_return"]
+    # NaN (no such column) compares False: counted as beating the baselines
+    beaten = row.get("best_baseline_return", math.nan) > row["mean_return"]
+    if dominating and not beaten:
+        return 2, smallest_margin(row)
+    return int(dominating), row["mean_return"]
 
 
 def first_dominance(curve: Sequence[Mapping[str, float]]) -> tuple[int, float] | None:

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 import agents.callbacks as callbacks
-from agents.baselines import Passive, Skyhook
+from agents.baselines import ClippedLQR, Passive, Skyhook
 from agents.callbacks import CURVE_COLUMNS, BenchmarkCallback, read_learning_curve
-from agents.evaluate import evaluate
+from agents.evaluate import all_baselines, evaluate
 from agents.multiseed import dominates_skyhook, selection_rank, smallest_margin
 from agents.sb3 import YieldForceMap
 from agents.seeds import VALIDATION_SEED
@@ -93,9 +93,16 @@ def test_learning_curve_rows_are_validation_evaluations_of_the_policy(tmp_path, 
         assert rows[-1][key] == pytest.approx(final[key], rel=1e-12), key
     sky = evaluate(Skyhook(2000.0), n_roads=4, seed=VALIDATION_SEED, **SHORT)
     passive = evaluate(Passive(), n_roads=4, seed=VALIDATION_SEED, **SHORT)
+    best = max(
+        evaluate(p, n_roads=4, seed=VALIDATION_SEED, **SHORT)["mean_return"]
+        for p in all_baselines().values()
+    )
+    lqr = evaluate(ClippedLQR(), n_roads=4, seed=VALIDATION_SEED, **SHORT)["mean_return"]
+    assert best >= lqr > sky["mean_return"]
     for r in rows:
         assert r["skyhook_return"] == sky["mean_return"]
         assert r["passive_return"] == passive["mean_return"]
+        assert r["best_baseline_return"] == best  # the highest of the eight baselines
         # cost ratio: both returns are negative
         assert r["return_vs_skyhook_pct"] == pytest.approx(
             100 * (-r["mean_return"] / -sky["mean_return"] - 1), rel=1e-12
@@ -194,20 +201,29 @@ def test_dominating_sky_hook_outranks_a_higher_return():
 
 
 def test_margin_ranks_dominating_rows_by_their_least_improvement():
-    """best_by margin: among rows that dominate sky-hook, the one whose worst metric beats it
-    by the most, whatever the returns; rows that do not dominate still rank by return."""
+    """best_by margin: among rows that dominate sky-hook and beat the best baseline's return,
+    the one whose worst metric beats sky-hook by the most, whatever the returns; then rows
+    that only dominate, then the others, each by return."""
 
-    def row(body, tire, travel, ret):
+    def row(body, tire, travel, ret, best=-160.0):
         return {"body_acc_vs_skyhook_pct": body, "tire_load_vs_skyhook_pct": tire,
-                "susp_defl_vs_skyhook_pct": travel, "mean_return": ret}  # fmt: skip
+                "susp_defl_vs_skyhook_pct": travel, "mean_return": ret,
+                "best_baseline_return": best}  # fmt: skip
 
     lopsided = row(-5.0, -3.0, -0.1, -100.0)  # least improvement 0.1 %
     balanced = row(-1.0, -1.2, -0.9, -150.0)  # least improvement 0.9 %
     assert smallest_margin(lopsided) == pytest.approx(0.1)
     assert selection_rank(balanced, "margin") > selection_rank(lopsided, "margin")
     assert selection_rank(lopsided, "return") > selection_rank(balanced, "return")
+    # below the best baseline's return: behind every row that beats it, however balanced
+    below = row(-3.0, -3.0, -3.0, -170.0)
+    assert selection_rank(lopsided, "margin") > selection_rank(below, "margin")
+    # a curve without the column: counted as beating the baselines
+    old = {k: v for k, v in below.items() if k != "best_baseline_return"}
+    assert selection_rank(old, "margin") > selection_rank(balanced, "margin")
     worse, better = row(-1.0, -1.0, 0.5, -300.0), row(-9.0, -9.0, 0.1, -200.0)
     assert selection_rank(better, "margin") > selection_rank(worse, "margin")
+    assert selection_rank(below, "margin") > selection_rank(better, "margin")
     with pytest.raises(ValueError, match="best_by must be one of"):
         selection_rank(balanced, "median")
 
