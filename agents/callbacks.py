@@ -180,9 +180,9 @@ class BenchmarkCallback(BaseCallback):
         (:func:`agents.multiseed.selection_rank`). The choice reads these validation roads
         only. None: nothing is kept.
     best_by : str
-        ``"return"`` (the higher mean return) or ``"margin"`` (among evaluations that
-        dominate sky-hook and beat every baseline's return, the one whose least improvement
-        over sky-hook is largest).
+        ``"return"`` (the higher mean return) or ``"margin"`` (the largest of the smallest
+        of four margins: each metric against sky-hook's, the return against the best
+        baseline's).
     estimator : str, optional
         ``"kalman"`` for a policy trained on the estimate of the sensor observation
         (``env_kwargs`` holds ``observation="sensors"``): the policy and the references run

@@ -42,6 +42,7 @@ __all__ = [
     "format_seed_table",
     "interval",
     "iqm",
+    "return_margin",
     "run_seeds",
     "seed_rows",
     "selection_rank",
@@ -130,25 +131,33 @@ def smallest_margin(row: Mapping[str, float]) -> float:
     return -max(row[f"{short}_vs_skyhook_pct"] for short in SHORT.values())
 
 
+def return_margin(row: Mapping[str, float]) -> float:
+    """How far a learning-curve row's return is above the best baseline's on the same roads
+    (``best_baseline_return``), in % of that baseline's cost (-return); NaN for a curve
+    written before the column existed."""
+    best = row.get("best_baseline_return", math.nan)
+    return 100.0 * (1.0 - row["mean_return"] / best)  # both returns are negative
+
+
 def selection_rank(row: Mapping[str, float], best_by: str = "return") -> tuple[int, float]:
     """The key keep_best maximises over a run's evaluations (learning-curve rows).
 
     ``best_by="return"``: one that :func:`dominates_skyhook` before one that does not, then
-    the higher mean return. ``"margin"``: first the evaluations that dominate sky-hook *and*
-    beat every baseline's return on the same roads (``best_baseline_return``; a curve
-    written before that column counts as beating it), by the larger :func:`smallest_margin`
-    (the policy furthest inside the region that beats sky-hook on all three metrics); then
-    those that only dominate, then the others, each by return."""
+    the higher mean return. ``"margin"``: the largest of the smallest of four margins, the
+    three of :func:`smallest_margin` (each metric against sky-hook) and the
+    :func:`return_margin` (the return against the best baseline's): the policy furthest
+    inside the region where it beats sky-hook on all three metrics *and* every baseline's
+    return, the two things the multi-seed table checks (a curve without the baselines'
+    column: the three metric margins alone)."""
     if best_by not in BEST_BY:
         raise ValueError(f"best_by must be one of {BEST_BY}, got {best_by!r}")
-    dominating = dominates_skyhook(row)
     if best_by == "return":
-        return int(dominating), row["mean_return"]
-    # NaN (no such column) compares False: counted as beating the baselines
-    beaten = row.get("best_baseline_return", math.nan) > row["mean_return"]
-    if dominating and not beaten:
-        return 2, smallest_margin(row)
-    return int(dominating), row["mean_return"]
+        return int(dominates_skyhook(row)), row["mean_return"]
+    margin = smallest_margin(row)
+    ret = return_margin(row)
+    if not math.isnan(ret):
+        margin = min(margin, ret)
+    return int(margin > 0), margin
 
 
 def first_dominance(curve: Sequence[Mapping[str, float]]) -> tuple[int, float] | None:

@@ -38,7 +38,11 @@ project:
   MRQuarterCar-v0:
     checkpoint_freq: 250_000
     eval_roads: 50  # the learning curve on 50 validation roads (20 chose too noisily)
-    # keep the policy of the best evaluation (dominating sky-hook first, then the return) in
-    # best/, as SB3's EvalCallback keeps its best model; make run benchmarks that one
+    # keep the policy of the best evaluation in best/, as SB3's EvalCallback keeps its best
+    # model; make run benchmarks that one. best_by margin: the evaluation furthest inside the
+    # region where it beats sky-hook on all three metrics and every baseline's return (the
+    # largest of the smallest of those four margins), chosen over the highest return on
+    # validation roads 2100-2199 (docs/ppo_from_scratch.md)
     keep_best: true
+    best_by: margin
     pretrain: {}  # nothing is cloned

@@ -4,6 +4,7 @@ a learning curve whose rows are real validation-road evaluations of the policy t
 from __future__ import annotations
 
 import io
+import math
 
 import numpy as np
 import pytest
@@ -12,7 +13,12 @@ import agents.callbacks as callbacks
 from agents.baselines import ClippedLQR, Passive, Skyhook
 from agents.callbacks import CURVE_COLUMNS, BenchmarkCallback, read_learning_curve
 from agents.evaluate import all_baselines, evaluate
-from agents.multiseed import dominates_skyhook, selection_rank, smallest_margin
+from agents.multiseed import (
+    dominates_skyhook,
+    return_margin,
+    selection_rank,
+    smallest_margin,
+)
 from agents.sb3 import YieldForceMap
 from agents.seeds import VALIDATION_SEED
 from agents.training import UserError, load_policy, resolve_config, train
@@ -200,30 +206,37 @@ def test_dominating_sky_hook_outranks_a_higher_return():
         assert selection_rank(dominating, best_by) > selection_rank(better_return, best_by)
 
 
-def test_margin_ranks_dominating_rows_by_their_least_improvement():
-    """best_by margin: among rows that dominate sky-hook and beat the best baseline's return,
-    the one whose worst metric beats sky-hook by the most, whatever the returns; then rows
-    that only dominate, then the others, each by return."""
+def test_margin_ranks_rows_by_the_least_of_their_four_margins():
+    """best_by margin: the row furthest inside the region where it beats sky-hook on all
+    three metrics and the best baseline's return: the largest of the smallest of the four
+    margins (%), whatever the returns."""
 
-    def row(body, tire, travel, ret, best=-160.0):
+    def row(body, tire, travel, ret, best=-200.0):
         return {"body_acc_vs_skyhook_pct": body, "tire_load_vs_skyhook_pct": tire,
                 "susp_defl_vs_skyhook_pct": travel, "mean_return": ret,
                 "best_baseline_return": best}  # fmt: skip
 
-    lopsided = row(-5.0, -3.0, -0.1, -100.0)  # least improvement 0.1 %
-    balanced = row(-1.0, -1.2, -0.9, -150.0)  # least improvement 0.9 %
+    lopsided = row(-5.0, -3.0, -0.1, -100.0)  # least: travel, 0.1 %
+    balanced = row(-1.0, -1.2, -0.9, -150.0)  # least: travel, 0.9 % (return 25 % above)
     assert smallest_margin(lopsided) == pytest.approx(0.1)
+    assert return_margin(balanced) == pytest.approx(25.0)
     assert selection_rank(balanced, "margin") > selection_rank(lopsided, "margin")
     assert selection_rank(lopsided, "return") > selection_rank(balanced, "return")
-    # below the best baseline's return: behind every row that beats it, however balanced
-    below = row(-3.0, -3.0, -3.0, -170.0)
+    # barely above the best baseline's return: its return margin (0.5 %) is its least
+    thin = row(-3.0, -3.0, -3.0, -199.0)
+    assert selection_rank(thin, "margin") == (1, pytest.approx(0.5))
+    assert selection_rank(balanced, "margin") > selection_rank(thin, "margin")
+    # below it: outside the region, behind every row inside it however balanced
+    below = row(-3.0, -3.0, -3.0, -201.0)
+    assert selection_rank(below, "margin")[0] == 0
     assert selection_rank(lopsided, "margin") > selection_rank(below, "margin")
-    # a curve without the column: counted as beating the baselines
+    # a curve without the baselines' column: the three metric margins alone
     old = {k: v for k, v in below.items() if k != "best_baseline_return"}
-    assert selection_rank(old, "margin") > selection_rank(balanced, "margin")
-    worse, better = row(-1.0, -1.0, 0.5, -300.0), row(-9.0, -9.0, 0.1, -200.0)
+    assert selection_rank(old, "margin") == (1, pytest.approx(3.0))
+    assert math.isnan(return_margin(old))
+    # among rows outside, the nearer one first
+    worse, better = row(-1.0, -1.0, 0.5, -150.0), row(-9.0, -9.0, 0.1, -150.0)
     assert selection_rank(better, "margin") > selection_rank(worse, "margin")
-    assert selection_rank(below, "margin") > selection_rank(better, "margin")
     with pytest.raises(ValueError, match="best_by must be one of"):
         selection_rank(balanced, "median")
 
