@@ -246,8 +246,9 @@ def test_keep_best_needs_evaluations():
     assert _config(1024, eval_freq=256, keep_best=True)["keep_best"] is True
     with pytest.raises(UserError, match="keep_best must be"):
         _config(1024, keep_best="yes")
-    assert _config(1024, eval_freq=256, keep_best=True)["best_by"] == "return"
-    assert _config(1024, keep_best=True, best_by="margin")["best_by"] == "margin"
+    assert _config(1024, eval_freq=256, keep_best=True)["best_by"] == "margin"  # ppo.yml's
+    assert _config(1024, keep_best=True, best_by="return")["best_by"] == "return"
+    assert resolve_config("sac", timesteps=8)["best_by"] == "return"  # the default
     with pytest.raises(UserError, match="best_by must be one of return, margin"):
         _config(1024, keep_best=True, best_by="min")
 
