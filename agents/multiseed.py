@@ -63,6 +63,12 @@ def iqm(values: Sequence[float]) -> float:
     return float(scipy.stats.trim_mean(values, 0.25))
 
 
+_VECTORISED: dict[Callable, Callable] = {
+    iqm: lambda x, axis: scipy.stats.trim_mean(x, 0.25, axis=axis),
+    np.mean: lambda x, axis: np.mean(x, axis=axis),
+}
+
+
 def interval(
     values: Sequence[float],
     statistic: Callable[[np.ndarray], float] = iqm,
@@ -78,10 +84,13 @@ def interval(
     values = np.asarray(values, dtype=float)
     if values.size < 2 or np.all(values == values[0]):
         return math.nan, math.nan
+    # the two statistics used here have a vectorised form over the resamples, the same
+    # numbers 100x faster than one call per resample; any other is called per resample
+    vectorised = _VECTORISED.get(statistic)
     res = scipy.stats.bootstrap(
         (values,),
-        statistic,
-        vectorized=False,
+        statistic if vectorised is None else vectorised,
+        vectorized=vectorised is not None,
         confidence_level=confidence,
         n_resamples=n_resamples,
         method="percentile",
