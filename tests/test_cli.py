@@ -172,6 +172,7 @@ def test_training_reads_validation_roads_and_evaluate_the_evaluation_roads(cwd, 
 
     monkeypatch.setattr(evaluation, "run_episode", spy)
     argv = [*(a for a in TINY if a != "--no-benchmark"), "--set", "eval_freq=128"]
+    argv += ["--set", "eval_roads=2"]
     assert main(["--timesteps", "256", "--run-dir", "run", "--n-roads", "2", *argv]) == 0
     roads = [s for s in seen if s[0] is not None]  # None: the bump, a replayed profile
     assert roads and all(seed >= seeds.VALIDATION_SEED for seed, _ in roads)
