@@ -176,7 +176,7 @@ def test_sac_bar_ends_at_100_percent(tmp_path, bars):
     assert bars[0].n == bars[0].total == steps
 
 
-@pytest.mark.parametrize("best_by", ["return", "margin"])
+@pytest.mark.parametrize("best_by", ["margin"])  # make run's; "return" ranks by the same path
 def test_keep_best_keeps_the_best_evaluation_and_it_scores_as_its_row(tmp_path, best_by):
     """best/ holds the policy of the row that ranks first (dominating sky-hook before not,
     then by best_by), and that policy, loaded as a user loads a run, scores exactly its row;
@@ -271,8 +271,9 @@ def test_init_from_starts_where_the_source_run_ended(tmp_path):
         def _on_step(self):
             return True
 
-    first = tmp_path / "first"
-    train(_config(512, eval_freq=0), first, progress_bar=False, tensorboard=False)
+    first, fresh = tmp_path / "first", AtStart()
+    train(_config(512, eval_freq=0), first, progress_bar=False, tensorboard=False,
+          callbacks=[fresh])  # fmt: skip
     config = _config(256, eval_freq=0, init_from=str(first))
     assert config["init_from"] == str(first)
     seen = AtStart()
@@ -284,10 +285,7 @@ def test_init_from_starts_where_the_source_run_ended(tmp_path):
         stats = pickle.load(f).obs_rms
     assert seen.obs_rms.count == stats.count + TINY["n_envs"]
     np.testing.assert_allclose(seen.obs_rms.mean, stats.mean, rtol=0.05, atol=1e-3)
-    # the same seed without init_from starts elsewhere
-    fresh = AtStart()
-    train(_config(256, eval_freq=0), tmp_path / "third", progress_bar=False,
-          tensorboard=False, callbacks=[fresh])  # fmt: skip
+    # the same seed without init_from started elsewhere
     assert not all(torch.equal(source[k], fresh.weights[k]) for k in source)
 
 

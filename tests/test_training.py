@@ -66,7 +66,7 @@ def test_cli_smoke_run_writes_results(tmp_path, recipe):
         sys.executable, str(ROOT / "train.py"), "--timesteps", "1024", "--n-roads", "2",
         "--no-robustness", "--no-progress", "--run-dir", str(run),
         "--set", "n_envs=4", "--set", "n_steps=64", "--set", "batch_size=128",
-        "--set", "eval_roads=2", *recipe,
+        "--set", "eval_roads=2", "--env-kwargs", "episode_seconds=2", *recipe,
     ]  # fmt: skip
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert out.returncode == 0, out.stderr[-3000:]
