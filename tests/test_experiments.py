@@ -21,6 +21,7 @@ TOOLS = [
             ("lag_compensation", ["skyhook"]),
             ("validation", ["lqr-sweep"]),
             ("preview_gap", ["0=run"]),
+            ("sensor_candidates", ["generalist"]),
         )
         for seed in (EVAL_SEED, EVAL_SEED - 1, VALIDATION_SEED - 1, -1)
     ),
