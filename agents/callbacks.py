@@ -25,7 +25,7 @@ from stable_baselines3.common.type_aliases import TrainFrequencyUnit
 from tqdm.auto import tqdm
 
 from . import seeds
-from .config import BEST_BY
+from .config import check_best_by
 from .evaluate import CORE_METRICS, evaluate
 from .multiseed import selection_rank
 from .runs import atomic_write
@@ -204,8 +204,7 @@ class BenchmarkCallback(BaseCallback):
     ) -> None:
         super().__init__(verbose=0)
         self.estimator = estimator
-        if best_by not in BEST_BY:
-            raise ValueError(f"best_by must be one of {BEST_BY}, got {best_by!r}")
+        check_best_by(best_by)
         self.best_by = best_by
         if int(eval_freq) != eval_freq or eval_freq < 1:
             raise ValueError(f"eval_freq must be an integer >= 1 step, got {eval_freq!r}")

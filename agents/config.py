@@ -35,6 +35,7 @@ __all__ = [
     "REPO_ROOT",
     "SCHEDULES",
     "algo_class",
+    "check_best_by",
     "check_env_kwargs",
     "check_hyperparams",
     "load_hyperparams",
@@ -313,6 +314,12 @@ def check_env_kwargs(env_kwargs: dict[str, Any]) -> None:
         raise UserError(f"env kwargs {env_kwargs}: {e}") from e
 
 
+def check_best_by(best_by: Any) -> None:
+    """``ValueError`` unless ``best_by`` is one of :data:`BEST_BY`."""
+    if best_by not in BEST_BY:
+        raise ValueError(f"best_by must be one of {', '.join(BEST_BY)}, got {best_by!r}")
+
+
 def repo_path(path: str | Path) -> Path:
     """``path`` as given when absolute, else relative to the repository (where the
     hyperparameter files name shipped runs from, e.g. ``agents/pretrained/generalist``)."""
@@ -370,8 +377,10 @@ def resolve_config(
     if not isinstance(keep_best, bool):
         raise UserError(f"keep_best must be true or false, got {keep_best!r}")
     best_by = hp.pop("best_by", "return")
-    if best_by not in BEST_BY:
-        raise UserError(f"best_by must be one of {', '.join(BEST_BY)}, got {best_by!r}")
+    try:
+        check_best_by(best_by)
+    except ValueError as e:
+        raise UserError(str(e)) from e
     estimator = hp.pop("estimator", None)
     sensed = env_kw.get("observation") == "sensors"
     if estimator not in (None, "kalman"):

@@ -30,7 +30,7 @@ import numpy as np
 import scipy.stats
 
 from . import seeds
-from .config import BEST_BY, REPO_ROOT
+from .config import REPO_ROOT, check_best_by
 from .errors import UserError
 from .tables import CORE_METRICS
 
@@ -158,8 +158,7 @@ def selection_rank(row: Mapping[str, float], best_by: str = "return") -> tuple[i
     inside the region where it beats sky-hook on all three metrics *and* every baseline's
     return, the two things the multi-seed table checks (a curve without the baselines'
     column: the three metric margins alone)."""
-    if best_by not in BEST_BY:
-        raise ValueError(f"best_by must be one of {BEST_BY}, got {best_by!r}")
+    check_best_by(best_by)
     if best_by == "return":
         return int(dominates_skyhook(row)), row["mean_return"]
     margin = smallest_margin(row)

@@ -28,6 +28,7 @@ __all__ = [
     "fresh_run_dir",
     "load_checkpoint",
     "load_policy",
+    "load_vec_normalize",
     "load_pretrained",
     "save_model",
     "save_pickle",
@@ -218,6 +219,20 @@ def check_run_dir(run_dir: Path, resume: bool, overwrite: bool) -> None:
         )
 
 
+def load_vec_normalize(path: str | Path):
+    """The VecNormalize statistics saved in ``path`` (``vecnormalize.pkl``; its ``obs_rms``
+    and ``ret_rms``), without the live env ``VecNormalize.load`` needs. Raises
+    :class:`UserError` naming the file when it is truncated or holds something else."""
+    try:
+        with open(path, "rb") as f:
+            venv = pickle.load(f)
+        if not hasattr(venv, "obs_rms"):
+            raise ValueError(f"holds a {type(venv).__name__}, not VecNormalize statistics")
+    except Exception as e:  # truncated pickles raise EOFError, UnpicklingError, ...
+        raise UserError(f"{path} is corrupt or truncated: {type(e).__name__}: {one_line(e)}") from e
+    return venv
+
+
 def load_policy(run_dir: str | Path) -> LearnedPolicy:
     """The trained policy in ``run_dir`` (model.zip, config.yml, optional vecnormalize.pkl)
     behind the ``predict`` protocol, taking raw observations and returning newtons.
@@ -251,16 +266,7 @@ def load_policy(run_dir: str | Path) -> LearnedPolicy:
         policy = LearnedPolicy.from_vec_normalize(model, None, force_map, observation)
         policy.env_kwargs = _run_kwargs(config)
         return _behind_estimator(policy, config)
-    # VecNormalize.load needs a live env; the statistics are all the policy needs.
-    try:
-        with open(stats, "rb") as f:
-            venv = pickle.load(f)
-        if not hasattr(venv, "obs_rms"):
-            raise ValueError(f"holds a {type(venv).__name__}, not VecNormalize statistics")
-    except Exception as e:  # truncated pickles raise EOFError, UnpicklingError, ...
-        raise UserError(
-            f"{stats} is corrupt or truncated: {type(e).__name__}: {one_line(e)}"
-        ) from e
+    venv = load_vec_normalize(stats)
     policy = LearnedPolicy.from_vec_normalize(model, venv, force_map, observation)
     policy.env_kwargs = _run_kwargs(config)
     return _behind_estimator(policy, config)

@@ -39,6 +39,7 @@ from .runs import (
     load_checkpoint,
     load_policy,
     load_pretrained,
+    load_vec_normalize,
     save_model,
     save_pickle,
     write_config,
@@ -202,9 +203,6 @@ def _start_from(model, venv, source: Path) -> None:
     """A fresh model starts from the run in ``source`` (the config's ``init_from``): its
     network and optimiser (SB3's ``set_parameters``, which needs the same architecture) and
     its VecNormalize statistics, which go on updating from there."""
-    import copy
-    import pickle
-
     from stable_baselines3.common.vec_env import VecNormalize
 
     try:
@@ -215,15 +213,13 @@ def _start_from(model, venv, source: Path) -> None:
         ) from e
     stats = source / "vecnormalize.pkl"
     if isinstance(venv, VecNormalize) and stats.is_file():
-        with open(stats, "rb") as f:
-            old = pickle.load(f)
+        old = load_vec_normalize(stats)
         if old.obs_rms.mean.shape != venv.obs_rms.mean.shape:
             raise UserError(
                 f"init_from {source}: observations of shape {old.obs_rms.mean.shape}, this "
                 f"run's are {venv.obs_rms.mean.shape}"
             )
-        venv.obs_rms = copy.deepcopy(old.obs_rms)
-        venv.ret_rms = copy.deepcopy(old.ret_rms)
+        venv.obs_rms, venv.ret_rms = old.obs_rms, old.ret_rms  # a fresh copy of the file's
 
 
 def _learn_callbacks(config: dict[str, Any], run_dir: Path, force_map: YieldForceMap, progress):
