@@ -4,6 +4,19 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
+# Python caches the bytecode of what it imports (torch's thousands of modules) even where
+# the environment sets PYTHONDONTWRITEBYTECODE (some containers do): without the
+# cache every process compiles torch, SB3 and scipy from source again, about 5 s each, and the
+# test suite starts dozens of processes. The caches go into .venv and the ignored __pycache__/.
+unexport PYTHONDONTWRITEBYTECODE
+# One BLAS/OpenMP thread per process: pytest runs one worker per core, and a multi-threaded
+# BLAS (numpy's and scipy's OpenBLAS wake their threads for some small linear algebra, then
+# spin) or torch's OpenMP pool in each worker only takes the other worker's core. The
+# trainings set one torch thread themselves; a value already in the environment wins.
+export OMP_NUM_THREADS ?= 1
+export OPENBLAS_NUM_THREADS ?= 1
+export MKL_NUM_THREADS ?= 1
+
 .PHONY: run test test-slow test-all bench report docs clean
 
 $(STAMP): pyproject.toml
