@@ -192,7 +192,7 @@ def _train(args) -> int:
         overwrite=args.overwrite,
         progress_bar=not args.no_progress,
     )
-    print(f"trained in {seconds:.0f} s")
+    print(f"trained in {seconds:.0f} s{_time_split(run_dir, seconds, args.resume)}")
     kept = run_dir / "best" / "selected.json"
     if config.get("keep_best") and kept.is_file():
         from .runs import load_policy
@@ -206,6 +206,22 @@ def _train(args) -> int:
         _benchmark(policy, config["algo"], run_dir, args, "validation", _teacher_of(run_dir))
     print(f"\nresults in {run_dir}/ (total {time.perf_counter() - start:.0f} s)")
     return 0
+
+
+def _time_split(run_dir: Path, seconds: float, resumed: bool) -> str:
+    """Where a fresh run's training time went: learning (the learning curve's last
+    ``train_seconds``, which leaves out its own evaluations) and scoring that curve (the
+    baselines once, then the policy at each evaluation)."""
+    from .callbacks import read_learning_curve
+
+    curve = run_dir / "learning_curve.csv"
+    if resumed or not curve.is_file():
+        return ""  # a resumed run's curve counts the seconds of its earlier sessions too
+    rows = read_learning_curve(curve)
+    learning = rows[-1]["train_seconds"] if rows else math.nan
+    if not math.isfinite(learning):
+        return ""
+    return f" ({learning:.0f} s learning, {seconds - learning:.0f} s scoring the learning curve)"
 
 
 def _load(model: str | None):

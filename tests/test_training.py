@@ -72,6 +72,9 @@ def test_cli_smoke_run_writes_results(tmp_path, recipe):
     assert out.returncode == 0, out.stderr[-3000:]
     assert "Standard benchmark" in out.stdout and "validation roads, seeds 2000+" in out.stdout
     assert "ppo vs skyhook" in out.stdout
+    split = re.search(r"trained in (\d+) s \((\d+) s learning, (\d+) s scoring", out.stdout)
+    assert split, out.stdout[:2000]  # where the time went, summing to the total (rounded)
+    assert abs(int(split[2]) + int(split[3]) - int(split[1])) <= 1
     files = ("model.zip", "vecnormalize.pkl", "config.yml", "validation_benchmark.csv")
     for name in (*files, "validation_benchmark.json"):
         assert (run / name).exists(), name
