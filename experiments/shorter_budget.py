@@ -22,7 +22,7 @@ import tempfile
 from pathlib import Path
 
 from agents.callbacks import read_learning_curve
-from agents.config import load_run_config
+from agents.config import SCHEDULES, load_run_config
 from agents.evaluate import CORE_METRICS, all_baselines, evaluate
 from agents.multiseed import selection_rank
 from agents.runs import load_policy
@@ -35,7 +35,11 @@ def kept_at(run_dir: Path, budget: int) -> dict:
     """The learning-curve row ``keep_best`` would have kept had the run stopped at
     ``budget`` steps (its last rollout ends at most one rollout past it)."""
     config = load_run_config(run_dir)
-    rollout = config["n_envs"] * config["algo_kwargs"]["n_steps"]
+    kwargs = config["algo_kwargs"]
+    scheduled = [k for k in SCHEDULES if str(kwargs.get(k, "")).startswith("lin_")]
+    if scheduled:  # a schedule over the budget: a shorter run would have trained otherwise
+        raise SystemExit(f"{run_dir}: {', '.join(scheduled)} follow a schedule over the budget")
+    rollout = config["n_envs"] * int(kwargs.get("n_steps", 1))  # one env step each (SAC)
     rows = [
         r
         for r in read_learning_curve(run_dir / "learning_curve.csv")
