@@ -307,8 +307,8 @@ def load_pretrained(name: str = "generalist") -> LearnedPolicy:
     ``"generalist"`` (the default): trained with domain randomisation, for any road class,
     speed, car and damper of the robustness and sim-to-real tables. ``"specialist"``: the
     earlier SAC policy, trained on class C at 20 m/s only. ``"preview"``: reads the road
-    ahead. ``"sensors"``: the generalist's recipe trained on the production sensors through
-    the Kalman filter; it comes behind :class:`agents.estimators.Estimated` (sensor
+    ahead. ``"sensors"``: the generalist fine-tuned on the production sensors through the
+    Kalman filter; it comes behind :class:`agents.estimators.Estimated` (sensor
     observations in, ``observation="sensors"`` in its ``env_kwargs``).
     """
     if name not in SHIPPED:

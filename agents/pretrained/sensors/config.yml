@@ -1,7 +1,7 @@
 env_id: MRQuarterCar-v0
 algo: ppo
 seed: 1
-n_timesteps: 6000000
+n_timesteps: 1500000
 n_envs: 16
 normalize: true
 force_map:
@@ -13,6 +13,7 @@ checkpoint_seconds: 120.0
 eval_freq: 500000
 eval_roads: 4
 keep_best: false
+best_by: return
 randomize:
   road_classes:
   - C
@@ -28,17 +29,18 @@ randomize:
   group_size: 2
 observation: running_rms
 pretrain: {}
+init_from: agents/pretrained/generalist
 estimator: kalman
 env_kwargs:
   reward_weights:
-    travel: 2.6
+    travel: 1.0
   observation: sensors
 algo_kwargs:
   policy: MlpPolicy
   n_steps: 512
   batch_size: 2048
   n_epochs: 10
-  learning_rate: lin_3.0e-4
+  learning_rate: lin_1.0e-4
   gamma: 0.99
   gae_lambda: 0.95
   clip_range: 0.2
