@@ -4,14 +4,15 @@
 # filter of agents.estimators (the network and the damping map read its estimate of the
 # state; the policy runs behind agents.estimators.Estimated), starting from the generalist's
 # network, optimiser and VecNormalize statistics (init_from), with the learning rate falling
-# linearly from 1e-4 and the env's own travel weight (1.0; the generalist trained with 2.2).
-# Shipped: `python train.py --conf-file hyperparams/ppo_sensors.yml --seed 1`, its checkpoint
+# linearly from 1e-4 and a training travel weight of 1.25 (the generalist trained with 2.2).
+# Shipped: `python train.py --conf-file hyperparams/ppo_sensors.yml`, seed 0, its checkpoint
 # at 1 007 616 steps (checkpoints/model_1007616_steps.zip with its VecNormalize statistics).
 # The travel weight and the checkpoint were chosen on validation roads (seeds 2000-2019,
-# python -m experiments.sensor_candidates): the 0.5, 1.0 and 1.5 M-step models against the
-# Kalman sky-hook in the 11 robustness cells on the default sensors and on sensors twice as
-# noisy and late; 1.0 M has the largest smallest margin over the 66 cell metrics
-# (docs/sensors.md). The recipe trained from scratch is hyperparams/experiments/sensors_scratch.yml.
+# python -m experiments.sensor_candidates): the 0.5, 1.0 and 1.5 M-step models of this run
+# and of one with weight 1.0 (seed 1) against the Kalman sky-hook in the 11 robustness cells
+# on the default sensors and on sensors twice as noisy and late; this one has the largest
+# smallest margin over the 66 cell metrics (docs/sensors.md). The recipe trained from scratch
+# is hyperparams/experiments/sensors_scratch.yml.
 MRQuarterCar-v0:
   policy: MlpPolicy
   n_timesteps: 1_500_000
@@ -29,7 +30,7 @@ MRQuarterCar-v0:
     log_std_init: -1.0
   normalize: true
   env_kwargs:
-    reward_weights: {travel: 1.0}
+    reward_weights: {travel: 1.25}
     observation: sensors
   env_wrapper:
     - mr_suspension_env.wrappers.DampingMapAction: {cap: 4000.0}

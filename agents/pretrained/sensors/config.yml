@@ -1,6 +1,6 @@
 env_id: MRQuarterCar-v0
 algo: ppo
-seed: 1
+seed: 0
 n_timesteps: 1500000
 n_envs: 16
 normalize: true
@@ -33,7 +33,7 @@ init_from: agents/pretrained/generalist
 estimator: kalman
 env_kwargs:
   reward_weights:
-    travel: 1.0
+    travel: 1.25
   observation: sensors
 algo_kwargs:
   policy: MlpPolicy
