@@ -10,58 +10,71 @@ a run stopped at budget B would have made the same evaluations up to B: its kept
 the one ``keep_best`` picks (:func:`agents.multiseed.selection_rank` with the run's
 ``best_by``) among the learning-curve rows up to B, and that evaluation's checkpoint (model
 and VecNormalize statistics, ``checkpoint_freq`` equal to the evaluation interval) is that
-policy. Each is scored on the validation roads given (``--seed``, ``--n-roads``) against
-sky-hook and every baseline, as ``train.py seeds --validation`` scores the kept ones.
+policy. Each budget's runs are rebuilt as run folders stopped there (config, the kept
+checkpoint, the learning curve up to the budget) and scored by the multi-seed table's own
+code (:func:`agents.multiseed.seed_rows`) on the validation roads given (``--seed``,
+``--n-roads``), as ``train.py seeds --validation`` scores the kept ones.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import shutil
 import tempfile
 from pathlib import Path
 
-from agents.callbacks import read_learning_curve
+from agents.callbacks import CURVE_COLUMNS, read_learning_curve
 from agents.config import SCHEDULES, load_run_config
-from agents.evaluate import CORE_METRICS, all_baselines, evaluate
-from agents.multiseed import selection_rank
-from agents.runs import load_policy
+from agents.multiseed import format_seed_table, seed_rows, selection_rank, summary
 from agents.training import one_torch_thread
 
 from . import common
 
 
-def kept_at(run_dir: Path, budget: int) -> dict:
-    """The learning-curve row ``keep_best`` would have kept had the run stopped at
-    ``budget`` steps (its last rollout ends at most one rollout past it)."""
+def curve_up_to(run_dir: Path, budget: int) -> list[dict]:
+    """The learning-curve rows a run stopped at ``budget`` steps would have written (its
+    last rollout ends at most one rollout past the budget). Refuses (``SystemExit``) a run
+    whose learning rate or clip range follows a schedule over its budget: a shorter run would
+    have trained otherwise."""
     config = load_run_config(run_dir)
     kwargs = config["algo_kwargs"]
     scheduled = [k for k in SCHEDULES if str(kwargs.get(k, "")).startswith("lin_")]
-    if scheduled:  # a schedule over the budget: a shorter run would have trained otherwise
+    if scheduled:
         raise SystemExit(f"{run_dir}: {', '.join(scheduled)} follow a schedule over the budget")
     rollout = config["n_envs"] * int(kwargs.get("n_steps", 1))  # one env step each (SAC)
-    rows = [
-        r
-        for r in read_learning_curve(run_dir / "learning_curve.csv")
-        if r["timesteps"] < budget + rollout
-    ]
-    return max(rows, key=lambda r: selection_rank(r, config.get("best_by", "return")))
+    curve = read_learning_curve(run_dir / "learning_curve.csv")
+    return [r for r in curve if r["timesteps"] < budget + rollout]
 
 
-def checkpoint_policy(run_dir: Path, steps: int, scratch: Path):
-    """The policy of ``run_dir``'s checkpoint at ``steps``, loaded like a run folder."""
+def kept_at(run_dir: Path, budget: int) -> dict:
+    """The learning-curve row ``keep_best`` would have kept had the run stopped at
+    ``budget`` steps (:func:`agents.multiseed.selection_rank` with the run's ``best_by``)."""
+    best_by = load_run_config(run_dir)["best_by"]
+    return max(curve_up_to(run_dir, budget), key=lambda r: selection_rank(r, best_by))
+
+
+def stopped_run(run_dir: Path, budget: int, out: Path) -> tuple[Path, int]:
+    """``run_dir`` as a run folder that stopped at ``budget``, written to ``out``: its
+    config, the checkpoint :func:`kept_at` keeps as ``model.zip`` (and its VecNormalize
+    statistics) and the learning curve up to the budget. Returns the folder and the kept
+    step count."""
+    steps = int(kept_at(run_dir, budget)["timesteps"])
     ckpt = run_dir / "checkpoints"
     model = ckpt / f"model_{steps}_steps.zip"
     norm = ckpt / f"model_vecnormalize_{steps}_steps.pkl"
     if not model.is_file():
         raise SystemExit(f"{model} is missing: the run kept no checkpoint at that evaluation")
-    folder = scratch / f"{run_dir.name}_{steps}"
-    folder.mkdir()
-    shutil.copy(run_dir / "config.yml", folder / "config.yml")
-    shutil.copy(model, folder / "model.zip")
+    out.mkdir(parents=True)
+    shutil.copy(run_dir / "config.yml", out / "config.yml")
+    shutil.copy(model, out / "model.zip")
     if norm.is_file():
-        shutil.copy(norm, folder / "vecnormalize.pkl")
-    return load_policy(folder)
+        shutil.copy(norm, out / "vecnormalize.pkl")
+    with open(out / "learning_curve.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=CURVE_COLUMNS)
+        writer.writeheader()
+        writer.writerows(curve_up_to(run_dir, budget))
+    return out, steps
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -71,47 +84,31 @@ def main(argv: list[str] | None = None) -> None:
     common.add_road_flags(ap, 100)
     args = ap.parse_args(argv)
     common.check_roads(args)
+    if min(args.budgets) < 1:
+        raise SystemExit(f"--budgets must be step counts >= 1, got {args.budgets}")
     one_torch_thread()
     runs = sorted(
         (d for d in args.seeds_dir.glob("seed*") if d.is_dir()), key=lambda d: int(d.name[4:])
     )
     if not runs:
         raise SystemExit(f"no seed runs (seed0/, seed1/, ...) in {args.seeds_dir}")
-    base = {k: evaluate(p, args.n_roads, args.seed) for k, p in all_baselines().items()}
-    sky = base["skyhook"]
-    best = max(b["mean_return"] for b in base.values())
-    print(
-        f"validation roads {args.seed}-{args.seed + args.n_roads - 1}: sky-hook "
-        f"{sky['mean_return']:.1f}, best baseline {best:.1f}"
-    )
-    scored: dict[tuple[str, int], dict] = {}  # a checkpoint kept under several budgets
+    roads = f"validation roads {args.seed}-{args.seed + args.n_roads - 1}"
     with tempfile.TemporaryDirectory() as tmp:
         for budget in args.budgets:
-            dominate = beat = 0
-            print(f"\n| {args.seeds_dir.name}, budget {budget} | kept at | body / tire / travel "
-                  "vs sky-hook (%) | return | dominates | beats every baseline |")  # fmt: skip
-            print("|---|---:|---|---:|:-:|:-:|")
-            for run in runs:
-                row = kept_at(run, budget)
-                steps = int(row["timesteps"])
-                if (run.name, steps) not in scored:
-                    policy = checkpoint_policy(run, steps, Path(tmp))
-                    scored[run.name, steps] = evaluate(policy, args.n_roads, args.seed)
-                scores = scored[run.name, steps]
-                pct = [100.0 * (scores[k] / sky[k] - 1.0) for k in CORE_METRICS]
-                ok = all(p < 0 for p in pct)
-                wins = scores["mean_return"] > best
-                dominate += ok
-                beat += wins
-                print(
-                    f"| {run.name} | {steps} | "
-                    + " / ".join(f"{p:+.2f}" for p in pct)
-                    + f" | {scores['mean_return']:.1f} | {'yes' if ok else 'no'} | "
-                    f"{'yes' if wins else 'no'} |",
-                    flush=True,
-                )
-            print(f"\nbudget {budget}: {dominate}/{len(runs)} dominate sky-hook, "
-                  f"{beat}/{len(runs)} beat every baseline")  # fmt: skip
+            stopped = {
+                int(run.name[4:]): stopped_run(run, budget, Path(tmp) / str(budget) / run.name)
+                for run in runs
+            }
+            rows, _ = seed_rows({s: d for s, (d, _) in stopped.items()}, args.n_roads,
+                                args.seed, log=lambda _: None)  # fmt: skip
+            kept = ", ".join(f"seed {s} at {steps}" for s, (_, steps) in stopped.items())
+            stats = summary(rows)
+            print(f"\n## {args.seeds_dir.name} stopped at {budget} steps, {roads}\n")
+            print(f"kept: {kept}\n")
+            print(format_seed_table(rows, stats))
+            print(f"\nbudget {budget}: {stats['dominating']}/{stats['runs']} dominate "
+                  f"sky-hook, {stats['beating_every_baseline']}/{stats['runs']} beat every "
+                  "baseline", flush=True)  # fmt: skip
 
 
 if __name__ == "__main__":
