@@ -13,7 +13,9 @@
 from __future__ import annotations
 
 import csv
+import io
 import math
+import pickle
 import time
 from collections.abc import Mapping
 from pathlib import Path
@@ -187,6 +189,14 @@ class BenchmarkCallback(BaseCallback):
         ``"kalman"`` for a policy trained on the estimate of the sensor observation
         (``env_kwargs`` holds ``observation="sensors"``): the policy and the references run
         behind :class:`agents.estimators.Estimated`, on the sensors.
+    background : bool
+        Score in a second process (one worker, spawned at the start of training) while
+        training goes on: the learner runs torch on one thread, so on two cores the
+        evaluations cost it only a copy of the policy (pickled at once, so that later
+        updates cannot reach it; of the model too when ``best_dir`` may keep it). The rows
+        are those of scoring in process, number for number (the same policy on the same
+        roads); they are written, logged at their own step and ranked in step order as they
+        come back, and training waits at its end for the last of them.
     """
 
     def __init__(
@@ -201,8 +211,13 @@ class BenchmarkCallback(BaseCallback):
         best_dir: str | Path | None = None,
         estimator: str | None = None,
         best_by: str = "return",
+        background: bool = False,
     ) -> None:
         super().__init__(verbose=0)
+        self.background = bool(background)
+        self._pool = None  # the worker of background scoring, while training runs
+        self._references_job = None
+        self._pending: list[tuple[int, float, Any, tuple[bytes, bytes | None] | None]] = []
         self.estimator = estimator
         check_best_by(best_by)
         self.best_by = best_by
@@ -226,21 +241,29 @@ class BenchmarkCallback(BaseCallback):
         self._eval_seconds = 0.0
         self._seconds_before = 0.0  # of a resumed run, from its curve
 
-    def _score(self, policy) -> dict[str, float]:
-        if self.estimator is not None:
-            from .estimators import Estimated
-
-            policy = Estimated(policy, sensors=self.env_kwargs.get("sensors"))
-        return evaluate(policy, n_roads=self.n_roads, seed=self.seed, **self.env_kwargs)
+    def _scoring(self) -> tuple:
+        """What :func:`_score` needs besides the policy."""
+        return self.n_roads, self.seed, self.env_kwargs, self.estimator
 
     def _on_training_start(self) -> None:
-        from .evaluate import all_baselines
+        if self.background and self._pool is None:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor
 
-        if self.references is None:  # the eight baselines once (about 2 s on 50 roads)
+            from .training import one_torch_thread
+
+            self._pool = ProcessPoolExecutor(
+                1, multiprocessing.get_context("spawn"), initializer=one_torch_thread
+            )
+        if self.references is None and self._references_job is None:
+            # the eight baselines once (about 2 s on 50 roads)
             params = self.env_kwargs.get("params")
-            self.references = {
-                name: self._score(p) for name, p in all_baselines(params=params).items()
-            }
+            if self._pool is None:
+                self.references = _score_references(params, *self._scoring())
+            else:
+                self._references_job = self._pool.submit(
+                    _score_references, params, *self._scoring()
+                )
         n = self.model.num_timesteps
         if not self.rows and self.csv_path is not None and self.csv_path.exists():
             # resumed: the rows a killed run wrote past its last checkpoint are dropped
@@ -262,6 +285,7 @@ class BenchmarkCallback(BaseCallback):
         n = self.model.num_timesteps
         if n // self.eval_freq > self._last // self.eval_freq:
             self.evaluate()
+        self._collect(wait=False)
 
     def _on_step(self) -> bool:
         return True
@@ -269,19 +293,68 @@ class BenchmarkCallback(BaseCallback):
     def _on_training_end(self) -> None:
         if self.model.num_timesteps != self._last:
             self.evaluate()
+        start = time.perf_counter()
+        try:
+            self._collect(wait=True)
+        finally:
+            if self._pool is not None:
+                self._pool.shutdown(cancel_futures=True)
+                self._pool = None
+        self._eval_seconds += time.perf_counter() - start
 
-    def evaluate(self) -> dict[str, float]:
-        """Score the current policy now; returns (and records) its row."""
+    def evaluate(self) -> dict[str, float] | None:
+        """Score the current policy now; returns (and records) its row, or, scoring in the
+        background, sends it off and returns None (its row is recorded when it is back)."""
         start = time.perf_counter()
         trained = self._seconds_before
         if self._clock_start is not None:
             trained += start - self._clock_start - self._eval_seconds
-        policy = LearnedPolicy.from_vec_normalize(
-            self.model, self.model.get_vec_normalize_env(), self.force_map, self.observation
-        )
-        scores = self._score(policy)
-        sky = self.references["skyhook"]
+        venv = self.model.get_vec_normalize_env()
         n = int(self.model.num_timesteps)
+        self._last = n
+        row = None
+        if self._pool is None:
+            policy = LearnedPolicy.from_vec_normalize(
+                self.model, venv, self.force_map, self.observation
+            )
+            row = self._record(n, trained, _score(policy, *self._scoring()), None)
+        else:
+            # the network alone predicts as the model does (the model's predict is its
+            # policy's); pickled now, before the next update changes it
+            policy = LearnedPolicy.from_vec_normalize(
+                self.model.policy, venv, self.force_map, self.observation
+            )
+            job = self._pool.submit(_score_pickled, pickle.dumps(policy), *self._scoring())
+            saved = None if self.best_dir is None else self._snapshot()
+            self._pending.append((n, trained, job, saved))
+        self._eval_seconds += time.perf_counter() - start
+        return row
+
+    def _snapshot(self) -> tuple[bytes, bytes | None]:
+        """The model and its VecNormalize statistics now, as best/ would hold them."""
+        buffer = io.BytesIO()
+        self.model.save(buffer)
+        venv = self.model.get_vec_normalize_env()
+        return buffer.getvalue(), None if venv is None else pickle.dumps(venv)
+
+    def _collect(self, wait: bool) -> None:
+        """Record the background rows that are back, in step order (all of them, waiting,
+        with ``wait``)."""
+        if self._references_job is not None and (wait or self._references_job.done()):
+            self.references = self._references_job.result()
+            self._references_job = None
+        while self._pending and self.references is not None:
+            n, trained, job, saved = self._pending[0]
+            if not (wait or job.done()):
+                return
+            self._pending.pop(0)
+            self._record(n, trained, job.result(), saved)
+
+    def _record(self, n: int, trained: float, scores, saved) -> dict[str, float]:
+        """The curve's row of the policy of step ``n``: written, logged at step ``n``, and
+        kept in best/ if it ranks first (``saved``: that policy's model, from the
+        background; None: the live model is it)."""
+        sky = self.references["skyhook"]
         row: dict[str, float] = {"timesteps": n}
         row.update({key: scores[key] for key in _TRACKED})
         for key, short in _TRACKED.items():
@@ -293,37 +366,78 @@ class BenchmarkCallback(BaseCallback):
         row["seed"] = self.seed
         row["train_seconds"] = trained
         self.rows.append(row)
-        self._last = n
-        for key in _LOGGED:
-            self.logger.record(f"benchmark/{key}", row[key])
-        self.logger.dump(step=n)  # at the step of the policy scored, not of the next dump
+        self._log(row)
         if self.csv_path is not None:
             _write_rows(self.csv_path, self.rows)
         if self.best_dir is not None and (self.best is None or self._better(row)):
-            self._keep(row)
-        self._eval_seconds += time.perf_counter() - start
+            self._keep(row, saved)
         return row
+
+    def _log(self, row: Mapping[str, float]) -> None:
+        n = int(row["timesteps"])
+        if not self.background:
+            for key in _LOGGED:
+                self.logger.record(f"benchmark/{key}", row[key])
+            self.logger.dump(step=n)  # at the step of the policy scored, not of the next dump
+            return
+        # a row that comes back later goes straight to the logger's TensorBoard writer, at
+        # its own step: dumping the logger now would date SB3's pending values to that step
+        from stable_baselines3.common.logger import TensorBoardOutputFormat
+
+        for out in self.logger.output_formats:
+            if isinstance(out, TensorBoardOutputFormat):
+                for key in _LOGGED:
+                    out.writer.add_scalar(f"benchmark/{key}", row[key], n)
+                out.writer.flush()
 
     def _better(self, row: Mapping[str, float]) -> bool:
         return selection_rank(row, self.best_by) > selection_rank(self.best, self.best_by)
 
-    def _keep(self, row: dict[str, float]) -> None:
+    def _keep(self, row: dict[str, float], saved: tuple[bytes, bytes | None] | None) -> None:
         import json
         import shutil
 
         from .runs import save_model, save_pickle
 
         self.best_dir.mkdir(parents=True, exist_ok=True)
-        save_model(self.model, self.best_dir / "model.zip")
-        venv = self.model.get_vec_normalize_env()
-        if venv is not None:
-            save_pickle(venv, self.best_dir / "vecnormalize.pkl")
+        stats = self.best_dir / "vecnormalize.pkl"
+        if saved is None:
+            save_model(self.model, self.best_dir / "model.zip")
+            venv = self.model.get_vec_normalize_env()
+            if venv is not None:
+                save_pickle(venv, stats)
+        else:  # a background row: the model as it was when it was scored
+            model, venv = saved
+            atomic_write(self.best_dir / "model.zip", lambda tmp: tmp.write_bytes(model))
+            if venv is not None:
+                atomic_write(stats, lambda tmp: tmp.write_bytes(venv))
         config = self.best_dir.parent / "config.yml"
         if config.is_file():
             shutil.copyfile(config, self.best_dir / "config.yml")
         text = json.dumps(row, indent=2)
         atomic_write(self.best_dir / "selected.json", lambda tmp: tmp.write_text(text))
         self.best = row
+
+
+def _score(policy, n_roads: int, seed: int, env_kwargs: Mapping[str, Any], estimator):
+    """The benchmark scores of ``policy`` on the callback's roads (behind the Kalman filter
+    for a policy trained on the estimated sensor observation)."""
+    if estimator is not None:
+        from .estimators import Estimated
+
+        policy = Estimated(policy, sensors=env_kwargs.get("sensors"))
+    return evaluate(policy, n_roads=n_roads, seed=seed, **env_kwargs)
+
+
+def _score_references(params, *scoring) -> dict[str, dict[str, float]]:
+    """The eight baselines' scores (:func:`agents.evaluate.all_baselines`)."""
+    from .evaluate import all_baselines
+
+    return {name: _score(p, *scoring) for name, p in all_baselines(params=params).items()}
+
+
+def _score_pickled(policy: bytes, *scoring) -> dict[str, float]:
+    return _score(pickle.loads(policy), *scoring)
 
 
 def _write_rows(path: Path, rows: list[Mapping[str, float]]) -> None:

@@ -69,6 +69,7 @@ _PIPELINE_KEYS = (
     "checkpoint_seconds",
     "eval_freq",
     "eval_roads",
+    "eval_in_background",
     "keep_best",
     "best_by",
     "randomize",
@@ -369,6 +370,9 @@ def resolve_config(
     for key, value, low in (("eval_freq", eval_freq, 0), ("eval_roads", eval_roads, 1)):
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise UserError(f"{key} must be an integer >= {low}, got {value!r}")
+    eval_in_background = hp.pop("eval_in_background", False)
+    if not isinstance(eval_in_background, bool):
+        raise UserError(f"eval_in_background must be true or false, got {eval_in_background!r}")
     try:  # config.yml keeps the name
         observation = Observation.parse(hp.pop("observation", "raw")).value
     except ValueError as e:
@@ -421,6 +425,7 @@ def resolve_config(
         "checkpoint_seconds": float(hp.pop("checkpoint_seconds", DEFAULT_CHECKPOINT_SECONDS)),
         "eval_freq": eval_freq,
         "eval_roads": eval_roads,
+        "eval_in_background": eval_in_background,
         # without evaluations (eval_freq 0) there is nothing to choose from
         "keep_best": keep_best and eval_freq > 0,
         "best_by": best_by,

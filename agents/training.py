@@ -253,6 +253,7 @@ def _learn_callbacks(config: dict[str, Any], run_dir: Path, force_map: YieldForc
                 best_dir=run_dir / "best" if config.get("keep_best") else None,
                 estimator=config.get("estimator"),
                 best_by=config.get("best_by", "return"),
+                background=config.get("eval_in_background", False),
             )
         )
     if progress is not None:

@@ -302,3 +302,38 @@ def test_init_from_is_checked_before_training(tmp_path):
     with pytest.raises(UserError, match="its network does not fit"):
         train(config, tmp_path / "run", progress_bar=False, tensorboard=False)
     assert not (tmp_path / "run").exists()
+
+
+def test_background_scoring_gives_the_in_process_curve_and_best(tmp_path):
+    """eval_in_background scores in a second process while training goes on: the same rows
+    (the same policies on the same roads, number for number), in step order, logged to
+    TensorBoard at their own steps, and the same policy kept in best/."""
+    import json
+
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    runs = {}
+    for background in (False, True):
+        run = tmp_path / f"background_{background}"
+        config = _config(2048, eval_freq=256, keep_best=True, eval_in_background=background)
+        assert config["eval_in_background"] is background
+        train(config, run, progress_bar=False)
+        runs[background] = run
+    rows = {b: read_learning_curve(r / "learning_curve.csv") for b, r in runs.items()}
+    assert [r["timesteps"] for r in rows[True]] == [256 * k for k in range(9)]
+    for here, there in zip(rows[False], rows[True], strict=True):
+        assert {k: v for k, v in here.items() if k != "train_seconds"} == {
+            k: v for k, v in there.items() if k != "train_seconds"
+        }
+    assert len({r["mean_return"] for r in rows[True]}) == 9  # nine policies, not one
+    kept = {b: json.loads((r / "best" / "selected.json").read_text()) for b, r in runs.items()}
+    assert kept[True]["timesteps"] == kept[False]["timesteps"]
+    # best/ holds the model of that step, not the one training had reached when it came back
+    scored = evaluate(load_policy(runs[True] / "best"), n_roads=4, seed=VALIDATION_SEED, **SHORT)
+    assert scored["mean_return"] == kept[False]["mean_return"]
+    (events,) = (runs[True] / "tb").rglob("events.out.tfevents.*")
+    logged = EventAccumulator(str(events)).Reload().Scalars("benchmark/mean_return")
+    assert [e.step for e in logged] == [r["timesteps"] for r in rows[True]]
+    np.testing.assert_allclose([e.value for e in logged], [r["mean_return"] for r in rows[True]])
+    with pytest.raises(UserError, match="eval_in_background must be true or false"):
+        _config(256, eval_in_background="yes")
