@@ -9,8 +9,10 @@
 MRQuarterCar-v0:
   policy: MlpPolicy
   n_timesteps: 3_000_000
-  n_envs: 64
-  n_steps: 128
+  # 256 cars x 32 steps per rollout (8192 transitions, as 64 x 128 before): a quarter of
+  # SB3's per-step overhead per transition, the same gradient steps (minibatch 1024, 5 epochs)
+  n_envs: 256
+  n_steps: 32
   batch_size: 1024
   n_epochs: 5
   learning_rate: 3.0e-4
@@ -21,6 +23,8 @@ MRQuarterCar-v0:
   policy_kwargs:
     net_arch: [64, 64]
     log_std_init: -1.0
+    # torch's one-kernel Adam: the same update in fewer operations
+    optimizer_kwargs: {fused: true}
   normalize: true
   # Training reward only: suspension travel weighted 2.2 (default 1). The benchmark and every
   # validation score use the env's default weights (1/1/1). PPO lands on a ridge between
@@ -38,6 +42,9 @@ project:
   MRQuarterCar-v0:
     checkpoint_freq: 250_000
     eval_roads: 50  # the learning curve on 50 validation roads (20 chose too noisily)
+    # scored by a second process on the core the one-thread learner leaves idle: the same
+    # rows, and 13 s less training wall time
+    eval_in_background: true
     # keep the policy of the best evaluation in best/, as SB3's EvalCallback keeps its best
     # model; make run benchmarks that one. best_by margin: the evaluation furthest inside the
     # region where it beats sky-hook on all three metrics and every baseline's return (the

@@ -24,7 +24,9 @@ from agents.seeds import VALIDATION_SEED
 from agents.training import UserError, load_policy, resolve_config, train
 
 SHORT = {"episode_seconds": 0.5}
-TINY = {"n_envs": 4, "n_steps": 64, "batch_size": 128, "checkpoint_freq": 512, "eval_roads": 4}
+# curves scored in process (make run's background scoring has a test of its own)
+TINY = {"n_envs": 4, "n_steps": 64, "batch_size": 128, "checkpoint_freq": 512, "eval_roads": 4,
+        "eval_in_background": False}  # fmt: skip
 ROLLOUT = 4 * 64  # PPO steps per rollout of TINY
 PRETRAIN = {"teacher": "clipped_lqr", "samples": 2000, "epochs": 2, "critic_warmup": 256}
 

@@ -15,7 +15,8 @@ from agents.cli import main
 from agents.cli_args import build_parser
 
 TINY = ["--set", "n_envs=4", "--set", "n_steps=64", "--set", "batch_size=128",
-        "--set", "pretrain={}", "--env-kwargs", "episode_seconds=0.5",
+        "--set", "pretrain={}", "--set", "eval_in_background=false",
+        "--env-kwargs", "episode_seconds=0.5",
         "--no-progress", "--no-benchmark"]  # fmt: skip
 
 
@@ -74,8 +75,8 @@ def test_every_flag_has_help_with_its_default():
         (["--set", "pretrain.sample=10"], ["pretrain.'sample'", "samples"]),
         (["--set", "force_map.mode=torque"], ["mode", "force", "damping"]),
         (["--seed", "10000"], ["seed", "10000"]),
-        # cars 1990-2053 of a 64-car env would drive validation roads 2000-2053
-        (["--seed", "1990"], ["seed", "1990", "[0, 1936]", "training"]),
+        # cars 1990-2245 of a 256-car env would drive validation roads 2000-2245
+        (["--seed", "1990"], ["seed", "1990", "[0, 1744]", "training"]),
         (["--seed", "9990"], ["seed", "9990", "training"]),  # and evaluation roads 10000+
         (["--n-roads", "8001"], ["--n-roads", "validation"]),
         (["tune", "--seed", "1990"], ["seed", "1990", "training"]),

@@ -26,6 +26,7 @@ def _within_tolerance(got, expected):
 
 def _tiny_damping_ppo(tmp_path_factory, name, **extra):
     over = {"n_envs": 4, "n_steps": 64, "batch_size": 128, "pretrain": {},
+            "eval_in_background": False,
             "force_map": {"cap": 4000.0, "exponent": 1.0, "mode": "damping"},
             "policy_kwargs": {"net_arch": [16, 16], "log_std_init": -1.0}, **extra}  # fmt: skip
     cfg = resolve_config("ppo", seed=4, timesteps=256, env_kwargs={"episode_seconds": 0.5},
@@ -229,6 +230,7 @@ def sensor_ppo(tmp_path_factory):
     """A small policy trained on the Kalman filter's estimate of the sensor observation."""
     env = {"episode_seconds": 0.5, "observation": "sensors"}
     over = {"n_envs": 4, "n_steps": 64, "batch_size": 128, "pretrain": {},
+            "eval_in_background": False,
             "force_map": {"cap": 4000.0, "exponent": 1.0, "mode": "damping"},
             "observation": "running_rms", "estimator": "kalman",
             "policy_kwargs": {"net_arch": [16, 16], "log_std_init": -1.0}}  # fmt: skip

@@ -56,7 +56,8 @@ def report(tmp_path_factory):
 def curve_run(tmp_path_factory):
     """A real (tiny) training run with its learning curve."""
     run = tmp_path_factory.mktemp("curves") / "ppo"
-    overrides = {"n_envs": 4, "n_steps": 64, "batch_size": 128, "eval_freq": 256}
+    overrides = {"n_envs": 4, "n_steps": 64, "batch_size": 128, "eval_freq": 256,
+                 "eval_in_background": False}  # fmt: skip
     cfg = resolve_config("ppo", seed=1, timesteps=512, env_kwargs=SHORT, overrides=overrides)
     train(cfg, run, progress_bar=False, tensorboard=False)
     return run

@@ -25,6 +25,7 @@ TINY = {
     "n_steps": 64,
     "batch_size": 128,
     "checkpoint_freq": 512,
+    "eval_in_background": False,  # make run's background scoring: test_callbacks
     "pretrain": {
         "teacher": "clipped_lqr",
         "teacher_kwargs": {"q_susp_defl": 2.5, "r_force": 2.0},
