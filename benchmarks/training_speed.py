@@ -1,6 +1,6 @@
 """Where PPO's training time goes: rollout collection against gradient updates, for
-``make run``'s recipe (``hyperparams/ppo.yml``) and the recipe it replaced, side by side in one
-process, alternating so that both see the same machine load.
+``make run``'s recipe (``hyperparams/ppo.yml``) and the two recipes before it, side by side in
+one process, alternating so that all see the same machine load.
 
     python -m benchmarks.training_speed                 # 3 repeats of 200 k steps each
     python -m benchmarks.training_speed --steps 500000 --repeats 5
@@ -26,9 +26,12 @@ from stable_baselines3.common.callbacks import BaseCallback
 from agents.config import resolve_config
 from agents.training import one_torch_thread, train
 
-# the layout of hyperparams/ppo.yml before the 2 M-step recipe (which trained 3 M steps):
-# 16 envs x 512 steps, minibatch 2048, 10 epochs; everything else as now
-BEFORE = {"n_envs": 16, "n_steps": 512, "batch_size": 2048, "n_epochs": 10}
+# the earlier layouts of hyperparams/ppo.yml, everything else as now: 16 envs x 512 steps,
+# minibatch 2048, 10 epochs (the first recipe); 64 envs x 128 steps with minibatch 1024 and 5
+# epochs, Adam in separate operations (the one before the present 256 x 32, fused Adam)
+_NET = {"net_arch": [64, 64], "log_std_init": -1.0}
+BEFORE = {"n_envs": 16, "n_steps": 512, "batch_size": 2048, "n_epochs": 10, "policy_kwargs": _NET}
+PREVIOUS = {"n_envs": 64, "n_steps": 128, "policy_kwargs": _NET}
 
 
 class _Stopwatch(BaseCallback):
@@ -84,7 +87,11 @@ def main(argv=None) -> None:
         if getattr(args, name) < 1:
             parser.error(f"--{name} must be >= 1, got {getattr(args, name)}")
     one_torch_thread()
-    recipes = {"before (16 x 512, 10 epochs)": BEFORE, "make run (hyperparams/ppo.yml)": {}}
+    recipes = {
+        "first (16 x 512, 10 epochs)": BEFORE,
+        "previous (64 x 128, 5 epochs)": PREVIOUS,
+        "make run (hyperparams/ppo.yml)": {},
+    }
     runs: dict[str, list[dict[str, float]]] = {name: [] for name in recipes}
     for _ in range(args.repeats):
         for name, overrides in recipes.items():
@@ -98,8 +105,9 @@ def main(argv=None) -> None:
             f"  {name}: {m['seconds']:.1f} s, {m['steps_per_s']:.0f} steps/s; rollout "
             f"{100 * m['rollout_share']:.0f} %, update {100 * m['update_share']:.0f} %"
         )
-    before, after = (med[n]["seconds"] for n in recipes)
-    print(f"  make run's recipe trains the same steps {before / after:.2f}x faster")
+    *earlier, now = (med[n]["seconds"] for n in recipes)
+    for name, seconds in zip(recipes, earlier, strict=False):
+        print(f"  make run's recipe trains the same steps {seconds / now:.2f}x faster than {name}")
 
 
 if __name__ == "__main__":
