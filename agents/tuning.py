@@ -99,6 +99,9 @@ def _objective(trial, timesteps, seed, n_roads, fixed, fixed_env) -> float:
         "ppo", seed=seed, timesteps=timesteps, env_kwargs=env_kwargs, overrides=hp
     )
     config["seed"] = trial_seed(seed, trial.number, config["n_envs"])
+    # the trial is scored below on its final policy: no learning curve (nor best/) in a
+    # folder that is thrown away, nor a scoring process started for one
+    config.update(eval_freq=0, keep_best=False)
     trial.set_user_attr("train_seed", config["seed"])
     with tempfile.TemporaryDirectory() as tmp:
         policy, _ = train(config, Path(tmp), progress_bar=False, tensorboard=False)
