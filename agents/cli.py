@@ -330,10 +330,15 @@ def _report(args) -> int:
     curves = find_learning_curves(args.curves)
     if not curves:
         print(f"no learning_curve.csv under {args.curves}/: the report has no learning curve")
-    # benchmarks.learning_curves leaves the bound on the curves' validation roads there
+    # benchmarks.learning_curves leaves there the bound on each group's validation roads
     summary = Path(args.curves) / "summary.json"
-    bound = json.loads(summary.read_text()).get("bound_return") if summary.is_file() else None
-    references = {} if bound is None else {"clairvoyant bound": bound}
+    groups = json.loads(summary.read_text()) if summary.is_file() else {}
+    lines = {
+        algo.upper(): entry["bound_return"]
+        for algo, entry in groups.items()
+        if isinstance(entry, dict) and "bound_return" in entry
+    }
+    references = {"clairvoyant bound": lines} if lines else {}
     path = make_report(
         policy,
         args.out,

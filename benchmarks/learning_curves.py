@@ -1,8 +1,8 @@
 """Learning curves of PPO and SAC over several training seeds: train each algorithm's
 shipped recipe for a given budget on seeds 0..n-1, scoring the policy on validation roads
 along the way, and plot the mean return over seeds with its 95 % bootstrap band, sky-hook,
-passive and the clairvoyant bound on the same roads as lines, and the share of seeds that
-dominate sky-hook.
+passive and the clairvoyant bound on the same roads (each algorithm's own) as lines, and the
+share of seeds that dominate sky-hook.
 
     python -m benchmarks.learning_curves                    # 5 seeds of each, both cores
     python -m benchmarks.learning_curves --sac-steps 0      # PPO only
@@ -124,16 +124,22 @@ def main(argv=None) -> None:
     if not args.no_bound:
         from agents.oracle import bound
 
-        first = read_learning_curve(next(iter(groups.values()))[0])[0]
-        result = bound(first["n_roads"], first["seed"])
-        references["clairvoyant bound"] = result["mean_return"]
-        summary["bound_return"] = result["mean_return"]
+        # each group on its own curve's roads (the recipes' eval_roads differ)
+        lines = {}
+        for label, paths in groups.items():
+            first = read_learning_curve(paths[0])[0]
+            lines[label] = bound(first["n_roads"], first["seed"])["mean_return"]
+            summary.setdefault(label.lower(), {})["bound_return"] = lines[label]
+        references["clairvoyant bound"] = lines
     figure = Path(args.figure) if args.figure else out / "learning_curves.png"
     figure.parent.mkdir(parents=True, exist_ok=True)
     plot_learning_curves(groups, figure, references)
     path = out / "summary.json"  # an earlier call's groups keep their entries
-    earlier = json.loads(path.read_text()) if path.is_file() else {}
-    path.write_text(json.dumps({**earlier, **summary}, indent=2))
+    merged = json.loads(path.read_text()) if path.is_file() else {}
+    merged.pop("bound_return", None)  # an older file's one bound for every group
+    for algo, entry in summary.items():
+        merged[algo] = {**merged.get(algo, {}), **entry}
+    path.write_text(json.dumps(merged, indent=2))
     print(f"figure: {figure}; summary: {out}/summary.json")
 
 

@@ -302,3 +302,42 @@ def test_seed_groups_are_found_and_drawn_as_their_mean_with_a_band(tmp_path):
     assert final["return_low"] <= final["mean_return"] <= final["return_high"]
     assert final["dominating_share"] == 0.5  # seed 1's travel is worse than sky-hook's
     assert (tmp_path / "curves.png").stat().st_size > 0
+
+
+def test_a_reference_line_per_column_goes_to_its_own_column_only(tmp_path, monkeypatch):
+    """Recipes score their curves on different roads, so a reference such as the clairvoyant
+    bound may be given per column ({label: return}); one number goes to every column."""
+    import csv as csv_module
+
+    import matplotlib.axes
+
+    from agents.callbacks import CURVE_COLUMNS
+    from agents.report import plot_learning_curves
+
+    curves = {}
+    for label in ("PPO", "SAC"):
+        path = tmp_path / f"{label}.csv"
+        with open(path, "w", newline="") as f:
+            w = csv_module.DictWriter(f, fieldnames=CURVE_COLUMNS)
+            w.writeheader()
+            for step in (0, 100):
+                row = dict.fromkeys(CURVE_COLUMNS, -1.0)
+                row.update(timesteps=step, mean_return=-5000.0, n_roads=4, seed=2000,
+                           skyhook_return=-5600.0, passive_return=-5800.0)  # fmt: skip
+                w.writerow(row)
+        curves[label] = path
+    drawn = []  # the labels of the horizontal lines, column by column (PPO's, then SAC's)
+    axhline = matplotlib.axes.Axes.axhline
+
+    def record(self, y=0, *args, **kwargs):
+        drawn.append((kwargs.get("label"), y))
+        return axhline(self, y, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.axes.Axes, "axhline", record)
+    plot_learning_curves(curves, tmp_path / "a.png", {"bound": {"SAC": -4500.0}})
+    top = [label for label, _ in drawn if label is not None]  # the bottom row's 0 % has none
+    assert top == ["sky-hook", "passive", "sky-hook", "passive", "bound"]
+    assert ("bound", -4500.0) in drawn
+    drawn.clear()
+    plot_learning_curves(curves, tmp_path / "b.png", {"bound": -4000.0})
+    assert [y for label, y in drawn if label == "bound"] == [-4000.0, -4000.0]

@@ -404,15 +404,16 @@ def _mean_curve(runs: list[list[dict]]) -> list[dict]:
 def plot_learning_curves(
     curves: Mapping[str, str | Path | list],
     path: str | Path,
-    references: Mapping[str, float] | None = None,
+    references: Mapping[str, float | Mapping[str, float]] | None = None,
 ) -> dict[str, dict]:
     """Validation return against environment steps, one column per label, saved to ``path``.
 
     ``curves`` maps a label to a ``learning_curve.csv`` or to a list of them (the seeds of one
     recipe: drawn as their mean with a 95 % bootstrap band of the mean return, the metrics as
     the mean over seeds). Top row: the return (shared axis), sky-hook and passive on the same
-    roads as horizontal lines, and ``references`` (name -> return on those roads, e.g. the
-    clairvoyant bound) as more lines. Bottom row: the cost and the three RMS metrics in %
+    roads as horizontal lines, and ``references`` as more lines: name -> return on the roads
+    of every column, or name -> {label: return on that column's roads} (e.g. the clairvoyant
+    bound of each recipe's validation roads; a column without an entry has no such line). Bottom row: the cost and the three RMS metrics in %
     against sky-hook (0 = sky-hook, below is better), the axis cut at the range of the second
     half of the runs (the first evaluations of a run from scratch are tens of % off and would
     flatten the rest).
@@ -470,7 +471,10 @@ def plot_learning_curves(
         for (ref, value), style in zip(
             (references or {}).items(), ("-.", (0, (1, 3))), strict=False
         ):
-            top.axhline(value, color="tab:olive", ls=style, lw=1.2, label=ref)
+            if isinstance(value, Mapping):
+                value = value.get(label)
+            if value is not None:
+                top.axhline(value, color="tab:olive", ls=style, lw=1.2, label=ref)
         first = rows[0]
         top.set_title(
             f"{label}: {first['n_roads']} validation roads (seeds {first['seed']}–"
@@ -509,7 +513,8 @@ def plot_learning_curves(
     # the return axis, likewise, from the second quarter of every curve on, with the lines
     values = [r["mean_return"] for rows in data.values() for r in rows[len(rows) // 4 :]]
     values += [rows[0][k] for rows in data.values() for k in ("skyhook_return", "passive_return")]
-    values += list((references or {}).values())
+    for value in (references or {}).values():
+        values += list(value.values()) if isinstance(value, Mapping) else [value]
     span = max(values) - min(values)
     axes[0][0].set_ylim(min(values) - 0.15 * span, max(values) + 0.15 * span)
     axes[0][0].set_ylabel("mean return, env's default reward\n(higher is better)")
