@@ -413,10 +413,10 @@ def plot_learning_curves(
     the mean over seeds). Top row: the return (shared axis), sky-hook and passive on the same
     roads as horizontal lines, and ``references`` as more lines: name -> return on the roads
     of every column, or name -> {label: return on that column's roads} (e.g. the clairvoyant
-    bound of each recipe's validation roads; a column without an entry has no such line). Bottom row: the cost and the three RMS metrics in %
-    against sky-hook (0 = sky-hook, below is better), the axis cut at the range of the second
-    half of the runs (the first evaluations of a run from scratch are tens of % off and would
-    flatten the rest).
+    bound of each recipe's validation roads; a column without an entry has no such line).
+    Bottom row: the cost and the three RMS metrics in % against sky-hook (0 = sky-hook, below
+    is better), the axis cut at the range of the second half of the runs (the first
+    evaluations of a run from scratch are tens of % off and would flatten the rest).
 
     Returns, per label, the final and the best row (by mean return), the number of
     evaluations and of seeds."""
