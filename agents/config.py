@@ -459,4 +459,5 @@ def load_run_config(run_dir: str | Path) -> dict[str, Any]:
         raise UserError(f"{path}: algo must be one of {ALGOS}, got {config['algo']!r}")
     config.setdefault("keep_best", False)  # a run from before keep_best kept nothing
     config.setdefault("best_by", "return")  # and one from before best_by ranked by return
+    config.setdefault("eval_in_background", False)  # and scored its curve in process
     return config
