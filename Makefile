@@ -25,6 +25,9 @@ $(STAMP): pyproject.toml
 	# no .pyc precompilation of the ~150 packages (torch alone is thousands of files): it halves
 	# the install, and Python compiles what it imports on first use
 	$(BIN)/python -m pip install --no-compile -e '.[dev]'
+	# numba's cache of the physics kernels, compiled once here (about a minute of CPU) rather
+	# than inside the first training's clock or in every pytest worker at once
+	$(BIN)/python -m agents.warmup
 	touch $(STAMP)
 
 # Training ends on validation roads; the benchmark it prints last, on the evaluation roads, is

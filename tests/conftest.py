@@ -35,16 +35,6 @@ def pytest_configure(config):
     at the same time (about 70 s of CPU each on a fresh clone)."""
     if hasattr(config, "workerinput") or not config.getoption("numprocesses", None):
         return
-    import gymnasium as gym
+    from agents.warmup import compile_kernels
 
-    import mr_suspension_env
-
-    for kwargs in ({}, {"damper": "bouc_wen"}):
-        env = gym.make(mr_suspension_env.ENV_ID, **kwargs)
-        env.reset(seed=0)
-        env.step(np.array([100.0], np.float32))
-        env.close()
-        envs = gym.make_vec(mr_suspension_env.ENV_ID, num_envs=2, **kwargs)
-        envs.reset(seed=0)
-        envs.step(np.full((2, 1), 100.0, np.float32))
-        envs.close()
+    compile_kernels(training_stacks=False)  # make's install step compiled the rest
