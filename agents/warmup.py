@@ -40,13 +40,13 @@ def compile_kernels(training_stacks: bool = True) -> float:
         envs.close()
     if not training_stacks:
         return time.perf_counter() - start
-    from .config import resolve_config
+    from .config import repo_path, resolve_config
     from .training import _make_env
 
     # the training stacks of make run's recipe and of the generalist's (randomised cars),
     # built as train() builds them, with their own number of cars (a large batch of cars
     # takes kernels of its own)
-    for conf in (None, "hyperparams/ppo_generalist.yml"):
+    for conf in (None, repo_path("hyperparams/ppo_generalist.yml")):
         config = resolve_config("ppo", conf=conf)
         venv = _make_env(config)
         venv.reset()
