@@ -27,14 +27,14 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --no-compile -e '.[dev]'
 	# numba's cache of the physics kernels, compiled once here (about a minute of CPU) rather
 	# than inside the first training's clock or in every pytest worker at once
-	$(BIN)/python -m agents.warmup
+	$(BIN)/python -m agents.cli.warmup
 	touch $(STAMP)
 
 # Training ends on validation roads; the benchmark it prints last, on the evaluation roads, is
 # train.py evaluate's, of the policy the run kept (best/: its best validation evaluation), on a
 # fresh folder each time so that a second run does not meet the first.
 run: $(STAMP)
-	dir=$$($(BIN)/python -c 'from agents.runs import fresh_run_dir; print(fresh_run_dir("results/ppo-seed0"))') && \
+	dir=$$($(BIN)/python -c 'from agents.training.runs import fresh_run_dir; print(fresh_run_dir("results/ppo-seed0"))') && \
 	$(BIN)/python train.py --run-dir $$dir && \
 	$(BIN)/python train.py evaluate --model $$dir/best --out $$dir
 

@@ -1,7 +1,7 @@
 """Controllers for ``MRQuarterCar-v0`` behind one protocol (SB3's ``predict``) and the
 standard benchmark that scores them all on the same roads."""
 
-from .baselines import (
+from agents.controllers.baselines import (
     ADD,
     SHADD,
     BaselineController,
@@ -12,16 +12,18 @@ from .baselines import (
     Passive,
     Skyhook,
 )
-from .evaluate import EVAL_SEED, all_baselines, bump_test, compare, evaluate, robustness
+from agents.evaluation.episodes import all_baselines, compare, evaluate
+from agents.evaluation.scenarios import bump_test, robustness
+from agents.seeds import EVAL_SEED
 
 
 def load_pretrained(name: str = "generalist"):
     """A shipped trained policy (``agents/pretrained/<name>``: ``"generalist"``, the
     default, or ``"specialist"``) behind the ``predict`` protocol: raw env observations in,
     yield forces in newtons out (normalisation inside); ``policy.env_kwargs`` holds the env
-    settings it needs. See :func:`agents.runs.load_pretrained`; imported on call, as it pulls
-    in torch."""
-    from .runs import load_pretrained as _load
+    settings it needs. See :func:`agents.training.runs.load_pretrained`; imported on call, as it
+    pulls in torch."""
+    from agents.training.runs import load_pretrained as _load
 
     return _load(name)
 

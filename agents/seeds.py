@@ -19,7 +19,7 @@ they load torch.
 
 from __future__ import annotations
 
-from .errors import UserError
+from agents.errors import UserError
 
 __all__ = ["EVAL_SEED", "RANGES", "TRAINING_SEED_LIMIT", "VALIDATION_SEED", "check"]
 

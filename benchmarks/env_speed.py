@@ -17,7 +17,8 @@ repetition so both see the same machine load; the table reports medians over rep
 4. Accuracy of the default settings against an independent 10 us solution, sample by sample
    (:mod:`benchmarks.core_accuracy`).
 5. PPO training throughput (SB3 PPO, MlpPolicy, ``torch.set_num_threads(1)``) on
-   ``agents.sb3.make_sb3_vec_env(16, seed=0)``, and the share of its wall time spent in the env.
+   ``agents.training.sb3.make_sb3_vec_env(16, seed=0)``, and the share of its wall time spent in the
+   env.
 
 Writes ``results/bench/env_speed.md`` and ``env_speed.json`` and prints the targets, each
 with whether it was met.
@@ -257,7 +258,7 @@ def bench_ppo(timesteps: int, n_steps: int) -> dict:
     import torch
     from stable_baselines3 import PPO
 
-    from agents.sb3 import make_sb3_vec_env
+    from agents.training.sb3 import make_sb3_vec_env
 
     torch.set_num_threads(1)
     # compile (or load from numba's cache) the env's kernels for SB3's action types first, on
@@ -268,7 +269,7 @@ def bench_ppo(timesteps: int, n_steps: int) -> dict:
         warm.step(np.zeros((16, 1), dtype=np.float32))
     warm.close()
     venv = make_sb3_vec_env(16, seed=0)
-    adapter = venv.unwrapped  # agents.sb3.MRQuarterCarSB3VecEnv
+    adapter = venv.unwrapped  # agents.training.sb3.MRQuarterCarSB3VecEnv
     timers = {"env stack": _Timer(venv.step_wait), "SB3 adapter": _Timer(adapter.step_wait)}
     venv.step_wait, adapter.step_wait = timers["env stack"], timers["SB3 adapter"]
     native = []
@@ -365,7 +366,7 @@ def to_markdown(res: dict) -> str:
     if isinstance(ppo, dict) and "steps_per_s" in ppo:
         lines += [
             "SB3 PPO (MlpPolicy, defaults but `n_steps`), `torch.set_num_threads(1)`, "
-            "`agents.sb3.make_sb3_vec_env(16, seed=0)`.",
+            "`agents.training.sb3.make_sb3_vec_env(16, seed=0)`.",
             "",
             "| timesteps | wall s | steps/s | native vector env | + SB3 adapter | "
             "whole env stack (+ VecMonitor, VecNormalize) | native env µs/vector step |",

@@ -32,23 +32,24 @@ from pathlib import Path
 import yaml
 
 from agents import load_pretrained
-from agents.baselines import Skyhook
-from agents.config import algo_class
-from agents.evaluate import (
+from agents.controllers.baselines import Skyhook
+from agents.evaluation.scenarios import (
     SIM_TO_REAL,
     out_of_distribution_scenarios,
     robustness_scenarios,
     versus_skyhook,
 )
-from agents.sb3 import LearnedPolicy, YieldForceMap
-from agents.training import load_policy, one_torch_thread
-from agents.tuning import VALIDATION_SEED
+from agents.training.config import algo_class
+from agents.training.policy import LearnedPolicy, one_torch_thread
+from agents.training.runs import load_policy
+from agents.training.tuning import VALIDATION_SEED
+from mr_suspension_env.wrappers import YieldForceMap
 
 LABELS = ("body acc", "tire load", "travel")
 
 
 DAMPER_CELLS = {"15 ms lag": SIM_TO_REAL["bingham_lag"], "Bouc-Wen": SIM_TO_REAL["bouc_wen"]}
-"""The sim-to-real cells (:data:`agents.evaluate.SIM_TO_REAL` but the Bingham one): the
+"""The sim-to-real cells (:data:`agents.evaluation.scenarios.SIM_TO_REAL` but the Bingham one): the
 nominal car on dampers the policies were not made for."""
 
 
@@ -58,7 +59,7 @@ def cells() -> dict[str, dict]:
 
 
 def cell_versus_skyhook(policy, n_roads: int, seed: int, **env_kwargs) -> list[float]:
-    """:func:`agents.evaluate.versus_skyhook` in one cell."""
+    """:func:`agents.evaluation.scenarios.versus_skyhook` in one cell."""
     return versus_skyhook(policy, {"cell": env_kwargs}, n_roads, seed)["cell"]
 
 
@@ -109,7 +110,8 @@ def main(argv=None) -> None:
         "--ood",
         action="store_true",
         help="the cells outside the generalist's training ranges "
-        "(agents.evaluate.out_of_distribution_scenarios) instead of the robustness cells",
+        "(agents.evaluation.scenarios.out_of_distribution_scenarios) instead of the robustness "
+        "cells",
     )
     args = ap.parse_args(argv)
     one_torch_thread()

@@ -13,7 +13,7 @@ PPO reads ``hyperparams/ppo.yml``, SAC ``hyperparams/sac.yml``; only ``n_timeste
 the recipe's own unless ``--ppo-steps``) and the evaluation interval (``eval_freq``,
 ``--points`` evaluations per run) change. The runs go to ``OUT/<algo>/seed<S>/`` (a fresh
 ``OUT/<algo>`` is required; a group an earlier call trained into ``OUT`` is drawn beside the
-new one), each with its ``learning_curve.csv`` (:class:`agents.callbacks.
+new one), each with its ``learning_curve.csv`` (:class:`agents.training.callbacks.
 BenchmarkCallback`: ``eval_roads`` validation roads from ``agents.seeds.VALIDATION_SEED``, the
 env's default reward). ``python train.py report`` draws the groups it finds in
 ``results/curves/``. Prints per algorithm the IQM of the final validation return with its 95 %
@@ -30,10 +30,12 @@ import time
 from pathlib import Path
 
 from agents import seeds
-from agents.callbacks import read_learning_curve
-from agents.config import resolve_config
-from agents.multiseed import dominates_skyhook, first_dominance, interval, iqm, train_seeds
+from agents.evaluation.statistics import interval, iqm
+from agents.evaluation.verdict import dominates_skyhook, first_dominance
 from agents.report import plot_learning_curves
+from agents.training.config import resolve_config
+from agents.training.curves import read_learning_curve
+from agents.training.seed_runs import train_seeds
 
 
 def main(argv=None) -> None:
@@ -122,7 +124,7 @@ def main(argv=None) -> None:
     groups = dict(sorted(groups.items()))
     references = {}
     if not args.no_bound:
-        from agents.oracle import bound
+        from agents.evaluation.oracle import bound
 
         # each group on its own curve's roads (the recipes' eval_roads differ)
         lines = {}

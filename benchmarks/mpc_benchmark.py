@@ -4,15 +4,19 @@
 
 Policies: passive, sky-hook, clipped LQR, ``MPC()`` (causal), ``MPC(preview=True)``, and the
 shipped ``load_pretrained("preview")`` and ``load_pretrained("generalist")``, all through
-:func:`agents.evaluate.compare` on the same evaluation roads (seeds ``EVAL_SEED`` + i). Prints
+:func:`agents.evaluation.episodes.compare` on the same evaluation roads (seeds ``EVAL_SEED`` + i).
+Prints
 
-1. the standard benchmark with the clairvoyant bound's row (:func:`agents.oracle.bound`, read
+1. the standard benchmark with the clairvoyant bound's row (:func:`agents.evaluation.oracle.bound`,
+read
    from ``results/oracle`` when cached) and the share of the sky-hook -> bound gap each policy
    closes; body acceleration, tire load and travel RMS in % of sky-hook's;
-2. the robustness cells (:func:`agents.evaluate.robustness_scenarios`): per cell the cost
+2. the robustness cells (:func:`agents.evaluation.scenarios.robustness_scenarios`): per cell the
+   cost
    (``-mean_return``) in % of sky-hook's in that cell, every controller keeping its design;
-3. the dampers of :data:`agents.evaluate.SIM_TO_REAL` (Bingham, 15 ms lag, Bouc-Wen): the same
-   cost ratio and :func:`agents.tables.sim_to_real_table`.
+3. the dampers of :data:`agents.evaluation.scenarios.SIM_TO_REAL` (Bingham, 15 ms lag, Bouc-Wen):
+the same
+   cost ratio and :func:`agents.evaluation.tables.sim_to_real_table`.
 
 Writes the rows to ``results/mpc/`` (CSV and JSON).
 """
@@ -28,23 +32,26 @@ import sys  # noqa: E402
 import time  # noqa: E402
 
 from agents import seeds  # noqa: E402
-from agents.baselines import ClippedLQR, Passive, Skyhook  # noqa: E402
-from agents.evaluate import (  # noqa: E402
+from agents.controllers.baselines import ClippedLQR, Passive, Skyhook  # noqa: E402
+from agents.controllers.mpc import benchmark_policies  # noqa: E402
+from agents.evaluation.episodes import compare  # noqa: E402
+from agents.evaluation.scenarios import (  # noqa: E402
     SIM_TO_REAL,
-    compare,
     robustness,
     robustness_scenarios,
-    save_results,
 )
-from agents.mpc import benchmark_policies  # noqa: E402
-from agents.tables import CORE_METRICS, sim_to_real_table  # noqa: E402
+from agents.evaluation.tables import (  # noqa: E402
+    CORE_METRICS,
+    save_results,  # noqa: E402
+    sim_to_real_table,
+)
 
 OUT = "results/mpc"
 
 
 def policies() -> dict:
-    from agents.runs import load_pretrained
-    from agents.training import one_torch_thread
+    from agents.training.policy import one_torch_thread
+    from agents.training.runs import load_pretrained
 
     one_torch_thread()
     return {
@@ -90,7 +97,7 @@ def cost_pivot(rows: list[dict]) -> str:
 
 
 def main(n_roads: int = 20) -> None:
-    from agents.oracle import bound, bound_rows
+    from agents.evaluation.oracle import bound, bound_rows
 
     seed = seeds.check("evaluation", seeds.EVAL_SEED, n_roads, name="n_roads")
     pols = policies()

@@ -1,4 +1,4 @@
-"""Decision time of :class:`agents.mpc.MPC`: one car, and a batch of 20 cars.
+"""Decision time of :class:`agents.controllers.mpc.MPC`: one car, and a batch of 20 cars.
 
     python -m benchmarks.mpc_speed            # ~1 min; one BLAS thread, one core
 
@@ -24,8 +24,8 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
 import mr_suspension_env  # noqa: E402
-from agents.baselines import ClippedLQR  # noqa: E402
-from agents.mpc import MPC, SHIPPED_PREVIEW  # noqa: E402
+from agents.controllers.baselines import ClippedLQR  # noqa: E402
+from agents.controllers.mpc import MPC, SHIPPED_PREVIEW  # noqa: E402
 from agents.seeds import VALIDATION_SEED  # noqa: E402
 
 SETTINGS = {

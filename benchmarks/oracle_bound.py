@@ -3,8 +3,8 @@
 Prints the optimiser's stages (cost vs iterations), the bound, sky-hook and the shipped policy
 relative to passive on the same roads, the share of the sky-hook -> bound gap each closes, and
 local-optimality evidence that tells the bound from a controller's own sequence
-(:func:`agents.oracle.local_optimality`: the projected gradient of the smoothed model's cost,
-and the best cost decrease of a descent line search replayed in the env, for the bound,
+(:func:`agents.evaluation.oracle.local_optimality`: the projected gradient of the smoothed model's
+cost, and the best cost decrease of a descent line search replayed in the env, for the bound,
 sky-hook and clipped LQR).
 
     python -m benchmarks.oracle_bound [--n-roads 20] [--seed 10000] [--no-cache]
@@ -19,8 +19,8 @@ import numpy as np
 import torch
 
 from agents import EVAL_SEED, Passive, Skyhook, all_baselines, evaluate, load_pretrained
-from agents.evaluate import run_episode
-from agents.oracle import bound, local_optimality
+from agents.evaluation.episodes import run_episode
+from agents.evaluation.oracle import bound, local_optimality
 
 
 def main(argv=None) -> None:

@@ -5,12 +5,12 @@ Tables (the standard benchmark's 20 evaluation roads, seeds 10000-10019, unless 
 1. **Standard benchmark** (ISO 8608 class C, 20 m/s): full-state sky-hook and the shipped
    generalist against their sensor counterparts on the production sensors
    (``observation="sensors"``, :class:`mr_suspension_env.sensors.Sensors` defaults): sky-hook
-   and the generalist behind the Kalman filter (:class:`agents.estimators.Estimated`), the
-   shipped sensor policy (``load_pretrained("sensors")``), sky-hook on band-limited
-   integrated acceleration (:func:`agents.estimators.integrated_skyhook`), and the passive
-   car; with the share of the gap between full-state sky-hook and the clairvoyant bound
-   (:func:`agents.oracle.bound`) each closes, in cost (-return).
-2. **Robustness** (the 11 cells of :func:`agents.evaluate.robustness_scenarios`, the
+   and the generalist behind the Kalman filter (:class:`agents.controllers.estimators.Estimated`),
+   the shipped sensor policy (``load_pretrained("sensors")``), sky-hook on band-limited
+   integrated acceleration (:func:`agents.controllers.estimators.integrated_skyhook`), and the
+   passive car; with the share of the gap between full-state sky-hook and the clairvoyant bound
+   (:func:`agents.evaluation.oracle.bound`) each closes, in cost (-return).
+2. **Robustness** (the 11 cells of :func:`agents.evaluation.scenarios.robustness_scenarios`, the
    estimators keeping the nominal car and road): the sensor policy against the Kalman
    sky-hook, body acceleration / tire load / travel RMS in % of the latter's; then the same
    with twice the sensor noise and twice the delay (``Sensors().scaled(2, 2)``).
@@ -33,15 +33,18 @@ import time
 from pathlib import Path
 
 from agents import Skyhook
-from agents.estimators import Estimated, integrated_skyhook
-from agents.evaluate import EVAL_SEED, evaluate, robustness_scenarios
-from agents.sensor_benchmark import (
+from agents.controllers.estimators import Estimated, integrated_skyhook
+from agents.evaluation.episodes import evaluate
+from agents.evaluation.partial_observability import (
     estimation_errors,
     partial_observability,
     partial_observability_table,
     sensor_controllers,
 )
-from agents.training import one_torch_thread
+from agents.evaluation.scenarios import robustness_scenarios
+from agents.seeds import EVAL_SEED
+from agents.training.policy import one_torch_thread
+from agents.training.runs import load_pretrained
 from mr_suspension_env.sensors import Sensors
 
 METRICS = ("rms_body_acc", "rms_tire_load", "rms_susp_defl")
@@ -51,14 +54,14 @@ FAULTS = Sensors(fault_rate=1.0, fault_duration=0.2)
 def standard(n_roads: int, seed: int, with_bound: bool) -> list[dict]:
     bound_return = None
     if with_bound:
-        from agents.oracle import bound
+        from agents.evaluation.oracle import bound
 
         bound_return = bound(n_roads, seed)["mean_return"]
-    return partial_observability(n_roads, seed, bound_return)
+    return partial_observability(load_pretrained, n_roads, seed, bound_return)
 
 
 def robustness(n_roads: int, seed: int, sensors: Sensors | None) -> dict[str, dict]:
-    pols = sensor_controllers(sensors)
+    pols = sensor_controllers(load_pretrained, sensors)
     out = {}
     cells = {"nominal": {}, **{k: v for k, v in robustness_scenarios().items() if k != "nominal"}}
     for label, kwargs in cells.items():
@@ -81,7 +84,7 @@ def errors(n_roads: int, seed: int) -> dict[str, dict]:
 
 def faults(n_roads: int, seed: int) -> dict[str, dict]:
     out = {}
-    for name, p in sensor_controllers().items():
+    for name, p in sensor_controllers(load_pretrained).items():
         # the same controller and estimator design; the env's sensors now fail
         faulty = Estimated(p.controller, type(p.estimator)(sensors=FAULTS))
         out[name] = {

@@ -1,9 +1,9 @@
 """Sim-to-real table: every controller designed or trained on the Bingham damper, on dampers
 it was not designed for.
 
-Scenarios (:data:`agents.evaluate.SIM_TO_REAL`), each on the standard benchmark (ISO 8608
-class C at 20 m/s, 20 roads of 10 s, evaluation seeds 10000-10019,
-:func:`agents.evaluate.sim_to_real`):
+Scenarios (:data:`agents.evaluation.scenarios.SIM_TO_REAL`), each on the standard benchmark (ISO
+8608 class C at 20 m/s, 20 roads of 10 s, evaluation seeds 10000-10019,
+:func:`agents.evaluation.scenarios.sim_to_real`):
 
 * ``bingham``: the Bingham damper the controllers were made for;
 * ``bingham_lag``: the same with a 15 ms first-order lag between command and yield force
@@ -14,9 +14,9 @@ class C at 20 m/s, 20 roads of 10 s, evaluation seeds 10000-10019,
 Policies: every baseline of :func:`agents.all_baselines` with its default gains, the
 shipped policies (:func:`agents.load_pretrained`: the generalist, the specialist and the
 preview policy, the last with the road preview it was trained with), and
-the generalist behind :class:`agents.compensation.StatePredictor` with its horizon for late
-dampers (:data:`agents.compensation.LATE_DAMPER_HORIZON`, chosen on validation roads by
-``experiments.prediction``; on the prompt damper (a) it is meant to run without it, and the
+the generalist behind :class:`agents.controllers.compensation.StatePredictor` with its horizon for
+late dampers (:data:`agents.controllers.compensation.LATE_DAMPER_HORIZON`, chosen on validation
+roads by ``experiments.prediction``; on the prompt damper (a) it is meant to run without it, and the
 row shows what prediction would cost there). Each
 metric (RMS body acceleration, dynamic tire load, suspension travel) is shown relative to the
 passive car and to sky-hook on the same roads and damper (negative: better).
@@ -33,9 +33,11 @@ import time
 from pathlib import Path
 
 from agents import all_baselines, load_pretrained
-from agents.compensation import LATE_DAMPER_HORIZON, StatePredictor
-from agents.evaluate import EVAL_SEED, sim_to_real, sim_to_real_table
-from agents.training import one_torch_thread
+from agents.controllers.compensation import LATE_DAMPER_HORIZON, StatePredictor
+from agents.evaluation.scenarios import sim_to_real
+from agents.evaluation.tables import sim_to_real_table
+from agents.seeds import EVAL_SEED
+from agents.training.policy import one_torch_thread
 
 
 def policies() -> dict:

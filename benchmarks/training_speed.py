@@ -23,8 +23,9 @@ from pathlib import Path
 
 from stable_baselines3.common.callbacks import BaseCallback
 
-from agents.config import resolve_config
-from agents.training import one_torch_thread, train
+from agents.training.config import resolve_config
+from agents.training.policy import one_torch_thread
+from agents.training.trainer import train
 
 # the earlier layouts of hyperparams/ppo.yml, everything else as now: 16 envs x 512 steps,
 # minibatch 2048, 10 epochs (the first recipe); 64 envs x 128 steps with minibatch 1024 and 5

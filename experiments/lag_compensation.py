@@ -2,8 +2,8 @@
 prompt one.
 
 For each compensation time constant ``tau_c`` (0: none) the policy runs behind
-:class:`agents.compensation.LagCompensated` on the nominal car with a 15 ms damper lag and
-on the prompt Bingham damper, each against plain ``Skyhook()`` on the same damper and roads
+:class:`agents.controllers.compensation.LagCompensated` on the nominal car with a 15 ms damper lag
+and on the prompt Bingham damper, each against plain ``Skyhook()`` on the same damper and roads
 (% vs sky-hook, negative: better; cost is the ratio of the returns' costs).
 
     python -m experiments.lag_compensation                       # the shipped generalist
@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import argparse
 
-from agents.compensation import LagCompensated
-from agents.training import one_torch_thread
+from agents.controllers.compensation import LagCompensated
+from agents.training.policy import one_torch_thread
 from benchmarks.generalist import DAMPER_CELLS, LABELS, cell_versus_skyhook, policies
 
 from . import common

@@ -1,5 +1,5 @@
-"""Validation sweep behind :class:`agents.mpc.MPC`'s defaults: formulation, horizon, force
-weight and terminal cost, on validation roads only (seeds ``VALIDATION_SEED`` +
+"""Validation sweep behind :class:`agents.controllers.mpc.MPC`'s defaults: formulation, horizon,
+force weight and terminal cost, on validation roads only (seeds ``VALIDATION_SEED`` +
 ``0 .. n_roads-1``), with the decision time of each setting.
 
     python -m experiments.mpc_validation [n_roads]   # default 20; 42 settings, ~3 min
@@ -21,9 +21,9 @@ import numpy as np
 
 import mr_suspension_env
 from agents import seeds
-from agents.baselines import ClippedLQR, Skyhook
-from agents.evaluate import evaluate
-from agents.mpc import MPC
+from agents.controllers.baselines import ClippedLQR, Skyhook
+from agents.controllers.mpc import MPC
+from agents.evaluation.episodes import evaluate
 from mr_suspension_env import model
 from mr_suspension_env.params import QuarterCarParams, RoadParams
 

@@ -25,11 +25,13 @@ from typing import Any
 
 import yaml
 
-from agents.cli import parse_set
-from agents.evaluate import CORE_METRICS as KEYS
-from agents.evaluate import all_baselines, evaluate
-from agents.training import REPO_ROOT, load_hyperparams, load_policy, resolve_config, train
-from agents.tuning import VALIDATION_SEED
+from agents.cli.main import parse_set
+from agents.evaluation.episodes import all_baselines, evaluate
+from agents.evaluation.tables import CORE_METRICS as KEYS
+from agents.training.config import REPO_ROOT, load_hyperparams, resolve_config
+from agents.training.runs import load_policy
+from agents.training.trainer import train
+from agents.training.tuning import VALIDATION_SEED
 from benchmarks.generalist import checkpoint_policies
 
 from . import common

@@ -1,4 +1,5 @@
-"""Choosing the prediction horizon of :class:`agents.compensation.StatePredictor` for a damper.
+"""Choosing the prediction horizon of :class:`agents.controllers.compensation.StatePredictor` for a
+damper.
 
 For each damper cell (the nominal car with a 15 ms response lag, the Bouc-Wen damper, the
 prompt Bingham damper for what prediction costs there, and any ``--lag-ms`` lags) and each
@@ -11,7 +12,7 @@ travel (the rule that chose the shipped generalist's checkpoint). The script pri
 horizon per cell and the one for every late damper at once: the largest smallest score over
 the two sim-to-real cells (the 15 ms lag and the Bouc-Wen damper on the nominal car; the
 extra cells of ``--lag-ms`` and ``--car-cells`` are shown, not used). For the shipped
-generalist that is :data:`agents.compensation.LATE_DAMPER_HORIZON`.
+generalist that is :data:`agents.controllers.compensation.LATE_DAMPER_HORIZON`.
 
     python -m experiments.prediction                          # the shipped generalist
     python -m experiments.prediction skyhook --horizons 0 2 4 6
@@ -28,10 +29,10 @@ import dataclasses
 
 import numpy as np
 
-from agents.baselines import Skyhook
-from agents.compensation import StatePredictor
-from agents.evaluate import robustness_scenarios
-from agents.training import one_torch_thread
+from agents.controllers.baselines import Skyhook
+from agents.controllers.compensation import StatePredictor
+from agents.evaluation.scenarios import robustness_scenarios
+from agents.training.policy import one_torch_thread
 from benchmarks.generalist import DAMPER_CELLS, LABELS, policies
 from mr_suspension_env import QuarterCarParams
 

@@ -4,11 +4,11 @@ trained with ``preview_distance = d`` closes, for each ``d``.
     python -m experiments.preview_gap 0=RUN_DIR 0.5=RUN_DIR 1=RUN_DIR 2=RUN_DIR 4=RUN_DIR
 
 Each ``d=RUN_DIR`` is a ``train.py`` run trained with that preview (the run's config holds it;
-``agents.training.load_policy`` returns it in ``policy.env_kwargs``, and the evaluation runs
-the env with it). Every policy, sky-hook and the bound (:func:`agents.oracle.bound`, cached in
-``results/oracle/``) meet the same validation roads (``--seed``, default
-``agents.tuning.VALIDATION_SEED``; ``--n-roads``, default 20): the preview does not change the
-road. Cost = -mean return (the env's default weights); gap closed =
+``agents.training.runs.load_policy`` returns it in ``policy.env_kwargs``, and the evaluation runs
+the env with it). Every policy, sky-hook and the bound (:func:`agents.evaluation.oracle.bound`,
+cached in ``results/oracle/``) meet the same validation roads (``--seed``, default
+``agents.training.tuning.VALIDATION_SEED``; ``--n-roads``, default 20): the preview does not change
+the road. Cost = -mean return (the env's default weights); gap closed =
 ``(cost_skyhook - cost) / (cost_skyhook - cost_bound)``. Prints the table and writes
 ``docs/figures/preview_gap.png`` (``--figure``).
 """
@@ -18,10 +18,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from agents.baselines import Skyhook
-from agents.evaluate import CORE_METRICS, evaluate
-from agents.oracle import bound
-from agents.training import load_policy
+from agents.controllers.baselines import Skyhook
+from agents.evaluation.episodes import evaluate
+from agents.evaluation.oracle import bound
+from agents.evaluation.tables import CORE_METRICS
+from agents.training.runs import load_policy
 
 from . import common
 

@@ -28,9 +28,9 @@ import math
 
 import numpy as np
 
-from agents.baselines import Skyhook
-from agents.evaluate import run_episode
-from agents.training import one_torch_thread
+from agents.controllers.baselines import Skyhook
+from agents.evaluation.episodes import run_episode
+from agents.training.policy import one_torch_thread
 from benchmarks.generalist import DAMPER_CELLS, LABELS, cells, policies
 
 from . import common

@@ -5,8 +5,8 @@ shipped sensor policy must pass, applied to run folders before one is shipped.
 
 For each candidate (a run folder trained behind the Kalman filter, ``estimator: kalman``;
 ``generalist`` for the shipped full-state generalist behind the filter) and each of the 11
-robustness cells (:func:`agents.evaluate.robustness_scenarios`), on the default sensors and
-on sensors twice as noisy and late (``Sensors().scaled(2, 2)``): body acceleration, tire
+robustness cells (:func:`agents.evaluation.scenarios.robustness_scenarios`), on the default sensors
+and on sensors twice as noisy and late (``Sensors().scaled(2, 2)``): body acceleration, tire
 load and travel RMS in % of ``Estimated(Skyhook(2000))``'s on the same sensors and roads.
 Prints one table per candidate, the cells where it is worse and its largest excess over
 the 22 cells. Validation roads only (``--seed`` below 10000).
@@ -18,10 +18,12 @@ import argparse
 from pathlib import Path
 
 from agents import Skyhook
-from agents.estimators import Estimated
-from agents.evaluate import CORE_METRICS, evaluate, robustness_scenarios
-from agents.runs import load_policy, load_pretrained
-from agents.training import one_torch_thread
+from agents.controllers.estimators import Estimated
+from agents.evaluation.episodes import evaluate
+from agents.evaluation.scenarios import robustness_scenarios
+from agents.evaluation.tables import CORE_METRICS
+from agents.training.policy import one_torch_thread
+from agents.training.runs import load_policy, load_pretrained
 from mr_suspension_env.sensors import Sensors
 
 from . import common

@@ -7,12 +7,12 @@ training again.
 
 A run's training is deterministic and its learning rate constant (``make run``'s recipe), so
 a run stopped at budget B would have made the same evaluations up to B: its kept policy is
-the one ``keep_best`` picks (:func:`agents.multiseed.selection_rank` with the run's
+the one ``keep_best`` picks (:func:`agents.evaluation.verdict.selection_rank` with the run's
 ``best_by``) among the learning-curve rows up to B, and that evaluation's checkpoint (model
 and VecNormalize statistics, ``checkpoint_freq`` equal to the evaluation interval) is that
 policy. Each budget's runs are rebuilt as run folders stopped there (config, the kept
 checkpoint, the learning curve up to the budget) and scored by the multi-seed table's own
-code (:func:`agents.multiseed.seed_rows`) on the validation roads given (``--seed``,
+code (:func:`agents.training.seed_runs.seed_rows`) on the validation roads given (``--seed``,
 ``--n-roads``), as ``train.py seeds --validation`` scores the kept ones.
 """
 
@@ -24,10 +24,11 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from agents.callbacks import CURVE_COLUMNS, read_learning_curve
-from agents.config import SCHEDULES, load_run_config
-from agents.multiseed import format_seed_table, seed_rows, selection_rank, summary
-from agents.training import one_torch_thread
+from agents.evaluation.verdict import selection_rank
+from agents.training.config import SCHEDULES, load_run_config
+from agents.training.curves import CURVE_COLUMNS, read_learning_curve
+from agents.training.policy import one_torch_thread
+from agents.training.seed_runs import format_seed_table, seed_rows, summary
 
 from . import common
 
@@ -49,7 +50,8 @@ def curve_up_to(run_dir: Path, budget: int) -> list[dict]:
 
 def kept_at(run_dir: Path, budget: int) -> dict:
     """The learning-curve row ``keep_best`` would have kept had the run stopped at
-    ``budget`` steps (:func:`agents.multiseed.selection_rank` with the run's ``best_by``)."""
+    ``budget`` steps (:func:`agents.evaluation.verdict.selection_rank` with the run's
+    ``best_by``)."""
     best_by = load_run_config(run_dir)["best_by"]
     return max(curve_up_to(run_dir, budget), key=lambda r: selection_rank(r, best_by))
 

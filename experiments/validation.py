@@ -3,7 +3,7 @@
     python -m experiments.validation lqr-sweep          # the BC teacher's weights (~1 min)
     python -m experiments.validation checkpoints DIR    # a run's checkpoints, e.g. the SAC budget
 
-Both score on the validation roads (``--seed``, default ``agents.tuning.VALIDATION_SEED``;
+Both score on the validation roads (``--seed``, default ``agents.training.tuning.VALIDATION_SEED``;
 ``--n-roads``, default 40), never on the evaluation seeds, with the env's default reward.
 """
 
@@ -15,9 +15,9 @@ import itertools
 from collections.abc import Callable
 from pathlib import Path
 
-from agents.baselines import ClippedLQR, Skyhook
-from agents.evaluate import CORE_METRICS as KEYS
-from agents.evaluate import evaluate
+from agents.controllers.baselines import ClippedLQR, Skyhook
+from agents.evaluation.episodes import evaluate
+from agents.evaluation.tables import CORE_METRICS as KEYS
 from benchmarks.generalist import checkpoint_policies
 
 from . import common

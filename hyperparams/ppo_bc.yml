@@ -28,7 +28,7 @@ project:
   MRQuarterCar-v0:
     # a checkpoint every this many env steps (and at least every few minutes, and at the end)
     checkpoint_freq: 200_000
-    # behaviour-cloning warm start (agents.cloning.behaviour_clone). The teacher's gains were
+    # behaviour-cloning warm start (agents.training.cloning.behaviour_clone). The teacher's gains were
     # chosen on validation roads (seeds 2000-2039, never the evaluation seeds 10000+): among
     # the clipped-LQR weights within 0.1 % of the best mean return, the one that
     # Pareto-dominates sky-hook with the largest smallest margin (README, "How the shipped

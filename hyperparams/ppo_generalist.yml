@@ -33,7 +33,7 @@ project:
     checkpoint_freq: 500_000
     pretrain: {}  # nothing is cloned
     # The network reads the observation divided by its running RMS over the episode
-    # (agents.sb3.rms_update): with the damping map the policy is homogeneous of degree one,
+    # (agents.training.sb3.rms_update): with the damping map the policy is homogeneous of degree one,
     # so it acts alike on every ISO 8608 class and speed, and it still sees how large the
     # current motion is against the road's usual one.
     observation: running_rms

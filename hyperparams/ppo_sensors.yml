@@ -1,8 +1,8 @@
 # The shipped sensor policy (agents.load_pretrained("sensors")): the shipped generalist
 # fine-tuned on what a control unit can know. It trains on the production sensors
 # (observation: sensors, the defaults of mr_suspension_env.sensors.Sensors) through the Kalman
-# filter of agents.estimators (the network and the damping map read its estimate of the
-# state; the policy runs behind agents.estimators.Estimated), starting from the generalist's
+# filter of agents.controllers.estimators (the network and the damping map read its estimate of the
+# state; the policy runs behind agents.controllers.estimators.Estimated), starting from the generalist's
 # network, optimiser and VecNormalize statistics (init_from), with the learning rate falling
 # linearly from 1e-4 and a training travel weight of 1.25 (the generalist trained with 2.2).
 # Shipped: `python train.py --conf-file hyperparams/ppo_sensors.yml`, seed 0, its checkpoint
@@ -41,7 +41,7 @@ project:
     pretrain: {}  # nothing is cloned
     init_from: agents/pretrained/generalist
     # The network reads the observation divided by its running RMS over the episode
-    # (agents.sb3.rms_update), as the generalist's does.
+    # (agents.training.sb3.rms_update), as the generalist's does.
     observation: running_rms
     estimator: kalman
     # per episode and per pair of cars: speed, all masses, all stiffnesses (the generalist's

@@ -231,7 +231,7 @@ class Sensors:
 
 def reading_valid(readings: np.ndarray, ranges: np.ndarray) -> np.ndarray:
     """Which readings (..., 3) a control unit can trust on their own: finite and within the
-    sensor's range (a frozen sensor needs the history: see ``agents.estimators``)."""
+    sensor's range (a frozen sensor needs the history: see ``agents.controllers.estimators``)."""
     r = np.asarray(readings, dtype=np.float64)
     with np.errstate(invalid="ignore"):
         return np.isfinite(r) & (np.abs(r) <= ranges)

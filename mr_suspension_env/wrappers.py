@@ -91,8 +91,8 @@ class YieldForceMap:
     ``mode="clipped"``: the policy asks for a force ``u = cap sgn(a) |a|^p`` on the wheel
     (``-u`` on the body) and the damper gives what it can: ``Fy = |u|`` where
     ``u (x2' - x1') >= 0``, else 0 (the clipped-optimal rule of sky-hook, paper eq. 17, and of
-    :class:`agents.baselines.ClippedLQR`; with ``p = 1`` a policy linear in the state is a
-    clipped linear law). ``a = 0`` is the passive car.
+    :class:`agents.controllers.baselines.ClippedLQR`; with ``p = 1`` a policy linear in the state is
+    a clipped linear law). ``a = 0`` is the passive car.
 
     ``a`` outside [-1, 1] is clipped (SAC squashes, PPO's Gaussian does not). Forces beyond
     ``Fy_max`` are clipped by the env.

@@ -35,6 +35,6 @@ def pytest_configure(config):
     at the same time (about 70 s of CPU each on a fresh clone)."""
     if hasattr(config, "workerinput") or not config.getoption("numprocesses", None):
         return
-    from agents.warmup import compile_kernels
+    from agents.cli.warmup import compile_kernels
 
     compile_kernels(training_stacks=False)  # make's install step compiled the rest

@@ -9,7 +9,7 @@ import scipy.linalg
 from conftest import first_order, mck
 
 import mr_suspension_env
-from agents.baselines import (
+from agents.controllers.baselines import (
     ADD,
     SHADD,
     ClippedLQR,
@@ -20,7 +20,7 @@ from agents.baselines import (
     Skyhook,
     lqr_model,
 )
-from agents.evaluate import all_baselines
+from agents.evaluation.episodes import all_baselines
 from mr_suspension_env import _core, model
 from mr_suspension_env.env import OBSERVATION_NAMES
 from mr_suspension_env.params import QuarterCarParams, RoadParams

@@ -9,19 +9,23 @@ import math
 import numpy as np
 import pytest
 
-import agents.callbacks as callbacks
-from agents.baselines import ClippedLQR, Passive, Skyhook
-from agents.callbacks import CURVE_COLUMNS, BenchmarkCallback, read_learning_curve
-from agents.evaluate import all_baselines, evaluate
-from agents.multiseed import (
+import agents.training.progress as progress
+from agents.controllers.baselines import ClippedLQR, Passive, Skyhook
+from agents.errors import UserError
+from agents.evaluation.episodes import all_baselines, evaluate
+from agents.evaluation.verdict import (
     dominates_skyhook,
     return_margin,
     selection_rank,
     smallest_margin,
 )
-from agents.sb3 import YieldForceMap
 from agents.seeds import VALIDATION_SEED
-from agents.training import UserError, load_policy, resolve_config, train
+from agents.training.callbacks import BenchmarkCallback
+from agents.training.config import resolve_config
+from agents.training.curves import CURVE_COLUMNS, read_learning_curve
+from agents.training.runs import load_policy
+from agents.training.trainer import train
+from mr_suspension_env.wrappers import YieldForceMap
 
 SHORT = {"episode_seconds": 0.5}
 # curves scored in process (make run's background scoring has a test of its own)
@@ -36,12 +40,12 @@ def bars(monkeypatch):
     """Every bar the training code opens, drawn into a string instead of the terminal."""
     opened = []
 
-    class Recording(callbacks.tqdm):
+    class Recording(progress.tqdm):
         def __init__(self, *args, **kwargs):
             super().__init__(*args, file=io.StringIO(), **kwargs)
             opened.append(self)
 
-    monkeypatch.setattr(callbacks, "tqdm", Recording)
+    monkeypatch.setattr(progress, "tqdm", Recording)
     return opened
 
 

@@ -11,8 +11,8 @@ import importlib
 import pytest
 
 from agents import seeds
-from agents.cli import main
-from agents.cli_args import build_parser
+from agents.cli.args import build_parser
+from agents.cli.main import main
 
 TINY = ["--set", "n_envs=4", "--set", "n_steps=64", "--set", "batch_size=128",
         "--set", "pretrain={}", "--set", "eval_in_background=false",
@@ -164,7 +164,8 @@ def test_without_run_dir_each_run_gets_a_fresh_numbered_folder(cwd, capsys):
 
 def test_training_reads_validation_roads_and_evaluate_the_evaluation_roads(cwd, monkeypatch):
     seen = []
-    evaluation = importlib.import_module("agents.evaluate")  # agents.evaluate is the function
+    evaluation = importlib.import_module("agents.evaluation.episodes")
+    scenarios = importlib.import_module("agents.evaluation.scenarios")  # the bump's episode
     real = evaluation.run_episode
 
     def spy(policy, n_cars, seed, *args, **kwargs):
@@ -172,6 +173,7 @@ def test_training_reads_validation_roads_and_evaluate_the_evaluation_roads(cwd, 
         return real(policy, n_cars, seed, *args, **kwargs)
 
     monkeypatch.setattr(evaluation, "run_episode", spy)
+    monkeypatch.setattr(scenarios, "run_episode", spy)
     argv = [*(a for a in TINY if a != "--no-benchmark"), "--set", "eval_freq=128"]
     argv += ["--set", "eval_roads=2"]
     assert main(["--timesteps", "256", "--run-dir", "run", "--n-roads", "2", *argv]) == 0

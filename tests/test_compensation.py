@@ -1,4 +1,4 @@
-"""agents.compensation: LagCompensated's lag model is the env's lag, and it inverts it;
+"""agents.controllers.compensation: LagCompensated's lag model is the env's lag, and it inverts it;
 StatePredictor's prediction is the car's motion (the env's, and a fine ODE solution's)."""
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ import scipy.integrate
 
 import mr_suspension_env
 from agents import load_pretrained
-from agents.baselines import Passive, Skyhook
-from agents.compensation import LagCompensated, StatePredictor
+from agents.controllers.baselines import Passive, Skyhook
+from agents.controllers.compensation import LagCompensated, StatePredictor
 from mr_suspension_env import QuarterCarParams, model
 
 TAU = 0.015

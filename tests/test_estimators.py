@@ -1,5 +1,5 @@
-"""State estimators for the sensor observation (agents.estimators), checked against the true
-state the env reports (``info["true_observation"]``) and against the filters' own theory."""
+"""State estimators for the sensor observation (agents.controllers.estimators), checked against the
+true state the env reports (``info["true_observation"]``) and against the filters' own theory."""
 
 from __future__ import annotations
 
@@ -11,9 +11,9 @@ import pytest
 import scipy.signal
 
 import mr_suspension_env
-from agents.baselines import Skyhook
-from agents.estimators import Estimated, IntegratingEstimator, KalmanEstimator
-from agents.sensor_benchmark import estimation_errors
+from agents.controllers.baselines import Skyhook
+from agents.controllers.estimators import Estimated, IntegratingEstimator, KalmanEstimator
+from agents.evaluation.partial_observability import estimation_errors
 from mr_suspension_env import QuarterCarParams, Sensors
 from mr_suspension_env.env import OBSERVATION_INDEX as OBS
 from mr_suspension_env.sensors import reading_valid

@@ -9,24 +9,19 @@ import math
 import numpy as np
 import pytest
 
-from agents.baselines import ADD, Passive, Skyhook
-from agents.cli import main
-from agents.evaluate import (
+from agents.cli.main import main
+from agents.controllers.baselines import ADD, Passive, Skyhook
+from agents.evaluation.episodes import compare, evaluate, run_episode
+from agents.evaluation.scenarios import bump_test, robustness, sim_to_real
+from agents.evaluation.tables import (
     BENCHMARK_METRICS,
-    EVAL_SEED,
-    bump_test,
-    compare,
-    evaluate,
     format_pivot,
     format_table,
-    pareto_dominates,
-    robustness,
-    run_episode,
     save_results,
-    sim_to_real,
     sim_to_real_table,
-    verdict,
 )
+from agents.evaluation.verdict import pareto_dominates, verdict
+from agents.seeds import EVAL_SEED
 
 SHORT = {"episode_seconds": 1.0}
 

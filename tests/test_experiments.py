@@ -43,7 +43,7 @@ def _curve_run(tmp_path, learning_rate):
 
     import yaml
 
-    from agents.callbacks import CURVE_COLUMNS
+    from agents.training.curves import CURVE_COLUMNS
 
     run = tmp_path / "seed0"
     run.mkdir(parents=True)

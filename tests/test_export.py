@@ -12,8 +12,11 @@ import pytest
 
 pytest.importorskip("onnxruntime", reason="the export extra is not installed")
 
-from agents.export import NumpyPolicy, check_export, export_onnx, onnx_inputs  # noqa: E402
-from agents.training import PRETRAINED_DIR, load_policy, resolve_config, train  # noqa: E402
+from agents.export.graph import NumpyPolicy
+from agents.export.onnx import check_export, export_onnx, onnx_inputs  # noqa: E402
+from agents.training.config import resolve_config
+from agents.training.runs import PRETRAINED_DIR, load_policy
+from agents.training.trainer import train  # noqa: E402
 from mr_suspension_env.env import OBSERVATION_NAMES  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -109,7 +112,7 @@ def test_a_graph_with_a_prediction_horizon_is_the_policy_behind_the_predictor(tm
     policy; the same for the numpy forward."""
     import onnxruntime as ort
 
-    from agents.compensation import StatePredictor
+    from agents.controllers.compensation import StatePredictor
 
     policy = load_policy(PRETRAINED_DIR / "generalist")
     path = export_onnx(policy, tmp_path / "ahead.onnx", horizon=0.006)
@@ -133,8 +136,8 @@ def test_a_graph_with_a_prediction_horizon_is_the_policy_behind_the_predictor(tm
 
 
 def test_the_prediction_is_a_linear_map_of_the_observation():
-    from agents.baselines import Passive
-    from agents.compensation import StatePredictor
+    from agents.controllers.baselines import Passive
+    from agents.controllers.compensation import StatePredictor
 
     pred = StatePredictor(Passive(), 0.008)
     rng = np.random.default_rng(9)
@@ -196,7 +199,7 @@ def test_onnx_runs_without_torch_or_sb3(tmp_path, damping_ppo):
 
 
 def test_cli_export_reports_check_and_latency(tmp_path, damping_ppo, capsys):
-    from agents.cli import main
+    from agents.cli.main import main
 
     out = tmp_path / "p.onnx"
     assert main(["export", "--model", str(damping_ppo[0]), "--out", str(out)]) == 0
@@ -216,7 +219,7 @@ def test_cli_export_reports_check_and_latency(tmp_path, damping_ppo, capsys):
     ],
 )
 def test_cli_export_refuses_bad_paths(tmp_path, monkeypatch, capsys, args, culprit):
-    from agents.cli import main
+    from agents.cli.main import main
 
     monkeypatch.chdir(tmp_path)
     assert main(["export", *args]) == 2
@@ -244,8 +247,8 @@ def sensor_ppo(tmp_path_factory):
 def test_sensor_policy_graph_carries_the_kalman_filter(tmp_path, sensor_ppo):
     # one graph: readings and both memories in, force and both memories out; on faulty
     # sensor episodes (the fallback included) it equals predict, and NumpySensorPolicy too
-    from agents.estimators import Estimated
-    from agents.export_sensors import check_sensor_export
+    from agents.controllers.estimators import Estimated
+    from agents.export.sensors import check_sensor_export
 
     _, policy = sensor_ppo
     assert isinstance(policy, Estimated)

@@ -16,10 +16,10 @@ import pytest
 import yaml
 from stable_baselines3 import PPO
 
-from agents.cli import main
-from agents.config import load_run_config, resolve_config
-from agents.runs import atomic_write
-from agents.training import train
+from agents.cli.main import main
+from agents.files import atomic_write
+from agents.training.config import load_run_config, resolve_config
+from agents.training.trainer import train
 
 ROOT = Path(__file__).resolve().parent.parent
 SHORT = {"episode_seconds": 0.5}

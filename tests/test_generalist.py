@@ -16,22 +16,12 @@ import pytest
 import torch
 from stable_baselines3 import PPO
 
-from agents.baselines import Skyhook
-from agents.evaluate import evaluate
-from agents.sb3 import (
-    LearnedPolicy,
-    MRQuarterCarSB3VecEnv,
-    Randomization,
-    make_sb3_vec_env,
-    network_input,
-)
-from agents.training import (
-    PRETRAINED_DIR,
-    SHIPPED,
-    load_pretrained,
-    load_run_config,
-    resolve_config,
-)
+from agents.controllers.baselines import Skyhook
+from agents.evaluation.episodes import evaluate
+from agents.training.config import load_run_config, resolve_config
+from agents.training.policy import LearnedPolicy, Randomization, network_input
+from agents.training.runs import PRETRAINED_DIR, SHIPPED, load_pretrained
+from agents.training.sb3 import MRQuarterCarSB3VecEnv, make_sb3_vec_env
 from mr_suspension_env.sensors import Sensors
 from mr_suspension_env.wrappers import (
     DampingMapAction,
@@ -186,7 +176,7 @@ def test_shipped_policies_by_name():
 def _check_memory_glue(kw, fm):
     """running_rms: the glue's observations are network_input of the raw ones with the
     episode's running mean square, restarted at each episode."""
-    from agents.sb3 import rms_update
+    from agents.training.policy import rms_update
 
     mine = MRQuarterCarSB3VecEnv(2, kw, fm, seed=5, observation="running_rms")
     raw = MRQuarterCarSB3VecEnv(2, kw, fm, seed=5)
@@ -270,7 +260,7 @@ def test_a_command_reading_policy_carries_its_command_as_state():
 
 
 def test_the_skyhook_map_at_zero_is_the_papers_skyhook_and_scales_its_gain():
-    from agents.baselines import Skyhook
+    from agents.controllers.baselines import Skyhook
     from mr_suspension_env.wrappers import SkyhookMapAction
 
     fm = YieldForceMap(2000.0, 2.0, "skyhook")
@@ -335,7 +325,7 @@ def test_running_rms_command_input_is_homogeneous_of_degree_zero():
 def test_the_clipped_map_of_a_linear_policy_is_clipped_lqr_and_round_trips():
     """u = cap a: with a = -K z / cap the map gives exactly ClippedLQR's yield force (the
     clipped-optimal rule, paper eq. 17), a = 0 is passive, and to_action inverts it."""
-    from agents.baselines import ClippedLQR
+    from agents.controllers.baselines import ClippedLQR
 
     lqr = ClippedLQR()
     obs = np.random.default_rng(5).normal(size=(256, 9)) * observation_scales()

@@ -19,9 +19,10 @@ from pathlib import Path
 import pytest
 
 from agents import all_baselines, load_pretrained
-from agents.evaluate import compare, format_table
-from agents.mpc import benchmark_policies
-from agents.oracle import bound, bound_rows
+from agents.controllers.mpc import benchmark_policies
+from agents.evaluation.episodes import compare
+from agents.evaluation.oracle import bound, bound_rows
+from agents.evaluation.tables import format_table
 
 pytestmark = pytest.mark.slow
 
@@ -38,7 +39,7 @@ ROWS = {  # the README's row label -> the policy's name in the recomputed table
     "**shipped generalist (PPO)**": "generalist",
     "specialist (SAC, class C only)": "specialist",
     "**shipped preview policy** (road 4 m ahead)": "preview",
-    "MPC, causal (`agents.mpc.MPC()`)": "mpc",
+    "MPC, causal (`agents.controllers.mpc.MPC()`)": "mpc",
     "MPC, road 4 m ahead (`MPC(preview=True)`)": "mpc_preview",
     "**clairvoyant bound** (knows the road; not causal)": "bound",
 }
@@ -96,11 +97,14 @@ def test_the_robustness_cells_are_what_benchmarks_generalist_prints():
 
 
 def test_the_partial_observability_table_is_what_the_benchmark_prints():
-    from agents.sensor_benchmark import partial_observability, partial_observability_table
+    from agents.evaluation.partial_observability import (
+        partial_observability,
+        partial_observability_table,
+    )
 
     header = "| policy | observes |"
     readme = _markdown_rows((ROOT / "README.md").read_text(), header)
-    rows = partial_observability(20, 10_000, bound(20)["mean_return"])
+    rows = partial_observability(load_pretrained, 20, 10_000, bound(20)["mean_return"])
     printed = _markdown_rows(partial_observability_table(rows), header)
     assert readme == printed
 

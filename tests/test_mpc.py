@@ -1,5 +1,5 @@
-"""Model-predictive control (agents.mpc): the condensed QP against the Riccati recursion and
-the continuous LQR, the box-QP solver against OSQP and its KKT conditions, the prediction
+"""Model-predictive control (agents.controllers.mpc): the condensed QP against the Riccati recursion
+and the continuous LQR, the box-QP solver against OSQP and its KKT conditions, the prediction
 model against the physics core, the semi-active constraint, batching, preview and arguments."""
 
 from __future__ import annotations
@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 import yaml
 
-from agents.baselines import ClippedLQR
-from agents.evaluate import evaluate
-from agents.mpc import MPC, box_qp
+from agents.controllers.baselines import ClippedLQR
+from agents.controllers.mpc import MPC, box_qp
+from agents.evaluation.episodes import evaluate
 from agents.seeds import VALIDATION_SEED
 from mr_suspension_env import model
 from mr_suspension_env.env import OBSERVATION_NAMES
@@ -345,7 +345,7 @@ def test_preview_beats_causal_on_validation_roads():
 def test_cli_baselines_adds_the_mpc_rows(tmp_path, monkeypatch):
     import json
 
-    from agents.cli import main
+    from agents.cli.main import main
 
     monkeypatch.chdir(tmp_path)
     argv = ["baselines", "--mpc", "--n-roads", "1", "--no-robustness", "--out", "out"]
@@ -362,10 +362,10 @@ def test_docs_evaluation_table_is_what_the_benchmark_gives():
     # (the bound is read from results/oracle when cached, else optimised: minutes)
     import re
 
-    from agents.baselines import Passive, Skyhook
-    from agents.evaluate import compare
-    from agents.mpc import benchmark_policies
-    from agents.oracle import bound, bound_rows
+    from agents.controllers.baselines import Passive, Skyhook
+    from agents.controllers.mpc import benchmark_policies
+    from agents.evaluation.episodes import compare
+    from agents.evaluation.oracle import bound, bound_rows
 
     text = (Path(__file__).parents[1] / "docs/mpc.md").read_text()
     section = text.split("## Results on the evaluation roads")[1].split("## Model mismatch")[0]

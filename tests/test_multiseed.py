@@ -6,14 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from agents.multiseed import (
-    curve_band,
-    first_dominance,
-    format_seed_table,
-    interval,
-    iqm,
-    summary,
-)
+from agents.evaluation.statistics import curve_band, interval, iqm
+from agents.evaluation.verdict import first_dominance
+from agents.training.seed_runs import format_seed_table, summary
 
 
 def test_iqm_is_the_mean_of_the_middle_half():

@@ -11,8 +11,8 @@ import torch
 
 import mr_suspension_env
 from agents import Skyhook, all_baselines, evaluate
-from agents.evaluate import compare, run_episode
-from agents.oracle import (
+from agents.evaluation.episodes import compare, run_episode
+from agents.evaluation.oracle import (
     ReplayPolicy,
     TorchCar,
     bound,

@@ -12,23 +12,24 @@ import pytest
 from PIL import Image
 from test_analysis import _seed_laplace
 
-from agents.baselines import Skyhook
-from agents.callbacks import read_learning_curve
-from agents.compensation import StatePredictor
-from agents.evaluate import (
-    EVAL_SEED,
-    all_baselines,
+from agents.controllers.baselines import Skyhook
+from agents.controllers.compensation import StatePredictor
+from agents.controllers.mpc import benchmark_policies
+from agents.evaluation.episodes import all_baselines, compare
+from agents.evaluation.oracle import bound
+from agents.evaluation.partial_observability import partial_observability, sensor_controllers
+from agents.evaluation.scenarios import (
     bump_table,
-    compare,
     out_of_distribution_scenarios,
     sim_to_real,
     versus_skyhook,
 )
-from agents.mpc import benchmark_policies
-from agents.oracle import bound
 from agents.report import BUMP, C_SKY_BODE, find_learning_curves, make_report, simulate
-from agents.sensor_benchmark import partial_observability, sensor_controllers
-from agents.training import resolve_config, train
+from agents.seeds import EVAL_SEED
+from agents.training.config import resolve_config
+from agents.training.curves import read_learning_curve
+from agents.training.runs import load_pretrained
+from agents.training.trainer import train
 from mr_suspension_env import QuarterCarParams
 from mr_suspension_env.analysis import frequency_response
 
@@ -221,7 +222,7 @@ def counted():
     """The fast report's simulation, and every run_episode call it made (policy, roads,
     settings)."""
     # the module, not the function agents/__init__.py exports under the same name
-    evaluate_module = importlib.import_module("agents.evaluate")
+    evaluate_module = importlib.import_module("agents.evaluation.episodes")
     calls = []
     real = evaluate_module.run_episode
 
@@ -231,9 +232,10 @@ def counted():
         return real(policy, n_cars, seed, options, **env_kwargs)
 
     with pytest.MonkeyPatch.context() as mp:
-        # the report's own runs, and those of bump_trace inside agents.evaluate
+        # the report's own runs, the benchmark's and those of bump_trace
         mp.setattr(simulate, "run_episode", counting)
         mp.setattr(evaluate_module, "run_episode", counting)
+        mp.setattr(importlib.import_module("agents.evaluation.scenarios"), "run_episode", counting)
         results = simulate.run(Skyhook(1500.0), "learned", simulate.budget(2, None, fast=True))
     return results, calls
 
@@ -251,7 +253,7 @@ def test_every_episode_runs_once(counted):
     ood = len(out_of_distribution_scenarios()) - 2
     mpc = 2  # the benchmark table also runs the causal and the preview MPC
     # the sensor table: the shipped generalist on the full state and the sensor controllers
-    sensors = 1 + len(sensor_controllers())
+    sensors = 1 + len(sensor_controllers(load_pretrained))
     assert len(calls) == 3 + n + mpc + 2 + n + 1 + 2 * (n + 1) + 2 * ood + sensors
 
 
@@ -268,7 +270,9 @@ def test_scores_of_the_kept_traces_are_the_evaluate_functions(counted):
     ood = versus_skyhook(policies["learned"], out_of_distribution_scenarios(), 2, EVAL_SEED,
                          episode_seconds=2.0)  # fmt: skip
     assert results.ood == ood
-    assert results.sensors == partial_observability(2, EVAL_SEED, episode_seconds=2.0)
+    assert results.sensors == partial_observability(
+        load_pretrained, 2, EVAL_SEED, episode_seconds=2.0
+    )
 
 
 def test_seed_groups_are_found_and_drawn_as_their_mean_with_a_band(tmp_path):
@@ -276,8 +280,8 @@ def test_seed_groups_are_found_and_drawn_as_their_mean_with_a_band(tmp_path):
     curve is the mean over seeds, with the share of seeds dominating sky-hook."""
     import csv as csv_module
 
-    from agents.callbacks import CURVE_COLUMNS
     from agents.report import plot_learning_curves
+    from agents.training.curves import CURVE_COLUMNS
 
     group = tmp_path / "ppo"
     for seed, travel in ((0, -1.0), (1, 1.0)):
@@ -311,8 +315,8 @@ def test_a_reference_line_per_column_goes_to_its_own_column_only(tmp_path, monke
 
     import matplotlib.axes
 
-    from agents.callbacks import CURVE_COLUMNS
     from agents.report import plot_learning_curves
+    from agents.training.curves import CURVE_COLUMNS
 
     curves = {}
     for label in ("PPO", "SAC"):

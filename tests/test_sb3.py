@@ -11,14 +11,10 @@ import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecNormalize
 
-from agents.sb3 import (
-    LearnedPolicy,
-    MRQuarterCarSB3VecEnv,
-    Randomization,
-    YieldForceMap,
-    make_sb3_vec_env,
-)
+from agents.training.policy import LearnedPolicy, Randomization
+from agents.training.sb3 import MRQuarterCarSB3VecEnv, make_sb3_vec_env
 from mr_suspension_env.env import OBSERVATION_NAMES, MRQuarterCarEnv
+from mr_suspension_env.wrappers import YieldForceMap
 
 SHORT = {"episode_seconds": 0.1}  # 20 control steps
 
@@ -84,7 +80,7 @@ def test_randomization_redraws_cars_and_is_seeded():
 def test_sensor_training_env_reads_the_kalman_estimate_and_is_seeded():
     # behind the sensors the network reads the filter's estimate of the 9 entries, one
     # filter per car that restarts with its episode; redrawn cars keep their sensor streams
-    from agents.estimators import KalmanEstimator
+    from agents.controllers.estimators import KalmanEstimator
 
     kw = {**SHORT, "observation": "sensors"}
     r = Randomization(group_size=2)

@@ -72,7 +72,7 @@ def test_importing_the_seeds_loads_no_learning_library():
 
 
 def test_tuning_trial_seeds_keep_every_car_on_training_roads():
-    from agents.tuning import trial_seed
+    from agents.training.tuning import trial_seed
 
     limit = seeds.TRAINING_SEED_LIMIT
     assert [trial_seed(0, k, 16) for k in range(3)] == [0, 1, 2]  # seed + k, as before
@@ -85,8 +85,8 @@ def test_tuning_trial_seeds_keep_every_car_on_training_roads():
 
 
 def test_training_refuses_a_config_whose_cars_leave_the_training_roads(tmp_path):
-    from agents.config import resolve_config
-    from agents.training import train
+    from agents.training.config import resolve_config
+    from agents.training.trainer import train
 
     config = resolve_config("ppo", seed=0, timesteps=64, overrides={"n_envs": 4})
     config["seed"] = 1998  # a hand-made config skips resolve_config's check

@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.config import resolve_config
-from agents.evaluate import evaluate
-from agents.runs import PRETRAINED_DIR, load_policy, load_pretrained
-from agents.training import train
+from agents.evaluation.episodes import evaluate
+from agents.training.config import resolve_config
+from agents.training.runs import PRETRAINED_DIR, load_policy, load_pretrained
+from agents.training.trainer import train
 from mr_suspension_env import QuarterCarParams
 from mr_suspension_env.wrappers import observation_scales
 
@@ -209,7 +209,7 @@ def test_sac_runs_through_the_same_pipeline(tmp_path):
 
 
 def test_tune_runs_a_trial_into_sqlite_storage(tmp_path, monkeypatch):
-    import agents.tuning as tuning
+    import agents.training.tuning as tuning
 
     real = tuning.sample_overrides
 

@@ -40,7 +40,7 @@ def _two_workers(storage: str, study: str, cwd: Path) -> None:
 
 
 def _check_study(storage: str, study: str) -> None:
-    from agents.tuning import storage_url
+    from agents.training.tuning import storage_url
 
     trials = optuna.load_study(study_name=study, storage=storage_url(storage)).trials
     assert len(trials) == 2 * TRIALS
@@ -114,7 +114,7 @@ def test_two_workers_share_a_postgresql_study(tmp_path, postgres_url):
 
 
 def test_storage_url_gives_bare_postgresql_a_driver():
-    from agents.tuning import storage_url
+    from agents.training.tuning import storage_url
 
     url = storage_url("postgresql://u:p@db.example/optuna")
     try:

@@ -60,7 +60,8 @@ def test_zoo_trains_on_the_yaml_unchanged_and_enjoys_the_result(tmp_path, algo):
     assert model.num_timesteps >= STEPS[algo]
     assert model.action_space == gym.spaces.Box(-1.0, 1.0, (1,), np.float32)  # the map's space
     # train.py on the same file and seed trains the same policy, to the last bit
-    from agents.training import resolve_config, train
+    from agents.training.config import resolve_config
+    from agents.training.trainer import train
 
     cfg = resolve_config(algo, seed=0, timesteps=STEPS[algo], env_kwargs={"episode_seconds": 0.5},
                          overrides=dict(TINY[algo]))  # fmt: skip

@@ -1,7 +1,7 @@
 """The grammar of the ``train.py`` command line: its subcommands and flags (every flag's help
 names its default), argparse with prefix matching off and one-line errors, an unknown option
 named before argparse mistakes its value for a command, and the parsers of ``--env-kwargs`` and
-``--set``. :mod:`agents.cli` runs the commands.
+``--set``. :mod:`agents.cli.main` runs the commands.
 """
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ import json
 from collections.abc import Sequence
 from typing import Any
 
-from . import seeds
-from .errors import UserError
+from agents import seeds
+from agents.errors import UserError
 
 __all__ = [
     "EXIT_USAGE",
@@ -98,8 +98,8 @@ def _add_mpc_flag(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--mpc",
         action="store_true",
-        help="add the model-predictive controllers (agents.mpc: causal and with the road "
-        "preview) as rows; about a minute each on 20 roads, more with the robustness table "
+        help="add the model-predictive controllers (agents.controllers.mpc: causal and with the "
+        "road preview) as rows; about a minute each on 20 roads, more with the robustness table "
         "(default: off)",
     )
 
@@ -334,7 +334,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--horizon-ms",
         type=float,
         default=0.0,
-        help="act on the observation predicted this far ahead, ms (agents.compensation."
+        help="act on the observation predicted this far ahead, ms (agents.controllers.compensation."
         "StatePredictor; 6 for the shipped generalist on a damper that responds late; "
         "default: 0, none)",
     )

@@ -22,8 +22,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from . import seeds
-from .cli_args import (
+from agents import seeds
+from agents.cli.args import (
     EXIT_USAGE,
     PROG,
     build_parser,
@@ -31,7 +31,7 @@ from .cli_args import (
     parse_env_kwargs,
     parse_set,
 )
-from .errors import UserError
+from agents.errors import UserError
 
 __all__ = ["main", "parse_env_kwargs", "parse_set"]
 
@@ -39,7 +39,7 @@ __all__ = ["main", "parse_env_kwargs", "parse_set"]
 def _mpc_rows(args) -> dict[str, Any]:
     if not args.mpc:
         return {}
-    from .mpc import benchmark_policies
+    from agents.controllers.mpc import benchmark_policies
 
     return benchmark_policies()
 
@@ -49,8 +49,8 @@ def _teacher_of(run_dir: Path | None) -> dict[str, Any]:
     shows what the learned policy started from."""
     import yaml
 
-    from .cloning import make_teacher
-    from .runs import PRETRAINED_DIR
+    from agents.training.cloning import make_teacher
+    from agents.training.runs import PRETRAINED_DIR
 
     cfg_path = (run_dir or PRETRAINED_DIR / "generalist") / "config.yml"
     if not cfg_path.exists():
@@ -63,12 +63,13 @@ def _teacher_of(run_dir: Path | None) -> dict[str, Any]:
 
 def _benchmark(policy, name: str, out_dir: Path, args, roads: str, extra, extend=None) -> None:
     """The benchmark tables of ``policy`` as ``name`` among the baselines and ``extra``."""
-    from .evaluate import all_baselines, benchmark
+    from agents.evaluation.episodes import all_baselines
+    from agents.evaluation.scenarios import benchmark
 
     baselines = all_baselines()
     sensors = (getattr(policy, "env_kwargs", None) or {}).get("sensors")
     if sensors is not None:  # a sensor policy meets the baselines on the same sensors
-        from .estimators import Estimated
+        from agents.controllers.estimators import Estimated
 
         baselines = {k: Estimated(b, sensors=sensors) for k, b in baselines.items()}
     policies = {**baselines, **extra, name: policy}
@@ -83,7 +84,7 @@ def _positive(name: str, value: int | None) -> None:
 def _overrides(algo: str, items: list[tuple[list[str], Any]], conf=None) -> dict[str, Any]:
     """Top-level hyperparameter overrides from ``--set a.b=value`` (nested keys merged into
     the YAML entry)."""
-    from .config import load_hyperparams
+    from agents.training.config import load_hyperparams
 
     base = load_hyperparams(algo, path=conf)
     out: dict[str, Any] = {}
@@ -119,9 +120,9 @@ def _nested(items: list[tuple[list[str], Any]]) -> dict[str, Any]:
 
 
 def _train(args) -> int:
-    from .config import load_run_config, resolve_config
-    from .runs import fresh_run_dir
-    from .training import train
+    from agents.training.config import load_run_config, resolve_config
+    from agents.training.runs import fresh_run_dir
+    from agents.training.trainer import train
 
     sets = parse_set(args.set)
     env_kwargs = parse_env_kwargs(args.env_kwargs)
@@ -195,7 +196,7 @@ def _train(args) -> int:
     print(f"trained in {seconds:.0f} s{_time_split(run_dir, seconds, args.resume)}")
     kept = run_dir / "best" / "selected.json"
     if config.get("keep_best") and kept.is_file():
-        from .runs import load_policy
+        from agents.training.runs import load_policy
 
         policy = load_policy(run_dir / "best")
         print(
@@ -212,7 +213,7 @@ def _time_split(run_dir: Path, seconds: float, resumed: bool) -> str:
     """Where a fresh run's training time went: learning (the learning curve's last
     ``train_seconds``, which leaves out its own evaluations) and scoring that curve (the
     baselines once, then the policy at each evaluation)."""
-    from .callbacks import read_learning_curve
+    from agents.training.curves import read_learning_curve
 
     curve = run_dir / "learning_curve.csv"
     if resumed or not curve.is_file():
@@ -226,8 +227,8 @@ def _time_split(run_dir: Path, seconds: float, resumed: bool) -> str:
 
 def _load(model: str | None):
     """``--model``: a run folder, a shipped policy's name, or (``None``) the generalist."""
-    from .runs import SHIPPED, load_policy, load_pretrained
-    from .training import one_torch_thread
+    from agents.training.policy import one_torch_thread
+    from agents.training.runs import SHIPPED, load_policy, load_pretrained
 
     one_torch_thread()
     if model is None or model in SHIPPED:
@@ -251,8 +252,8 @@ def _bound_extend(args):
     """``benchmark``'s ``extend`` that adds the clairvoyant bound's row (``--bound``)."""
     if not args.bound:
         return None
-    from .evaluate import BENCHMARK_METRICS
-    from .oracle import GAP_COLUMN, bound, bound_rows
+    from agents.evaluation.oracle import GAP_COLUMN, bound, bound_rows
+    from agents.evaluation.tables import BENCHMARK_METRICS
 
     def extend(rows):
         return bound_rows(rows, bound(args.n_roads)), {**BENCHMARK_METRICS, **GAP_COLUMN}
@@ -261,7 +262,8 @@ def _bound_extend(args):
 
 
 def _baselines(args) -> int:
-    from .evaluate import all_baselines, benchmark
+    from agents.evaluation.episodes import all_baselines
+    from agents.evaluation.scenarios import benchmark
 
     _positive("--n-roads", args.n_roads)
     start = time.perf_counter()
@@ -275,8 +277,8 @@ def _baselines(args) -> int:
 def _seeds(args) -> int:
     """Train ``--n`` seeds (subprocesses, ``--jobs`` at a time), then, with every training
     finished, benchmark each final policy on the evaluation roads."""
-    from .config import resolve_config
-    from .multiseed import run_seeds
+    from agents.training.config import resolve_config
+    from agents.training.seed_runs import run_seeds
 
     _positive("--n", args.n)
     _positive("--jobs", args.jobs)
@@ -322,7 +324,7 @@ def _seeds(args) -> int:
 
 
 def _report(args) -> int:
-    from .report import find_learning_curves, make_report
+    from agents.report import find_learning_curves, make_report
 
     _positive("--n-roads", args.n_roads)
     policy = _load(args.model)
@@ -353,7 +355,7 @@ def _report(args) -> int:
 
 
 def _tune(args) -> int:
-    from .tuning import tune
+    from agents.training.tuning import tune
 
     _positive("--trials", args.trials)
     _positive("--trial-timesteps", args.trial_timesteps)
@@ -374,7 +376,8 @@ def _tune(args) -> int:
 
 
 def _export(args) -> int:
-    from .export import check_export, export_onnx, n_obs, onnx_inputs
+    from agents.export.graph import n_obs
+    from agents.export.onnx import check_export, export_onnx, onnx_inputs
 
     out = Path(args.out)
     if out.suffix != ".onnx":
@@ -385,12 +388,12 @@ def _export(args) -> int:
         raise UserError(f"--horizon-ms must be in [0, 100], got {args.horizon_ms}")
     horizon = args.horizon_ms * 1e-3
     policy = _load(args.model)
-    from .estimators import Estimated
+    from agents.controllers.estimators import Estimated
 
     if isinstance(policy, Estimated):  # the Kalman filter is inside the graph
         if horizon:
             raise UserError("--horizon-ms: a sensor policy predicts through its delay itself")
-        from .export_sensors import check_sensor_export
+        from agents.export.sensors import check_sensor_export
 
         export_onnx(policy, out)
         width = policy.estimator.memory_size

@@ -1,6 +1,6 @@
 """Compile the physics kernels once, into numba's cache, before anything is timed.
 
-    python -m agents.warmup
+    python -m agents.cli.warmup
 
 The event-accurate core is numba code compiled on first use and cached beside its source
 (``mr_suspension_env/__pycache__``). On a fresh clone that first use costs about a minute of
@@ -40,15 +40,15 @@ def compile_kernels(training_stacks: bool = True) -> float:
         envs.close()
     if not training_stacks:
         return time.perf_counter() - start
-    from .config import repo_path, resolve_config
-    from .training import _make_env
+    from agents.training.config import repo_path, resolve_config
+    from agents.training.trainer import make_env
 
     # the training stacks of make run's recipe and of the generalist's (randomised cars),
     # built as train() builds them, with their own number of cars (a large batch of cars
     # takes kernels of its own)
     for conf in (None, repo_path("hyperparams/ppo_generalist.yml")):
         config = resolve_config("ppo", conf=conf)
-        venv = _make_env(config)
+        venv = make_env(config)
         venv.reset()
         venv.step(np.zeros((config["n_envs"], 1), np.float32))
         venv.close()

@@ -32,11 +32,10 @@ import math
 import numpy as np
 import scipy.linalg
 
+from agents.controllers.baselines import float32_cap
 from mr_suspension_env.env import OBSERVATION_INDEX
 from mr_suspension_env.model import state_space
 from mr_suspension_env.params import QuarterCarParams
-
-from .baselines import float32_cap
 
 __all__ = ["LATE_DAMPER_HORIZON", "LagCompensated", "StatePredictor"]
 
@@ -156,7 +155,7 @@ class StatePredictor:
         """``(width, width)``: the prediction is linear in the observation, ``predicted(obs)
         = obs @ matrix().T`` (before the float32 rounding), for observations of ``width``
         entries (9, or 9 plus a road preview, which passes unchanged). What an exported
-        graph applies first (``agents.export``)."""
+        graph applies first (``agents.export.onnx``)."""
         if not isinstance(width, int) or isinstance(width, bool) or width < OBSERVATION_INDEX.size:
             raise ValueError(f"width must be an int >= {OBSERVATION_INDEX.size}, got {width!r}")
         if self.horizon == 0.0:

@@ -5,9 +5,11 @@ full-state controller into one a control unit can run.
 control period: the body and wheel accelerometers, the ride-height (suspension deflection)
 sensor, each delayed, noisy and offset, and the command it sent itself. An estimator turns that
 stream into the full-state observation (:data:`mr_suspension_env.env.OBSERVATION_NAMES`), so
-that every controller of :mod:`agents.baselines` and every full-state policy runs unchanged:
+that every controller of :mod:`agents.controllers.baselines` and every full-state policy runs
+unchanged:
 
-- :class:`KalmanEstimator`: a Kalman filter of the nominal car (:func:`agents.baselines.lqr_model`,
+- :class:`KalmanEstimator`: a Kalman filter of the nominal car
+  (:func:`agents.controllers.baselines.lqr_model`,
   paper eq. 6) and the road's own stochastic model (paper eq. 1), with the sensor offsets as
   states and the accelerometers as its inputs, the delay compensated by prediction with the
   MR force modelled from the command it knows.
@@ -18,7 +20,7 @@ that every controller of :mod:`agents.baselines` and every full-state policy run
 
 An estimator's memory is one float64 array per car, shape ``(N, estimator.memory_size)``;
 :class:`Estimated` keeps it in SB3's recurrent ``state`` so it works behind ``predict`` in
-:func:`agents.evaluate.evaluate` and everywhere a policy goes.
+:func:`agents.evaluation.episodes.evaluate` and everywhere a policy goes.
 
 Invalid readings (NaN, outside the sensor's range, or frozen: an accelerometer's reading
 three times the same off its rails, ``freeze_samples`` identical ride heights in a row) never
@@ -39,14 +41,13 @@ import scipy.linalg
 import scipy.signal
 import scipy.special
 
+from agents.controllers.baselines import Skyhook, float32_cap, lqr_model
 from mr_suspension_env.env import OBSERVATION_INDEX as OBS
 from mr_suspension_env.env import OBSERVATION_NAMES
 from mr_suspension_env.linalg import sampled_with_means
 from mr_suspension_env.params import QuarterCarParams, RoadParams
 from mr_suspension_env.sensors import OBSERVATION_NAMES as SENSOR_NAMES
 from mr_suspension_env.sensors import Sensors, reading_valid
-
-from .baselines import Skyhook, float32_cap, lqr_model
 
 __all__ = [
     "Estimated",
@@ -80,7 +81,7 @@ class KalmanEstimator:
     within a period, it lags), so the filter does not model it: the two accelerometers drive
     the velocities directly, and the model supplies everything that does not involve the
     damper. State ``s = [z, y, b]`` (10): ``z = [x1', x2', x3', x2 - x1, x3 - x1, x1 - y]``
-    of :func:`agents.baselines.lqr_model` (paper eq. 6 in translation-invariant
+    of :func:`agents.controllers.baselines.lqr_model` (paper eq. 6 in translation-invariant
     coordinates), the road elevation ``y`` with its own model ``y' = -a y + sigma w``
     (paper eq. 1; ``a``, ``sigma`` of ``road``) and the offsets ``b`` of the three sensors
     (slow random walks; the ride height's is a constant, as nothing tells it from the

@@ -1,20 +1,20 @@
 """Model-predictive control of the MR damper's yield force, behind SB3's ``predict``.
 
-Same conventions as :mod:`agents.baselines`: the raw observation ``(9,)`` or ``(N, 9)`` (with a
-road preview ``(N, 9 + P)``) in, the commanded yield force ``Fy`` in N out, ``(1,)`` or
+Same conventions as :mod:`agents.controllers.baselines`: the raw observation ``(9,)`` or ``(N, 9)``
+(with a road preview ``(N, 9 + P)``) in, the commanded yield force ``Fy`` in N out, ``(1,)`` or
 ``(N, 1)`` float32 in ``[0, Fy_max]``. Formulation, the causal road expectation and the
 measurements behind the defaults: ``docs/mpc.md``.
 
-Model. The car of :func:`agents.baselines.lqr_model` (paper eq. 6 in the translation-invariant
-state ``z = [x1', x2', x3', x2 - x1, x3 - x1, x1 - y]``), discretised exactly over the control
-period ``h`` with the force ``u`` on the wheel held and the road velocity held (the road linear
-over the period, as the env's first-order hold treats it between its samples). Condensed over
-the horizon ``n``: ``z_k = Phi_k z_0 + Gamma_k U + Omega_k W`` with ``U`` the forces and ``W``
+Model. The car of :func:`agents.controllers.baselines.lqr_model` (paper eq. 6 in the
+translation-invariant state ``z = [x1', x2', x3', x2 - x1, x3 - x1, x1 - y]``), discretised exactly
+over the control period ``h`` with the force ``u`` on the wheel held and the road velocity held (the
+road linear over the period, as the env's first-order hold treats it between its samples). Condensed
+over the horizon ``n``: ``z_k = Phi_k z_0 + Gamma_k U + Omega_k W`` with ``U`` the forces and ``W``
 the expected road velocities of the periods.
 
 Cost: the env's reward over the horizon, ``e = q_a (x2''/a_ref)^2 + q_t (k1 (x1 - y)/F_ref)^2
 + q_d ((x2 - x1)/d_ref)^2`` with ``x2'' = C_acc z + D_acc u`` and the passive car's stationary
-RMS as references (those of the env and of :class:`~agents.baselines.ClippedLQR`), plus
+RMS as references (those of the env and of :class:`~agents.controllers.baselines.ClippedLQR`), plus
 ``r (u/u_ref)^2``. Per period either its mean over the period (``stage_cost="mean"``, the
 default, integrated exactly) or its value at the period's end, where the env samples it
 (``"sampled"``). After the horizon a cost-to-go ``z_n' P z_n``: the passive car's (default) or
@@ -36,11 +36,7 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse
 
-from mr_suspension_env import model
-from mr_suspension_env._validation import choice, integer, real
-from mr_suspension_env.params import QuarterCarParams, RoadParams
-
-from .baselines import (
+from agents.controllers.baselines import (
     BODY_VEL,
     MOTOR_DEFL,
     MOTOR_VEL,
@@ -53,6 +49,9 @@ from .baselines import (
     performance_outputs,
     realisable_yield_force,
 )
+from mr_suspension_env import model
+from mr_suspension_env._validation import choice, integer, real
+from mr_suspension_env.params import QuarterCarParams, RoadParams
 
 __all__ = ["DEFAULT_HORIZON", "MPC", "SHIPPED_PREVIEW", "benchmark_policies", "box_qp"]
 
@@ -177,8 +176,8 @@ class MPC(BaselineController):
         or nothing.
     stage_cost : {"mean", "sampled"}
         Each period's cost: the reward's mean over the period (the continuous cost of
-        :class:`~agents.baselines.ClippedLQR`, integrated exactly for the held force), or
-        the reward at the period's end, where the env samples it.
+        :class:`~agents.controllers.baselines.ClippedLQR`, integrated exactly for the held force),
+        or the reward at the period's end, where the env samples it.
     road_expectation : {"conditional", "zero"}
         The road velocity beyond what is previewed: its conditional mean given the observation
         under the road's own model (``docs/mpc.md``), or zero.

@@ -1,8 +1,8 @@
 """A clairvoyant bound: the best yield-force sequence of each road, the road known in advance.
 
 No causal controller can beat it on the same roads, so it tells how much any controller leaves
-on the table. :func:`bound` returns the metrics of :func:`agents.evaluate.evaluate` for the
-optimised forces *replayed through the env* (the optimiser's model never reports a number)
+on the table. :func:`bound` returns the metrics of :func:`agents.evaluation.episodes.evaluate` for
+the optimised forces *replayed through the env* (the optimiser's model never reports a number)
 plus the forces themselves.
 
 Method (``docs/oracle.md``):
@@ -40,11 +40,10 @@ import torch
 from gymnasium.utils import seeding
 
 import mr_suspension_env
+from agents.evaluation.episodes import all_baselines, evaluate, run_episode
+from agents.seeds import EVAL_SEED
 from mr_suspension_env import EnvConfig, model
 from mr_suspension_env.simulator import Simulator
-
-from .evaluate import all_baselines, evaluate, run_episode
-from .seeds import EVAL_SEED
 
 __all__ = [
     "DEFAULT_SETTINGS",
@@ -59,7 +58,7 @@ __all__ = [
 ]
 
 DEFAULT_SETTINGS = {
-    # optimisation starts: baseline names of agents.evaluate.all_baselines
+    # optimisation starts: baseline names of agents.evaluation.episodes.all_baselines
     "starts": ("clipped_lqr", "skyhook", "passive"),
     # softplus corner width of the smoothed clip per stage, N (0: the exact projection)
     "widths": (300.0, 60.0, 10.0),
@@ -336,7 +335,7 @@ def bound(
     Parameters
     ----------
     n_roads, seed, **env_kwargs
-        As :func:`agents.evaluate.evaluate`.
+        As :func:`agents.evaluation.episodes.evaluate`.
     settings : mapping, optional
         Optimiser settings overriding :data:`DEFAULT_SETTINGS` (``starts``, ``widths``,
         ``iterations``).
@@ -349,8 +348,8 @@ def bound(
     Returns
     -------
     dict
-        :func:`agents.evaluate.evaluate`'s metrics of the forces replayed in the env, plus
-        ``forces`` (n_roads, n_steps), N; ``road_cost`` (n_roads,), the replayed ``-return``
+        :func:`agents.evaluation.episodes.evaluate`'s metrics of the forces replayed in the env,
+        plus ``forces`` (n_roads, n_steps), N; ``road_cost`` (n_roads,), the replayed ``-return``
         of each road; ``source`` (per road, the candidate kept: a baseline's name or
         ``"optimised"``); ``log`` (the optimiser's stages) and ``seconds`` (optimisation
         time; 0 from the cache).
@@ -471,11 +470,12 @@ GAP_COLUMN = {"gap_closed": "share of the sky-hook → bound gap closed (-)"}
 
 
 def bound_rows(rows: list[dict], result: Mapping) -> list[dict]:
-    """Benchmark ``rows`` (of :func:`agents.evaluate.compare`, with ``"passive"`` and
+    """Benchmark ``rows`` (of :func:`agents.evaluation.episodes.compare`, with ``"passive"`` and
     ``"skyhook"``) plus a ``"bound"`` row from a :func:`bound` result on the same roads, each
     with ``gap_closed``: ``(cost_skyhook - cost) / (cost_skyhook - cost_bound)`` with
     ``cost = -mean_return`` (sky-hook 0, bound 1)."""
-    from .evaluate import BENCHMARK_METRICS, relative_to
+    from agents.evaluation.episodes import relative_to
+    from agents.evaluation.tables import BENCHMARK_METRICS
 
     by = {r["policy"]: r for r in rows}
     missing = sorted({"passive", "skyhook"} - set(by))

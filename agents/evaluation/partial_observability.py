@@ -1,20 +1,21 @@
-"""The sensor controllers measured: how well :mod:`agents.estimators` estimates the state
-(:func:`estimation_errors`) and what partial observability costs each controller
+"""The sensor controllers measured: how well :mod:`agents.controllers.estimators` estimates the
+state (:func:`estimation_errors`) and what partial observability costs each controller
 (:func:`partial_observability`, the table of ``README.md``, ``docs/sensors.md`` and the
 report; ``python -m benchmarks.partial_observability``)."""
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+from typing import Any
 
 import numpy as np
 
+from agents.controllers.baselines import Passive, Skyhook
+from agents.controllers.estimators import N_OBS, Estimated, integrated_skyhook
+from agents.evaluation.episodes import evaluate
 from mr_suspension_env.env import OBSERVATION_NAMES
 from mr_suspension_env.sensors import Sensors
-
-from .baselines import Skyhook
-from .estimators import N_OBS, Estimated, integrated_skyhook
 
 __all__ = [
     "estimation_errors",
@@ -72,18 +73,21 @@ def estimation_errors(
     return out
 
 
-def sensor_controllers(sensors: Sensors | None = None) -> dict[str, Estimated]:
+def sensor_controllers(
+    pretrained: Callable[[str], Any], sensors: Sensors | None = None
+) -> dict[str, Estimated]:
     """The sensor controllers of the partial-observability table: sky-hook behind the Kalman
     filter and on integrated acceleration, the shipped generalist behind the Kalman filter,
     and the shipped sensor policy (where shipped); on ``sensors`` (default the defaults: the
-    sensor policy keeps its network and gets a filter for those sensors)."""
-    from .runs import load_pretrained
-
+    sensor policy keeps its network and gets a filter for those sensors). ``pretrained``
+    loads a shipped policy by name (:func:`agents.load_pretrained`; passed in, so that the
+    evaluation layer does not import the training stack)."""
+    load_pretrained = pretrained
     s = None if sensors is None else Sensors.coerce(sensors).as_dict()
     out = {
         "sky-hook, Kalman filter": Estimated(Skyhook(2000), sensors=s),
         "sky-hook, integrated acceleration": integrated_skyhook(sensors=s),
-        "generalist, Kalman filter": Estimated(load_pretrained(), sensors=s),
+        "generalist, Kalman filter": Estimated(load_pretrained("generalist"), sensors=s),
     }
     try:
         shipped = load_pretrained("sensors")
@@ -96,28 +100,27 @@ def sensor_controllers(sensors: Sensors | None = None) -> dict[str, Estimated]:
 
 
 def partial_observability(
+    pretrained: Callable[[str], Any],
     n_roads: int = 20,
     seed: int = 10_000,
     bound_return: float | None = None,
     known: Mapping[str, dict] | None = None,
     **env_kwargs,
 ) -> list[dict]:
-    """The price of partial observability: benchmark rows (:func:`agents.evaluate.evaluate`)
-    of the passive car, full-state sky-hook and the shipped generalist, and of
+    """The price of partial observability: benchmark rows
+    (:func:`agents.evaluation.episodes.evaluate`) of the passive car, full-state sky-hook and the
+    shipped generalist, and of
     :func:`sensor_controllers` on the production sensors, on the same roads. Each row has
     ``gap_closed``, the share of the gap between full-state sky-hook and the clairvoyant
-    bound's return ``bound_return`` (:func:`agents.oracle.bound` on these roads) it closes
-    in cost; NaN without the bound. ``known``: rows already scored on these roads, by
-    label (``"passive"``, ``"sky-hook, full state"``), which are not run again."""
-    from .baselines import Passive
-    from .evaluate import evaluate
-    from .runs import load_pretrained
-
+    bound's return ``bound_return`` (:func:`agents.evaluation.oracle.bound` on these roads) it
+    closes in cost; NaN without the bound. ``known``: rows already scored on these roads, by
+    label (``"passive"``, ``"sky-hook, full state"``), which are not run again.
+    ``pretrained``: as for :func:`sensor_controllers`."""
     policies = {
         "passive": Passive(),
         "sky-hook, full state": Skyhook(2000),
-        "generalist, full state": load_pretrained(),
-        **sensor_controllers(),
+        "generalist, full state": pretrained("generalist"),
+        **sensor_controllers(pretrained),
     }
     known = known or {}
     rows = [

@@ -1,5 +1,5 @@
 """The benchmark's tables: metric columns, Markdown formatting and the CSV/JSON files of
-:mod:`agents.evaluate`'s rows (re-exported there)."""
+:mod:`agents.evaluation.episodes`'s rows (re-exported there)."""
 
 from __future__ import annotations
 

@@ -1,9 +1,9 @@
-"""ONNX export of a sensor policy (an :class:`agents.estimators.Estimated` learned policy):
-the Kalman filter inside the graph, its memory an explicit input and output, then the
-network of :mod:`agents.export` and the fallback force. :class:`NumpySensorPolicy` is the
+"""ONNX export of a sensor policy (an :class:`agents.controllers.estimators.Estimated` learned
+policy): the Kalman filter inside the graph, its memory an explicit input and output, then the
+network of :mod:`agents.export.onnx` and the fallback force. :class:`NumpySensorPolicy` is the
 same in numpy; :func:`check_sensor_export` compares both with ``predict`` on faulty sensor
 episodes. ``train.py export --model sensors`` calls these through
-:func:`agents.export.export_onnx`."""
+:func:`agents.export.onnx.export_onnx`."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .export import N_OBS, NumpyPolicy, graph_module, policy_observation, write_onnx
-from .sb3 import memory_step
+from agents.export.graph import N_OBS, NumpyPolicy, graph_module, policy_observation, write_onnx
+from agents.training.policy import memory_step
 
 __all__ = ["NumpySensorPolicy", "check_sensor_export", "export_sensor_policy"]
 
@@ -21,7 +21,7 @@ SENSOR_OUTPUTS = ("yield_force", "next_filter_memory", "next_rms_memory")
 
 
 def _kalman_module(estimator, freeze_samples: int):
-    """:meth:`agents.estimators.KalmanEstimator.step` as a torch module in float64:
+    """:meth:`agents.controllers.estimators.KalmanEstimator.step` as a torch module in float64:
     ``(memory, sensed) -> (estimate (N, 9), every reading valid (N,), next memory)``."""
     import torch
     import torch.nn as nn
@@ -119,13 +119,13 @@ def _kalman_module(estimator, freeze_samples: int):
 
 
 def _sensor_graph_module(policy):
-    """The graph of an :class:`agents.estimators.Estimated` learned policy: sensor readings,
-    the filter's memory and the network's running-RMS memory in; the force and both memories
-    out. The filter runs in float64 (its memory is float64), the network in float32."""
+    """The graph of an :class:`agents.controllers.estimators.Estimated` learned policy: sensor
+    readings, the filter's memory and the network's running-RMS memory in; the force and both
+    memories out. The filter runs in float64 (its memory is float64), the network in float32."""
     import torch
     import torch.nn as nn
 
-    from .baselines import float32_cap
+    from agents.controllers.baselines import float32_cap
 
     kalman = _kalman_module(policy.estimator, policy.freeze_samples)
     inner = graph_module(policy.controller)
@@ -149,8 +149,8 @@ def _sensor_graph_module(policy):
 
 
 def export_sensor_policy(policy, path: Path, opset: int = 18) -> Path:
-    """:func:`agents.export.export_onnx` of an :class:`agents.estimators.Estimated` learned
-    policy: inputs ``sensors``, ``filter_memory``, ``rms_memory``; outputs ``yield_force``,
+    """:func:`agents.export.onnx.export_onnx` of an :class:`agents.controllers.estimators.Estimated`
+    learned policy: inputs ``sensors``, ``filter_memory``, ``rms_memory``; outputs ``yield_force``,
     ``next_filter_memory``, ``next_rms_memory``."""
     import torch
 
@@ -171,7 +171,7 @@ def export_sensor_policy(policy, path: Path, opset: int = 18) -> Path:
 
 class NumpySensorPolicy:
     """The sensor policy's graph in numpy: the Kalman filter's own numpy step
-    (:meth:`agents.estimators.KalmanEstimator.step`) and :class:`NumpyPolicy`.
+    (:meth:`agents.controllers.estimators.KalmanEstimator.step`) and :class:`NumpyPolicy`.
     ``(sensed (N, 4), filter memory, rms memory) -> (force (N, 1), next filter memory,
     next rms memory)``; the memories start as ``policy.estimator.initial(N)`` and zeros."""
 
@@ -194,18 +194,17 @@ class NumpySensorPolicy:
 
 
 def check_sensor_export(policy, path: str | Path, n_envs: int = 8, steps: int = 400) -> dict:
-    """Run ``policy`` (an :class:`agents.estimators.Estimated` learned policy) on sensor
+    """Run ``policy`` (an :class:`agents.controllers.estimators.Estimated` learned policy) on sensor
     episodes of validation roads (with seeded sensor faults, so that the fallback is
     exercised) and feed onnxruntime the same readings and memories: the largest force
     differences of the graph and of :class:`NumpySensorPolicy` from ``predict``."""
     import gymnasium as gym
     import onnxruntime as ort
 
+    from agents.controllers.estimators import Estimated
+    from agents.seeds import VALIDATION_SEED
     from mr_suspension_env import ENV_ID
     from mr_suspension_env.sensors import Sensors
-
-    from .estimators import Estimated
-    from .seeds import VALIDATION_SEED
 
     sensors = Sensors(**policy.env_kwargs["sensors"])
     faulty = Sensors(**{**sensors.as_dict(), "fault_rate": 1.0, "fault_duration": 0.2})

@@ -15,22 +15,22 @@ of the physics:
 - ``psd_body_acc.png`` and ``rms_bars.png``: body-acceleration PSD with the ISO 2631-1 Wk
   weighting, and RMS / Wk-RMS bars, on the standard benchmark roads;
 - ``pareto.png``: comfort against suspension travel for every baseline, the policy, a sweep
-  of the sky-hook gain and the clairvoyant bound of :mod:`agents.oracle` (the best yield-force
-  sequence of each road, the road known in advance), which is also a row of the benchmark
-  table with the share of the sky-hook → bound gap each controller closes;
+  of the sky-hook gain and the clairvoyant bound of :mod:`agents.evaluation.oracle` (the best
+  yield-force sequence of each road, the road known in advance), which is also a row of the
+  benchmark table with the share of the sky-hook → bound gap each controller closes;
 - ``learning_curves.png``: validation return against environment steps of training runs
-  (their ``learning_curve.csv``, :class:`agents.callbacks.BenchmarkCallback`), with sky-hook
-  and passive on the same roads as lines;
-- ``bump.png``: response to the 5 cm 1-cos bump of :func:`agents.evaluate.bump_test`;
+  (their ``learning_curve.csv``, :class:`agents.training.callbacks.BenchmarkCallback`), with
+  sky-hook and passive on the same roads as lines;
+- ``bump.png``: response to the 5 cm 1-cos bump of :func:`agents.evaluation.scenarios.bump_test`;
 - ``bouc_wen_loops.png``: force-displacement and force-velocity loops of the modified Bouc-Wen
   MR damper (:class:`mr_suspension_env.dampers.BoucWen`) for the 2.5 Hz, 1.5 cm sine of
   Spencer et al. 1997 at 0, 0.75, 1.5 and 2.25 V;
 - ``animation.gif``: the rendered env (``render_mode="rgb_array"``) driven by the policy.
 
-The report also holds the sim-to-real table (:func:`agents.evaluate.sim_to_real`): every
+The report also holds the sim-to-real table (:func:`agents.evaluation.scenarios.sim_to_real`): every
 baseline and the policy, made for the Bingham damper, on that damper, with a 15 ms response
 lag and on the Bouc-Wen damper, with the policy also behind
-:class:`agents.compensation.StatePredictor` at its horizon for late dampers.
+:class:`agents.controllers.compensation.StatePredictor` at its horizon for late dampers.
 
 Three steps, one module each: :mod:`agents.report.simulate` runs every episode once and keeps
 the traces (the PSD, the sky-hook sweep's 2000 N s/m point and the sim-to-real table's
@@ -50,12 +50,13 @@ from typing import Any
 
 import numpy as np
 
+from agents.evaluation.episodes import all_baselines
+from agents.report.draw import plot_learning_curves
+from agents.report.simulate import BUMP, C_SKY_BODE, C_SKY_SWEEP, Budget
+from agents.seeds import EVAL_SEED
 from mr_suspension_env import EnvConfig
 
-from ..evaluate import EVAL_SEED, all_baselines
 from . import draw, simulate, write
-from .draw import plot_learning_curves
-from .simulate import BUMP, C_SKY_BODE, C_SKY_SWEEP, Budget
 
 __all__ = [
     "BUMP",
@@ -87,7 +88,8 @@ def make_report(
     policy
         Anything with SB3's ``predict(obs, state, episode_start, deterministic)`` taking raw
         observations ``(N, 9)`` and returning yield forces in N, ``(N, 1)``: the learned policy
-        (:func:`agents.training.load_policy`) or any controller of :mod:`agents.baselines`.
+        (:func:`agents.training.runs.load_policy`) or any controller of
+        :mod:`agents.controllers.baselines`.
     out_dir : str or Path
         Created if missing; existing files of the same names are overwritten.
     n_roads : int
@@ -106,8 +108,8 @@ def make_report(
     command : str, optional
         The command that produced the report. Default: this process's ``sys.argv``.
     bound : bool or mapping, optional
-        The clairvoyant bound (:func:`agents.oracle.bound`) as a benchmark row, a column of the
-        share of the sky-hook → bound gap each controller closes, and a point of the Pareto
+        The clairvoyant bound (:func:`agents.evaluation.oracle.bound`) as a benchmark row, a column
+        of the share of the sky-hook → bound gap each controller closes, and a point of the Pareto
         figure. True: computed on the benchmark roads (minutes the first time for 20 roads,
         then read from its cache in ``results/oracle``); a mapping: a :func:`bound` result on
         exactly those roads (``n_roads`` roads of ``seconds`` from ``EVAL_SEED``); False: left
@@ -190,11 +192,15 @@ def _bound(bound: bool | Mapping[str, Any], plan: Budget) -> Mapping[str, Any] |
         return None
     steps = round(plan.seconds / EnvConfig().control_dt)
     if bound is True:
-        from ..oracle import bound as compute  # imports torch: only for a report with the bound
+        from agents.evaluation.oracle import (
+            bound as compute,  # imports torch: only for a report with the bound
+        )
 
         return compute(plan.n_roads, EVAL_SEED, episode_seconds=plan.seconds)
     if not isinstance(bound, Mapping):
-        raise TypeError(f"bound must be a bool or an agents.oracle.bound() result, got {bound!r}")
+        raise TypeError(
+            f"bound must be a bool or an agents.evaluation.oracle.bound() result, got {bound!r}"
+        )
     shape = np.shape(bound.get("forces"))
     if bound.get("n_roads") != plan.n_roads or shape != (plan.n_roads, steps):
         raise ValueError(

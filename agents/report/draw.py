@@ -11,11 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mr_suspension_env import metrics
-from mr_suspension_env.params import QuarterCarParams
-
-from ..evaluate import EVAL_SEED
-from .simulate import (
+from agents.report.simulate import (
     BUMP,
     C_SKY_BODE,
     FREQ_RANGE,
@@ -26,6 +22,9 @@ from .simulate import (
     Loops,
     Results,
 )
+from agents.seeds import EVAL_SEED
+from mr_suspension_env import metrics
+from mr_suspension_env.params import QuarterCarParams
 
 __all__ = [
     "BOUND",
@@ -42,7 +41,7 @@ __all__ = [
 ]
 
 BOUND = "bound"
-"""The clairvoyant bound's row (:func:`agents.oracle.bound_rows`)."""
+"""The clairvoyant bound's row (:func:`agents.evaluation.oracle.bound_rows`)."""
 
 _COLOURS = ("0.2", "tab:blue", "tab:orange")  # passive, sky-hook, policy in every figure
 _STYLES = ("-", "--", "-")
@@ -383,7 +382,8 @@ def _mean_curve(runs: list[list[dict]]) -> list[dict]:
     """One curve from the curves of several seeds: at the steps every run has, the mean of
     each column, the 95 % bootstrap band of the mean return and the share of seeds that are
     better than sky-hook on all three metrics."""
-    from ..multiseed import curve_band, dominates_skyhook
+    from agents.evaluation.statistics import curve_band
+    from agents.evaluation.verdict import dominates_skyhook
 
     if len(runs) == 1:
         return [{**r, "runs": 1} for r in runs[0]]
@@ -426,7 +426,7 @@ def plot_learning_curves(
     import matplotlib.pyplot as plt
     from matplotlib.ticker import EngFormatter
 
-    from ..callbacks import read_learning_curve
+    from agents.training.curves import read_learning_curve
 
     if not curves:
         raise ValueError("curves must name at least one learning_curve.csv")

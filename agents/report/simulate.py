@@ -14,26 +14,20 @@ import gymnasium as gym
 import numpy as np
 
 import mr_suspension_env
-from mr_suspension_env import EnvConfig, metrics
-from mr_suspension_env.analysis import frequency_response
-from mr_suspension_env.params import QuarterCarParams
-
-from ..baselines import Skyhook
-from ..compensation import LATE_DAMPER_HORIZON, StatePredictor
-from ..evaluate import (
-    BENCHMARK_METRICS,
-    BUMP_METRICS,
-    CORE_METRICS,
-    EVAL_SEED,
+from agents.controllers.baselines import Skyhook
+from agents.controllers.compensation import LATE_DAMPER_HORIZON, StatePredictor
+from agents.evaluation.episodes import all_baselines, relative_to, run_episode, score
+from agents.evaluation.scenarios import (
     SIM_TO_REAL,
-    all_baselines,
     bump_score,
     bump_trace,
     out_of_distribution_scenarios,
-    relative_to,
-    run_episode,
-    score,
 )
+from agents.evaluation.tables import BENCHMARK_METRICS, BUMP_METRICS, CORE_METRICS
+from agents.seeds import EVAL_SEED
+from mr_suspension_env import EnvConfig, metrics
+from mr_suspension_env.analysis import frequency_response
+from mr_suspension_env.params import QuarterCarParams
 
 __all__ = [
     "BUMP",
@@ -60,8 +54,9 @@ BUMP = {
     "episode_seconds": 4.0,
     "settle_threshold": 0.1,
 }
-"""The bump scenario (:func:`agents.evaluate.bump_test` arguments): its defaults, spelled out so
-that the figure can mark the bump and the table and the curves come from the same runs."""
+"""The bump scenario (:func:`agents.evaluation.scenarios.bump_test` arguments): its defaults,
+spelled out so that the figure can mark the bump and the table and the curves come from the same
+runs."""
 SKY_C = 2000.0
 """The paper's compromise gain (Fig. 3), N s/m: ``Skyhook()``, the "skyhook" baseline."""
 FREQ_RANGE = (0.1, 50.0)
@@ -169,11 +164,11 @@ class Results:
     sweep: list[dict]  # benchmark rows of Skyhook(c) per budget.sweep gain, with c_sky
     bump: dict[str, dict]  # every baseline and the policy: bump traces
     bump_rows: list[dict]
-    transfer: dict[str, list[dict]]  # agents.evaluate.sim_to_real result
-    # agents.evaluate.versus_skyhook of the policy in the out-of-distribution cells
+    transfer: dict[str, list[dict]]  # agents.evaluation.scenarios.sim_to_real result
+    # agents.evaluation.scenarios.versus_skyhook of the policy in the out-of-distribution cells
     ood: dict[str, list[float]]
     predicted: str  # label of the policy behind StatePredictor in transfer
-    sensors: list[dict]  # agents.sensor_benchmark.partial_observability rows
+    sensors: list[dict]  # agents.evaluation.partial_observability.partial_observability rows
     psd_freq: np.ndarray  # Hz
     psd: dict[str, np.ndarray]  # trio: body-acceleration PSD pooled over bench, (m/s²)²/Hz
     loops: Loops
@@ -216,9 +211,10 @@ def run(
     """Run every episode of the report once: the baselines and ``policy`` on the benchmark
     roads (``budget.n_roads`` from ``EVAL_SEED``), the sky-hook sweep, the bump, the
     sim-to-real dampers, the out-of-distribution cells, the time window and the animation.
-    ``bound``: an :func:`agents.oracle.bound` result on the same roads, added as a row."""
+    ``bound``: an :func:`agents.evaluation.oracle.bound` result on the same roads, added as a
+    row."""
     bench_kw = {"episode_seconds": budget.seconds}
-    from ..mpc import benchmark_policies
+    from agents.controllers.mpc import benchmark_policies
 
     policies = {**all_baselines(), policy_name: policy}
     # the benchmark table and the Pareto figure also hold the two MPCs (not the other figures)
@@ -234,7 +230,9 @@ def run(
     }
     rows = _rows(bench, score, bench["passive"], BENCHMARK_METRICS)
     if bound is not None:
-        from ..oracle import bound_rows  # imports torch: only for a report with the bound
+        from agents.evaluation.oracle import (
+            bound_rows,  # imports torch: only for a report with the bound
+        )
 
         rows = bound_rows(rows, bound)
     # Skyhook() is the gain SKY_C: its episodes on these roads are the "skyhook" baseline's.
@@ -284,12 +282,15 @@ def run(
         ood[label] = [100.0 * (mine[k] / sky[k] - 1.0) for k in (*CORE_METRICS, "mean_return")]
 
     psd_freq, psd = _spectra({name: bench[name] for name in trio})
-    from ..sensor_benchmark import partial_observability
+    from agents.evaluation.partial_observability import partial_observability
+    from agents.training.runs import load_pretrained
 
     bound_return = None if bound is None else bound["mean_return"]
     # the passive and sky-hook episodes are the benchmark's
     known = {"passive": score(bench["passive"]), "sky-hook, full state": score(bench["skyhook"])}
-    sensors = partial_observability(budget.n_roads, EVAL_SEED, bound_return, known, **bench_kw)
+    sensors = partial_observability(
+        load_pretrained, budget.n_roads, EVAL_SEED, bound_return, known, **bench_kw
+    )
     return Results(
         policy_name=policy_name,
         budget=budget,
@@ -312,9 +313,10 @@ def run(
 
 
 def _rows(traces: Mapping[str, dict], scorer, passive: dict, keys) -> list[dict]:
-    """The rows of :func:`agents.evaluate.compare` (``scorer`` :func:`agents.evaluate.score`)
-    or :func:`agents.evaluate.bump_table` (:func:`agents.evaluate.bump_score`) from the
-    ``traces`` of each policy, ``*_vs_passive_pct`` relative to the ``passive`` trace."""
+    """The rows of :func:`agents.evaluation.episodes.compare` (``scorer``
+    :func:`agents.evaluation.episodes.score`) or :func:`agents.evaluation.scenarios.bump_table`
+    (:func:`agents.evaluation.scenarios.bump_score`) from the ``traces`` of each policy,
+    ``*_vs_passive_pct`` relative to the ``passive`` trace."""
     rows = [{"policy": name, **scorer(tr)} for name, tr in traces.items()]
     return relative_to(rows, scorer(passive), list(keys))
 

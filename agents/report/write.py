@@ -9,20 +9,19 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
-from mr_suspension_env import EnvConfig, metrics
-from mr_suspension_env.params import QuarterCarParams
-
-from ..compensation import LATE_DAMPER_HORIZON
-from ..evaluate import (
+from agents.controllers.compensation import LATE_DAMPER_HORIZON
+from agents.evaluation.tables import (
     BENCHMARK_METRICS,
     BUMP_METRICS,
-    EVAL_SEED,
     format_table,
-    pareto_dominates,
     sim_to_real_table,
 )
-from .draw import BOUND, time_panels
-from .simulate import BUMP, C_SKY_BODE, SKY_C, Results
+from agents.evaluation.verdict import pareto_dominates
+from agents.report.draw import BOUND, time_panels
+from agents.report.simulate import BUMP, C_SKY_BODE, SKY_C, Results
+from agents.seeds import EVAL_SEED
+from mr_suspension_env import EnvConfig, metrics
+from mr_suspension_env.params import QuarterCarParams
 
 __all__ = ["Figure", "markdown"]
 
@@ -209,8 +208,8 @@ def learning_curves(facts: Mapping[str, dict], curves: Mapping[str, Path | list]
         )
     caption = (
         "Each point scores the policy being trained on validation roads (never the evaluation "
-        "roads of the tables), as `agents.callbacks.BenchmarkCallback` logged it. Top: the "
-        "return, with sky-hook (2000 N·s/m) and passive on the same roads as lines; bottom: "
+        "roads of the tables), as `agents.training.callbacks.BenchmarkCallback` logged it. Top: "
+        "the return, with sky-hook (2000 N·s/m) and passive on the same roads as lines; bottom: "
         "cost and RMS body acceleration, dynamic tire load and suspension travel in % against "
         "sky-hook (the axis cut to the later evaluations' range). "
         + "; ".join(parts)
@@ -302,14 +301,16 @@ def _benchmark_table(r: Results) -> list[str]:
             "No clairvoyant bound in this report (`python train.py report` adds it; fast mode "
             "leaves it out), so no share of the sky-hook → bound gap is shown.",
         ]
-    from ..oracle import GAP_COLUMN  # imports torch: only for a report with the bound
+    from agents.evaluation.oracle import (
+        GAP_COLUMN,  # imports torch: only for a report with the bound
+    )
 
     b, me = by[BOUND], by[r.policy_name]
     note = (
-        f"Row **bound**: the clairvoyant bound of `agents.oracle` — the cheapest yield-force "
-        "sequence its optimiser found for each road with the whole road known in advance, "
-        "replayed in the env, and never dearer than any baseline's own sequence on any road: "
-        "what a controller that sees the future could reach. Its return is "
+        f"Row **bound**: the clairvoyant bound of `agents.evaluation.oracle` — the cheapest "
+        "yield-force sequence its optimiser found for each road with the whole road known in "
+        "advance, replayed in the env, and never dearer than any baseline's own sequence on any "
+        "road: what a controller that sees the future could reach. Its return is "
         f"{b['mean_return']:.1f} against sky-hook's {by['skyhook']['mean_return']:.1f} and "
         f"passive's {by['passive']['mean_return']:.1f}. The last column is the share of the "
         "sky-hook → bound gap in cost (−return) each controller closes: 0 is sky-hook, 1 the "
@@ -327,8 +328,8 @@ def _sim_to_real(r: Results) -> str:
         '(1997), scaled to this car (`damper="bouc_wen"`, `docs/bouc_wen.md`). The row '
         f"*{r.predicted}* is {r.policy_name} acting on the observation predicted "
         f"{LATE_DAMPER_HORIZON * 1e3:g} ms ahead by the car's linear model "
-        "(`agents.compensation.StatePredictor`, the shipped generalist's horizon for late "
-        "dampers); on (a) it shows what the prediction costs where the damper is prompt. "
+        "(`agents.controllers.compensation.StatePredictor`, the shipped generalist's horizon for "
+        "late dampers); on (a) it shows what the prediction costs where the damper is prompt. "
         "RMS values, and each relative to passive and to sky-hook on the same damper and "
         "roads (negative: better)."
     )
@@ -338,8 +339,9 @@ def _sim_to_real(r: Results) -> str:
 def _out_of_distribution(r: Results) -> str:
     note = (
         f"{r.policy_name} against sky-hook (its default gain) in cells outside the shipped "
-        "generalist's training ranges (`agents.evaluate.out_of_distribution_scenarios`), on "
-        "the benchmark roads; RMS in % of sky-hook's (negative: better), **bold** where worse."
+        "generalist's training ranges "
+        "(`agents.evaluation.scenarios.out_of_distribution_scenarios`), on the benchmark roads; "
+        "RMS in % of sky-hook's (negative: better), **bold** where worse."
     )
     lines = [
         "| cell | body acc | tire load | travel | cost |",
@@ -352,14 +354,14 @@ def _out_of_distribution(r: Results) -> str:
 
 
 def _sensors(r: Results) -> str:
-    from ..sensor_benchmark import partial_observability_table
+    from agents.evaluation.partial_observability import partial_observability_table
 
     note = (
         'The shipped controllers on what a car measures (`observation="sensors"`: body and '
         "wheel accelerometers, the ride-height sensor, 5 ms late, `docs/sensors.md`) against "
         "the same on the full state, on the report's roads: sky-hook and the shipped "
-        "generalist behind the Kalman filter (`agents.estimators.Estimated`), sky-hook on "
-        "band-limited integrated acceleration, and the shipped sensor policy. The last "
+        "generalist behind the Kalman filter (`agents.controllers.estimators.Estimated`), sky-hook "
+        "on band-limited integrated acceleration, and the shipped sensor policy. The last "
         "column, with the bound, is the share of the gap between full-state sky-hook and "
         "the clairvoyant bound each closes."
     )

@@ -1,158 +1,53 @@
-"""Stable-Baselines3 callbacks that make a training run watchable.
-
-- :class:`RunProgress` and :class:`ProgressCallback`: one tqdm bar over every phase of a run
-  (the optional behaviour-cloning warm start and ``model.learn``), whose total is the number
-  of steps the run will really take, so a finished run ends at exactly 100 %. SB3's own
-  ``ProgressBarCallback`` covers one ``learn`` call and overshoots its total by the rest of the
-  last rollout.
-- :class:`BenchmarkCallback`: the current policy scored on validation roads every
-  ``eval_freq`` environment steps, against sky-hook and passive scored once on the same roads;
-  logged to TensorBoard (``benchmark/*``) and to a CSV learning curve.
+"""The learning curve of a training run: :class:`BenchmarkCallback` scores the policy being
+trained on validation roads every ``eval_freq`` environment steps, against sky-hook and passive
+scored once on the same roads; logged to TensorBoard (``benchmark/*``) and to a CSV learning
+curve (:mod:`agents.training.curves`).
 """
 
 from __future__ import annotations
 
-import csv
 import io
+import json
 import math
+import multiprocessing
 import pickle
+import shutil
 import time
 from collections.abc import Mapping
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
-from stable_baselines3.common.type_aliases import TrainFrequencyUnit
-from tqdm.auto import tqdm
+from stable_baselines3.common.logger import TensorBoardOutputFormat
 
-from . import seeds
-from .config import check_best_by
-from .evaluate import CORE_METRICS, evaluate
-from .multiseed import selection_rank
-from .runs import atomic_write
-from .sb3 import LearnedPolicy, Observation, YieldForceMap
+from agents import seeds
+from agents.controllers.estimators import Estimated
+from agents.evaluation.episodes import all_baselines, evaluate
+from agents.evaluation.verdict import check_best_by, selection_rank
+from agents.files import atomic_write
+from agents.training.curves import LOGGED, TRACKED, read_learning_curve, write_rows
+from agents.training.policy import LearnedPolicy, Observation, one_torch_thread
+from agents.training.runs import save_model, save_pickle
+from mr_suspension_env.wrappers import YieldForceMap
 
-__all__ = [
-    "CURVE_COLUMNS",
-    "BenchmarkCallback",
-    "ProgressCallback",
-    "RunProgress",
-    "planned_timesteps",
-    "read_learning_curve",
-]
-
-# The benchmark metrics the curve tracks, and the short names of their "% vs sky-hook" columns.
-_TRACKED = {"mean_return": "return", **{key: key.removeprefix("rms_") for key in CORE_METRICS}}
-# what goes to TensorBoard: the metrics and their % vs sky-hook
-_LOGGED = (*_TRACKED, *(f"{short}_vs_skyhook_pct" for short in _TRACKED.values()))
-CURVE_COLUMNS = (
-    "timesteps",
-    *_LOGGED,
-    "passive_return",
-    "skyhook_return",
-    "best_baseline_return",
-    "n_roads",
-    "seed",
-    "train_seconds",
-)
-"""Columns of ``learning_curve.csv``: environment steps; mean return (env's default reward)
-and RMS body acceleration (m/s²), dynamic tire load (N), suspension deflection (m) of the
-policy; each in % against sky-hook on the same roads (negative is better; for the return, the
-ratio of the costs ``-return``); the passive and sky-hook returns on those roads and the
-highest return of the eight baselines (:func:`agents.evaluate.all_baselines`); the number
-of roads and the first road's seed; the training wall time so far in seconds, the
-evaluations themselves left out (a resumed run counts from where it resumed)."""
-# columns a curve written before they existed may lack (read as NaN)
-_OPTIONAL = ("train_seconds", "best_baseline_return")
-
-
-def planned_timesteps(model, start: int, target: int) -> int:
-    """The ``num_timesteps`` at which ``model.learn`` stops when it runs from ``start`` to
-    ``target`` steps: SB3 only stops between rollouts (PPO: ``n_steps * n_envs`` steps each;
-    SAC with a step-unit ``train_freq``: ``train_freq * n_envs``), so it ends at the first
-    multiple of the rollout past ``target``."""
-    if target <= start:
-        return int(start)
-    if isinstance(model, OnPolicyAlgorithm):
-        grain = model.n_steps * model.n_envs
-    elif model.train_freq.unit == TrainFrequencyUnit.STEP:
-        grain = model.train_freq.frequency * model.n_envs
-    else:  # episode-unit train_freq: rollouts end with episodes, not on a step grid
-        grain = model.n_envs
-    return int(start + math.ceil((target - start) / grain) * grain)
-
-
-class RunProgress:
-    """One progress bar over all phases of a run.
-
-    Its unit is a step: one environment transition collected (the teacher's rollouts of the
-    behaviour-cloning warm start, the critic warm-up, learning) or one sample fitted once by
-    an epoch of behaviour cloning. The description names the phase under way.
-
-    Parameters
-    ----------
-    total : int
-        Steps of the whole run.
-    initial : int
-        Steps already done (a resumed run starts its bar there).
-    """
-
-    def __init__(self, total: int, initial: int = 0, **tqdm_kwargs) -> None:
-        if not 0 <= initial <= total:
-            raise ValueError(f"initial must be in [0, total={total}], got {initial!r}")
-        self.bar = tqdm(
-            total=int(total),
-            initial=int(initial),
-            unit="step",
-            unit_scale=True,
-            dynamic_ncols=True,
-            **tqdm_kwargs,
-        )
-
-    def phase(self, name: str) -> None:
-        self.bar.set_description(name, refresh=False)
-
-    def advance(self, steps: int) -> None:
-        self.bar.update(int(steps))
-
-    def close(self) -> None:
-        self.bar.close()
-
-
-class ProgressCallback(BaseCallback):
-    """Advance a :class:`RunProgress` by the environment steps of one ``model.learn`` call."""
-
-    def __init__(self, progress: RunProgress, phase: str) -> None:
-        super().__init__(verbose=0)
-        self.progress = progress
-        self.phase_name = phase
-
-    def _on_training_start(self) -> None:
-        self.progress.phase(self.phase_name)
-        self._last = self.model.num_timesteps
-
-    def _on_step(self) -> bool:
-        n = self.model.num_timesteps
-        self.progress.advance(n - self._last)
-        self._last = n
-        return True
+__all__ = ["BenchmarkCallback"]
 
 
 class BenchmarkCallback(BaseCallback):
     """Score the policy being trained on validation roads, at the start, every ``eval_freq``
     environment steps and at the end of training.
 
-    Each evaluation drives the current model through :class:`agents.sb3.LearnedPolicy` (the
-    wrapper :func:`agents.runs.load_policy` builds; with the current VecNormalize
-    statistics) in :func:`agents.evaluate.evaluate` on roads ``seed ... seed + n_roads - 1``;
-    the eight baselines (:func:`agents.evaluate.all_baselines`) are scored once on the same
-    roads. Every row is
+    Each evaluation drives the current model through :class:`agents.training.policy.LearnedPolicy`
+    (the wrapper :func:`agents.training.runs.load_policy` builds; with the current VecNormalize
+    statistics) in :func:`agents.evaluation.episodes.evaluate` on roads ``seed ... seed + n_roads -
+    1``; the eight baselines (:func:`agents.evaluation.episodes.all_baselines`) are scored once on
+    the same roads. Every row is
     recorded under ``benchmark/`` in the SB3 logger (TensorBoard) at the step it was taken
     and appended to ``csv_path`` (columns :data:`CURVE_COLUMNS`), rewritten atomically after
     each evaluation. A resumed run keeps the rows of its file up to the step it resumes from.
 
-    Evaluations happen where the checkpoints of :mod:`agents.runs` happen (the start of a
+    Evaluations happen where the checkpoints of :mod:`agents.training.runs` happen (the start of a
     rollout, right after an update), so a checkpoint at the same step holds the policy scored.
 
     Parameters
@@ -173,13 +68,13 @@ class BenchmarkCallback(BaseCallback):
         Where to write the learning curve; None: TensorBoard only.
     observation : str
         What the network reads (``"raw"``, ``"scale_free"``, ...; the run config's
-        ``observation``), as :class:`agents.sb3.LearnedPolicy` takes it.
+        ``observation``), as :class:`agents.training.policy.LearnedPolicy` takes it.
     best_dir : path, optional
         Keep there, as a run folder (``model.zip``, ``vecnormalize.pkl``, the run's
         ``config.yml`` and ``selected.json``, the row it was kept for), the policy of the best
         evaluation so far, as SB3's ``EvalCallback`` keeps its best model: one that is better
         than sky-hook on all three metrics before one that is not, then by ``best_by``
-        (:func:`agents.multiseed.selection_rank`). The choice reads these validation roads
+        (:func:`agents.evaluation.verdict.selection_rank`). The choice reads these validation roads
         only. None: nothing is kept.
     best_by : str
         ``"return"`` (the higher mean return) or ``"margin"`` (the largest of the smallest
@@ -188,7 +83,7 @@ class BenchmarkCallback(BaseCallback):
     estimator : str, optional
         ``"kalman"`` for a policy trained on the estimate of the sensor observation
         (``env_kwargs`` holds ``observation="sensors"``): the policy and the references run
-        behind :class:`agents.estimators.Estimated`, on the sensors.
+        behind :class:`agents.controllers.estimators.Estimated`, on the sensors.
     background : bool
         Score in a second process (one worker, spawned at the start of training) while
         training goes on: the learner runs torch on one thread, so on two cores the
@@ -247,11 +142,6 @@ class BenchmarkCallback(BaseCallback):
 
     def _on_training_start(self) -> None:
         if self.background and self._pool is None:
-            import multiprocessing
-            from concurrent.futures import ProcessPoolExecutor
-
-            from .training import one_torch_thread
-
             self._pool = ProcessPoolExecutor(
                 1, multiprocessing.get_context("spawn"), initializer=one_torch_thread
             )
@@ -273,8 +163,6 @@ class BenchmarkCallback(BaseCallback):
             self._seconds_before = self.rows[-1]["train_seconds"]
         chosen = None if self.best_dir is None else self.best_dir / "selected.json"
         if self.best is None and chosen is not None and chosen.is_file():
-            import json
-
             self.best = json.loads(chosen.read_text())  # resumed: the choice so far stands
         self._clock_start = time.perf_counter()
         self._eval_seconds = 0.0
@@ -356,8 +244,8 @@ class BenchmarkCallback(BaseCallback):
         background; None: the live model is it)."""
         sky = self.references["skyhook"]
         row: dict[str, float] = {"timesteps": n}
-        row.update({key: scores[key] for key in _TRACKED})
-        for key, short in _TRACKED.items():
+        row.update({key: scores[key] for key in TRACKED})
+        for key, short in TRACKED.items():
             row[f"{short}_vs_skyhook_pct"] = 100.0 * (scores[key] / sky[key] - 1.0)
         row["passive_return"] = self.references["passive"]["mean_return"]
         row["skyhook_return"] = sky["mean_return"]
@@ -368,7 +256,7 @@ class BenchmarkCallback(BaseCallback):
         self.rows.append(row)
         self._log(row)
         if self.csv_path is not None:
-            _write_rows(self.csv_path, self.rows)
+            write_rows(self.csv_path, self.rows)
         if self.best_dir is not None and (self.best is None or self._better(row)):
             self._keep(row, saved)
         return row
@@ -376,17 +264,15 @@ class BenchmarkCallback(BaseCallback):
     def _log(self, row: Mapping[str, float]) -> None:
         n = int(row["timesteps"])
         if not self.background:
-            for key in _LOGGED:
+            for key in LOGGED:
                 self.logger.record(f"benchmark/{key}", row[key])
             self.logger.dump(step=n)  # at the step of the policy scored, not of the next dump
             return
         # a row that comes back later goes straight to the logger's TensorBoard writer, at
         # its own step: dumping the logger now would date SB3's pending values to that step
-        from stable_baselines3.common.logger import TensorBoardOutputFormat
-
         for out in self.logger.output_formats:
             if isinstance(out, TensorBoardOutputFormat):
-                for key in _LOGGED:
+                for key in LOGGED:
                     out.writer.add_scalar(f"benchmark/{key}", row[key], n)
                 out.writer.flush()
 
@@ -394,11 +280,6 @@ class BenchmarkCallback(BaseCallback):
         return selection_rank(row, self.best_by) > selection_rank(self.best, self.best_by)
 
     def _keep(self, row: dict[str, float], saved: tuple[bytes, bytes | None] | None) -> None:
-        import json
-        import shutil
-
-        from .runs import save_model, save_pickle
-
         self.best_dir.mkdir(parents=True, exist_ok=True)
         stats = self.best_dir / "vecnormalize.pkl"
         if saved is None:
@@ -423,52 +304,14 @@ def _score(policy, n_roads: int, seed: int, env_kwargs: Mapping[str, Any], estim
     """The benchmark scores of ``policy`` on the callback's roads (behind the Kalman filter
     for a policy trained on the estimated sensor observation)."""
     if estimator is not None:
-        from .estimators import Estimated
-
         policy = Estimated(policy, sensors=env_kwargs.get("sensors"))
     return evaluate(policy, n_roads=n_roads, seed=seed, **env_kwargs)
 
 
 def _score_references(params, *scoring) -> dict[str, dict[str, float]]:
-    """The eight baselines' scores (:func:`agents.evaluate.all_baselines`)."""
-    from .evaluate import all_baselines
-
+    """The eight baselines' scores (:func:`agents.evaluation.episodes.all_baselines`)."""
     return {name: _score(p, *scoring) for name, p in all_baselines(params=params).items()}
 
 
 def _score_pickled(policy: bytes, *scoring) -> dict[str, float]:
     return _score(pickle.loads(policy), *scoring)
-
-
-def _write_rows(path: Path, rows: list[Mapping[str, float]]) -> None:
-    def write(tmp: Path) -> None:
-        with open(tmp, "w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=CURVE_COLUMNS)
-            writer.writeheader()
-            writer.writerows(rows)
-
-    atomic_write(path, write)  # a kill while writing leaves the previous curve
-
-
-def read_learning_curve(path: str | Path) -> list[dict[str, float]]:
-    """The rows of a ``learning_curve.csv`` (:data:`CURVE_COLUMNS`), numbers parsed.
-
-    Raises ``ValueError`` naming the file when a column is missing or a value is not a
-    number."""
-    path = Path(path)
-    with open(path, newline="") as f:
-        reader = csv.DictReader(f)
-        fields = reader.fieldnames or ()
-        missing = [c for c in CURVE_COLUMNS if c not in fields and c not in _OPTIONAL]
-        if missing:
-            raise ValueError(f"{path} is not a learning curve: missing columns {missing}")
-        rows = []
-        for line, raw in enumerate(reader, start=2):
-            try:
-                row = {c: float(raw[c]) if c in raw else math.nan for c in CURVE_COLUMNS}
-            except (TypeError, ValueError) as e:
-                raise ValueError(f"{path}, line {line}: not a number ({e})") from e
-            for c in ("timesteps", "n_roads", "seed"):
-                row[c] = int(row[c])
-            rows.append(row)
-    return rows

@@ -7,8 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from . import baselines
-from .sb3 import YieldForceMap
+from agents.controllers import baselines
+from mr_suspension_env.wrappers import YieldForceMap
 
 __all__ = ["TEACHERS", "behaviour_clone", "make_teacher"]
 
@@ -48,7 +48,7 @@ def behaviour_clone(
     space by ``force_map.to_action``, on ``samples`` transitions of the teacher driving the
     training envs. Then ``critic_warmup`` PPO steps train the value function with the actor
     frozen, so the first policy updates see a sensible advantage. Returns the final BC loss.
-    ``progress`` (an :class:`agents.callbacks.RunProgress`) follows all three phases.
+    ``progress`` (an :class:`agents.training.progress.RunProgress`) follows all three phases.
     """
     import torch as th
     from stable_baselines3.common.vec_env import VecNormalize
@@ -103,7 +103,7 @@ def behaviour_clone(
     for p in frozen:
         p.requires_grad_(False)
     if critic_warmup > 0:
-        from .callbacks import ProgressCallback
+        from agents.training.progress import ProgressCallback
 
         model.learn(
             critic_warmup,

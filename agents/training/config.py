@@ -19,23 +19,22 @@ from typing import Any
 
 import yaml
 
+from agents import seeds
+from agents.errors import UserError, one_line
+from agents.evaluation.verdict import check_best_by
+from agents.training.cloning import behaviour_clone
+from agents.training.policy import Observation, Randomization
 from mr_suspension_env import ENV_ID
-
-from . import seeds
-from .cloning import behaviour_clone
-from .errors import UserError, one_line
-from .sb3 import Observation, Randomization, YieldForceMap
+from mr_suspension_env.wrappers import YieldForceMap
 
 __all__ = [
     "ALGOS",
-    "BEST_BY",
     "DEFAULT_CHECKPOINT_SECONDS",
     "DEFAULT_EVAL_ROADS",
     "HYPERPARAMS_DIR",
     "REPO_ROOT",
     "SCHEDULES",
     "algo_class",
-    "check_best_by",
     "check_env_kwargs",
     "check_hyperparams",
     "load_hyperparams",
@@ -46,7 +45,7 @@ __all__ = [
     "schedule",
 ]
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
+REPO_ROOT = Path(__file__).resolve().parents[2]
 HYPERPARAMS_DIR = REPO_ROOT / "hyperparams"
 ALGOS = ("ppo", "sac")
 # The zoo's wrapper entries train.py understands, and the map each one means.
@@ -79,9 +78,6 @@ _PIPELINE_KEYS = (
     "estimator",
     "env_kwargs",
 )
-# How keep_best ranks a run's evaluations (agents.multiseed.selection_rank), the first the
-# default.
-BEST_BY = ("return", "margin")
 # Wall-clock interval between checkpoints whatever checkpoint_freq says, so that a killed run
 # loses at most this much work.
 DEFAULT_CHECKPOINT_SECONDS = 120.0
@@ -313,12 +309,6 @@ def check_env_kwargs(env_kwargs: dict[str, Any]) -> None:
         gym.make(ENV_ID, **env_kwargs).close()
     except (TypeError, ValueError) as e:
         raise UserError(f"env kwargs {env_kwargs}: {e}") from e
-
-
-def check_best_by(best_by: Any) -> None:
-    """``ValueError`` unless ``best_by`` is one of :data:`BEST_BY`."""
-    if best_by not in BEST_BY:
-        raise ValueError(f"best_by must be one of {', '.join(BEST_BY)}, got {best_by!r}")
 
 
 def repo_path(path: str | Path) -> Path:

@@ -4,24 +4,23 @@ when none is named), and loading a trained run or a shipped policy behind ``pred
 
 from __future__ import annotations
 
-import os
 import pickle
 import time
 import zipfile
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from .config import algo_class, load_run_config
-from .errors import UserError, one_line
-from .sb3 import LearnedPolicy, Observation, YieldForceMap
+from agents.errors import UserError, one_line
+from agents.files import atomic_write
+from agents.training.config import algo_class, load_run_config
+from agents.training.policy import LearnedPolicy, Observation
+from mr_suspension_env.wrappers import YieldForceMap
 
 __all__ = [
     "PRETRAINED_DIR",
     "SHIPPED",
-    "atomic_write",
     "check_run_dir",
     "checkpoint_callback",
     "checkpoint_steps",
@@ -35,28 +34,8 @@ __all__ = [
     "write_config",
 ]
 
-PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
+PRETRAINED_DIR = Path(__file__).resolve().parents[1] / "pretrained"
 _RUN_FILES = ("config.yml", "model.zip", "vecnormalize.pkl", "checkpoints", "tb", "best")
-
-
-# --- files written so that a kill at any instant leaves either the old or the new file -------
-
-
-def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
-    """``write(tmp)`` then fsync and rename over ``path`` (POSIX rename is atomic)."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        write(tmp)
-        with open(tmp, "rb+") as f:
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    dir_fd = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(dir_fd)
-    finally:
-        os.close(dir_fd)
 
 
 def save_model(model, path: Path) -> None:
@@ -274,10 +253,10 @@ def load_policy(run_dir: str | Path) -> LearnedPolicy:
 
 def _behind_estimator(policy: LearnedPolicy, config: dict[str, Any]):
     """A policy trained on the estimate of the sensor observation, behind that estimator
-    (:class:`agents.estimators.Estimated`: sensor observations in); others unchanged."""
+    (:class:`agents.controllers.estimators.Estimated`: sensor observations in); others unchanged."""
     if config.get("estimator") is None:
         return policy
-    from .estimators import Estimated, KalmanEstimator
+    from agents.controllers.estimators import Estimated, KalmanEstimator
 
     env_kwargs = config.get("env_kwargs") or {}
     estimator = KalmanEstimator(
@@ -308,7 +287,7 @@ def load_pretrained(name: str = "generalist") -> LearnedPolicy:
     speed, car and damper of the robustness and sim-to-real tables. ``"specialist"``: the
     earlier SAC policy, trained on class C at 20 m/s only. ``"preview"``: reads the road
     ahead. ``"sensors"``: the generalist fine-tuned on the production sensors through the
-    Kalman filter; it comes behind :class:`agents.estimators.Estimated` (sensor
+    Kalman filter; it comes behind :class:`agents.controllers.estimators.Estimated` (sensor
     observations in, ``observation="sensors"`` in its ``env_kwargs``).
     """
     if name not in SHIPPED:

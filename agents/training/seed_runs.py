@@ -26,155 +26,20 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-import scipy.stats
-
-from . import seeds
-from .config import REPO_ROOT, check_best_by
-from .errors import UserError
-from .tables import CORE_METRICS
+from agents import seeds
+from agents.errors import UserError
+from agents.evaluation.statistics import interval, iqm
+from agents.evaluation.tables import CORE_METRICS
+from agents.evaluation.verdict import SHORT, first_dominance
+from agents.training.config import REPO_ROOT
 
 __all__ = [
-    "SHORT",
-    "curve_band",
-    "dominates_skyhook",
-    "first_dominance",
     "format_seed_table",
-    "interval",
-    "iqm",
-    "return_margin",
     "run_seeds",
     "seed_rows",
-    "selection_rank",
-    "smallest_margin",
     "summary",
     "train_seeds",
 ]
-
-# metric key -> the short name of its "% vs sky-hook" column in a learning curve
-SHORT = {key: key.removeprefix("rms_") for key in CORE_METRICS}
-
-
-def iqm(values: Sequence[float]) -> float:
-    """Interquartile mean: the mean of the middle 50 % (``scipy.stats.trim_mean(x, 0.25)``)."""
-    values = np.asarray(values, dtype=float)
-    if values.size == 0:
-        raise ValueError("iqm of no values")
-    return float(scipy.stats.trim_mean(values, 0.25))
-
-
-_VECTORISED: dict[Callable, Callable] = {
-    iqm: lambda x, axis: scipy.stats.trim_mean(x, 0.25, axis=axis),
-    np.mean: lambda x, axis: np.mean(x, axis=axis),
-}
-
-
-def interval(
-    values: Sequence[float],
-    statistic: Callable[[np.ndarray], float] = iqm,
-    confidence: float = 0.95,
-    n_resamples: int = 10_000,
-    seed: int = 0,
-) -> tuple[float, float]:
-    """Percentile bootstrap confidence interval of ``statistic`` over ``values`` (the runs),
-    resampled with ``scipy.stats.bootstrap``; ``(nan, nan)`` for fewer than two values or when
-    every value is the same (no spread to resample)."""
-    if not 0.0 < confidence < 1.0:
-        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
-    values = np.asarray(values, dtype=float)
-    if values.size < 2 or np.all(values == values[0]):
-        return math.nan, math.nan
-    # the two statistics used here have a vectorised form over the resamples, the same
-    # numbers 100x faster than one call per resample; any other is called per resample
-    vectorised = _VECTORISED.get(statistic)
-    res = scipy.stats.bootstrap(
-        (values,),
-        statistic if vectorised is None else vectorised,
-        vectorized=vectorised is not None,
-        confidence_level=confidence,
-        n_resamples=n_resamples,
-        method="percentile",
-        rng=np.random.default_rng(seed),
-    )
-    return float(res.confidence_interval.low), float(res.confidence_interval.high)
-
-
-def curve_band(
-    curves: Sequence[Sequence[Mapping[str, float]]],
-    key: str,
-    confidence: float = 0.95,
-    n_resamples: int = 2_000,
-) -> dict[str, np.ndarray]:
-    """Mean over runs of column ``key`` of learning curves (rows of ``learning_curve.csv``) at
-    the steps every curve has, with a bootstrap band of the mean at each step.
-
-    Returns arrays ``timesteps``, ``mean``, ``low``, ``high``.
-    """
-    if not curves:
-        raise ValueError("curve_band needs at least one learning curve")
-    common = set.intersection(*({int(r["timesteps"]) for r in c} for c in curves))
-    steps = np.array(sorted(common))
-    table = np.array([[{int(r["timesteps"]): r[key] for r in c}[s] for s in steps] for c in curves])
-    low, high = [], []
-    for column in table.T:
-        lo, hi = interval(column, np.mean, confidence, n_resamples)
-        low.append(column.mean() if math.isnan(lo) else lo)
-        high.append(column.mean() if math.isnan(hi) else hi)
-    return {
-        "timesteps": steps,
-        "mean": table.mean(axis=0),
-        "low": np.array(low),
-        "high": np.array(high),
-    }
-
-
-def dominates_skyhook(row: Mapping[str, float]) -> bool:
-    """Whether a learning-curve row's policy is better than sky-hook on all three metrics
-    (every ``*_vs_skyhook_pct`` below 0)."""
-    return all(row[f"{short}_vs_skyhook_pct"] < 0 for short in SHORT.values())
-
-
-def smallest_margin(row: Mapping[str, float]) -> float:
-    """The least of a learning-curve row's three improvements over sky-hook, in % (positive
-    when it :func:`dominates_skyhook`: the metric it beats sky-hook on by the least)."""
-    return -max(row[f"{short}_vs_skyhook_pct"] for short in SHORT.values())
-
-
-def return_margin(row: Mapping[str, float]) -> float:
-    """How far a learning-curve row's return is above the best baseline's on the same roads
-    (``best_baseline_return``), in % of that baseline's cost (-return); NaN for a curve
-    written before the column existed."""
-    best = row.get("best_baseline_return", math.nan)
-    return 100.0 * (1.0 - row["mean_return"] / best)  # both returns are negative
-
-
-def selection_rank(row: Mapping[str, float], best_by: str = "return") -> tuple[int, float]:
-    """The key keep_best maximises over a run's evaluations (learning-curve rows).
-
-    ``best_by="return"``: one that :func:`dominates_skyhook` before one that does not, then
-    the higher mean return. ``"margin"``: the largest of the smallest of four margins, the
-    three of :func:`smallest_margin` (each metric against sky-hook) and the
-    :func:`return_margin` (the return against the best baseline's): the policy furthest
-    inside the region where it beats sky-hook on all three metrics *and* every baseline's
-    return, the two things the multi-seed table checks (a curve without the baselines'
-    column: the three metric margins alone)."""
-    check_best_by(best_by)
-    if best_by == "return":
-        return int(dominates_skyhook(row)), row["mean_return"]
-    margin = smallest_margin(row)
-    ret = return_margin(row)
-    if not math.isnan(ret):
-        margin = min(margin, ret)
-    return int(margin > 0), margin
-
-
-def first_dominance(curve: Sequence[Mapping[str, float]]) -> tuple[int, float] | None:
-    """``(timesteps, train_seconds)`` of the first learning-curve row that
-    :func:`dominates_skyhook`, or None."""
-    for row in curve:
-        if dominates_skyhook(row):
-            return int(row["timesteps"]), float(row["train_seconds"])
-    return None
 
 
 def train_seeds(
@@ -228,9 +93,9 @@ def seed_rows(
     % against sky-hook, its mean return, whether it Pareto-dominates sky-hook, whether its
     return beats every baseline's, and the steps and training seconds to its first dominance
     on its validation learning curve. Returns ``(rows, baseline scores)``."""
-    from .callbacks import read_learning_curve
-    from .evaluate import all_baselines, evaluate
-    from .runs import load_policy
+    from agents.evaluation.episodes import all_baselines, evaluate
+    from agents.training.curves import read_learning_curve
+    from agents.training.runs import load_policy
 
     baselines = {
         name: evaluate(p, n_roads=n_roads, seed=seed) for name, p in all_baselines().items()
@@ -336,8 +201,8 @@ def run_seeds(
     ``(rows, summary)``."""
     import json
 
-    from .runs import fresh_run_dir
-    from .tables import save_results
+    from agents.evaluation.tables import save_results
+    from agents.training.runs import fresh_run_dir
 
     default_road = seeds.RANGES[kind][0]
     first_road = default_road if first_road is None else first_road

@@ -1,8 +1,9 @@
 """Training: SB3 PPO/SAC on the batched env into a run folder, with the callbacks that
 checkpoint it, draw its validation learning curve and show its progress, and resume from
 its newest valid checkpoint. ``train.py`` is the thin command line over this module; the
-configuration is :mod:`agents.config`, the run folder :mod:`agents.runs`, the warm start
-:mod:`agents.cloning`.
+configuration is :mod:`agents.training.config`, the run folder :mod:`agents.training.runs`, the warm
+start
+:mod:`agents.training.cloning`.
 """
 
 from __future__ import annotations
@@ -14,57 +15,41 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from . import seeds
-from .cloning import behaviour_clone
-from .config import (
+from stable_baselines3.common.callbacks import CallbackList
+
+from agents import seeds
+from agents.errors import UserError, one_line
+from agents.training.callbacks import BenchmarkCallback
+from agents.training.cloning import behaviour_clone
+from agents.training.config import (
     DEFAULT_CHECKPOINT_SECONDS,
     DEFAULT_EVAL_ROADS,
-    REPO_ROOT,
     SCHEDULES,
     algo_class,
-    load_hyperparams,
-    load_run_config,
     policy_kwargs,
     repo_path,
-    resolve_config,
     schedule,
 )
-from .errors import UserError, one_line
-from .runs import (
-    PRETRAINED_DIR,
-    SHIPPED,
+from agents.training.policy import Randomization, one_torch_thread
+from agents.training.progress import ProgressCallback, RunProgress, planned_timesteps
+from agents.training.runs import (
     check_run_dir,
     checkpoint_callback,
     checkpoint_steps,
     load_checkpoint,
     load_policy,
-    load_pretrained,
     load_vec_normalize,
     save_model,
     save_pickle,
     write_config,
 )
-from .sb3 import Randomization, YieldForceMap, make_sb3_vec_env
+from agents.training.sb3 import make_sb3_vec_env
+from mr_suspension_env.wrappers import YieldForceMap
 
-# train and one_torch_thread live here; the other names are re-exported from the modules
-# that own them because scripts import them from agents.training
-__all__ = [
-    "PRETRAINED_DIR",
-    "REPO_ROOT",
-    "SHIPPED",
-    "UserError",
-    "algo_class",
-    "load_hyperparams",
-    "load_policy",
-    "load_pretrained",
-    "load_run_config",
-    "one_torch_thread",
-    "resolve_config",
-    "train",
-]
+__all__ = ["train"]
 
 
-def _make_env(config: dict[str, Any]):
+def make_env(config: dict[str, Any]):
     gamma = config["algo_kwargs"].get("gamma", 0.99)
     return make_sb3_vec_env(
         config["n_envs"],
@@ -93,9 +78,9 @@ def train(
     logs, checkpoints, learning_curve.csv).
 
     ``progress_bar`` shows one bar over the whole run, the behaviour-cloning phases included
-    (:class:`agents.callbacks.RunProgress`). Unless ``config["eval_freq"]`` is 0, the policy
-    is scored on ``config["eval_roads"]`` validation roads at the start, every ``eval_freq``
-    steps and at the end, against sky-hook (:class:`agents.callbacks.BenchmarkCallback`):
+    (:class:`agents.training.progress.RunProgress`). Unless ``config["eval_freq"]`` is 0, the
+    policy is scored on ``config["eval_roads"]`` validation roads at the start, every ``eval_freq``
+    steps and at the end, against sky-hook (:class:`agents.training.callbacks.BenchmarkCallback`):
     TensorBoard ``benchmark/*`` and ``run_dir/learning_curve.csv``.
 
     A run folder that exists and is not empty is refused unless ``resume`` (continue from its
@@ -124,7 +109,7 @@ def train(
     if "policy_kwargs" in kwargs:  # likewise the zoo's "dict(..., activation_fn=nn.ReLU)"
         kwargs["policy_kwargs"] = policy_kwargs(kwargs["policy_kwargs"])
     try:
-        venv = _make_env(config)
+        venv = make_env(config)
     except (TypeError, ValueError) as e:
         raise UserError(f"cannot build the training env: {one_line(e)}") from e
     model = None
@@ -226,10 +211,6 @@ def _learn_callbacks(config: dict[str, Any], run_dir: Path, force_map: YieldForc
     """Checkpoints, the validation learning curve (unless ``eval_freq`` is 0) and the
     progress bar, in that order: a checkpoint and an evaluation at the same step see the same
     model."""
-    from stable_baselines3.common.callbacks import CallbackList
-
-    from .callbacks import BenchmarkCallback, ProgressCallback
-
     callbacks = [
         checkpoint_callback(
             run_dir,
@@ -264,8 +245,6 @@ def _learn_callbacks(config: dict[str, Any], run_dir: Path, force_map: YieldForc
 def _run_progress(model, config: dict[str, Any], fresh: bool):
     """The run's one progress bar: its total counts every phase still to come and those a
     resumed run has already done (its start)."""
-    from .callbacks import RunProgress, planned_timesteps
-
     done = model.num_timesteps
     bc_steps = 0
     pretrain = config.get("pretrain") or {}
@@ -279,13 +258,3 @@ def _run_progress(model, config: dict[str, Any], fresh: bool):
     final = planned_timesteps(model, done, config["n_timesteps"])
     initial = 0 if fresh else bc_steps + model.num_timesteps
     return RunProgress(bc_steps + final, initial)
-
-
-def one_torch_thread() -> None:
-    """Run torch on one thread (``torch.set_num_threads(1)``), as training and the command
-    line do. The networks are tiny: two threads made SB3 training 20-90x slower on 2 cores,
-    and two evaluations at once, each with torch's default two threads, took 311 s each
-    against 23 s alone (``benchmarks.generalist``, one checkpoint)."""
-    import torch
-
-    torch.set_num_threads(1)

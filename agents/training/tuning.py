@@ -21,14 +21,15 @@ import time
 from pathlib import Path
 from typing import Any
 
-from . import seeds
-from .config import resolve_config
-from .errors import UserError
-from .evaluate import CORE_METRICS, evaluate
-from .seeds import VALIDATION_SEED
-from .training import train
+from agents import seeds
+from agents.errors import UserError
+from agents.evaluation.episodes import evaluate
+from agents.evaluation.tables import CORE_METRICS
+from agents.seeds import VALIDATION_SEED
+from agents.training.config import resolve_config
+from agents.training.trainer import train
 
-# VALIDATION_SEED is re-exported: selection scripts import it from agents.tuning
+# VALIDATION_SEED is re-exported: selection scripts import it from agents.training.tuning
 __all__ = [
     "VALIDATION_SEED",
     "open_study",

@@ -1,9 +1,9 @@
 # The earlier sensor policy (shipped before the fine-tuned one of hyperparams/ppo_sensors.yml):
 # the generalist's recipe (ppo_generalist.yml) trained from scratch on what a control unit can
 # know: the production sensors (observation: sensors, the defaults of
-# mr_suspension_env.sensors.Sensors), through the Kalman filter of agents.estimators (the
+# mr_suspension_env.sensors.Sensors), through the Kalman filter of agents.controllers.estimators (the
 # network and the damping map read its estimate of the state; the policy runs behind
-# agents.estimators.Estimated), with a training travel weight of 2.6 instead of 2.2:
+# agents.controllers.estimators.Estimated), with a training travel weight of 2.6 instead of 2.2:
 # `python train.py --conf-file hyperparams/experiments/sensors_scratch.yml --seed 1`, the
 # 6 M-step model. The travel weight was chosen on validation roads (seeds 2000-2019) among
 # 2.2, 2.6 and 3.0 and their 4.5-6 M-step checkpoints; none was no worse than the Kalman
@@ -35,7 +35,7 @@ project:
     checkpoint_freq: 500_000
     pretrain: {}  # nothing is cloned
     # The network reads the observation divided by its running RMS over the episode
-    # (agents.sb3.rms_update): with the damping map the policy is homogeneous of degree one,
+    # (agents.training.sb3.rms_update): with the damping map the policy is homogeneous of degree one,
     # so it acts alike on every ISO 8608 class and speed, and it still sees how large the
     # current motion is against the road's usual one.
     observation: running_rms
