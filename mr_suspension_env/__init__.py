@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-from ._threads import get_num_threads, set_num_threads
 from .config import EnvConfig
 from .dampers import BoucWen
 from .params import GRAVITY, ISO8608_G0, QuarterCarParams, RoadParams
@@ -27,8 +26,6 @@ __all__ = [
     "QuarterCarParams",
     "RoadParams",
     "Sensors",
-    "get_num_threads",
-    "set_num_threads",
 ]
 __version__ = "0.1.0"
 

@@ -60,12 +60,10 @@ __all__ = [
     "bouc_wen_step",
     "bouc_wen_voltage",
     "bouc_wen_yield_force",
-    "check_step",
     "normals",
     "observe",
     "reset_cars",
     "step",
-    "step_cars",
 ]
 
 
@@ -1126,7 +1124,7 @@ def _fill_ring(buf, rng, ring, replay, i0, m, g0, g1):  # pragma: no cover - com
 
 # -- entry points -----------------------------------------------------------------------------
 @numba.njit(cache=True, nogil=True, inline="always")
-def check_step(n_steps, actions, step_index, active):  # pragma: no cover - compiled
+def _check_step(n_steps, actions, step_index, active):  # pragma: no cover - compiled
     """0, or the error status of :func:`step` (checked before anything changes)."""
     for i in range(actions.size):
         if not math.isfinite(actions[i]):
@@ -1138,14 +1136,24 @@ def check_step(n_steps, actions, step_index, active):  # pragma: no cover - comp
 
 
 @numba.njit(cache=True, nogil=True)
-def step_cars(
-    c, n_steps, ahead, actions, buf, step_index, rng, ring, replay, flags, envk, obs, info, i0, i1
-):  # pragma: no cover - compiled
-    """:func:`step` for the cars ``i0 .. i1 - 1`` (``i0`` a multiple of the block size):
-    each block of cars is advanced, counted and observed. Touches no other car's columns,
-    so disjoint ranges can run on several threads at once (it holds no GIL), with the same
-    result as one call, bit for bit. Returns the number of episodes ended. Check the batch
-    with :func:`check_step` first."""
+def step(c, n_steps, ahead, actions, buf, step_index, rng, ring, replay, flags, envk, obs, info):
+    """One control period of a batch of cars, with their observations, rewards and info.
+
+    ``c`` coefficients (:data:`COEF`), ``n_steps`` periods per episode, ``ahead`` road
+    samples generated ahead of the car, ``actions`` (N,) commanded yield forces (clipped to
+    ``[0, max_yield]``: the damper's physical range), ``buf`` (CAR.size, N) the cars,
+    ``step_index`` (N,) periods done, ``rng`` (STREAM.size, N) streams, ``ring`` (R, N) road
+    ring, ``replay`` (M, N) stored profiles, ``flags`` (2, N) bool: row 0 the cars to advance
+    (the others hold still), row 1 set where an advanced car's episode just ended; ``envk``
+    (:data:`ENVK`), ``obs`` (N, OBS.size) float32 and ``info`` (INFO.size, N) written.
+
+    Returns the number of episodes that just ended (>= 0), or NOT_FINITE (an action is not
+    finite) / EPISODE_OVER (an active car's episode is over), having changed nothing.
+    """  # pragma: no cover - compiled
+    status = _check_step(n_steps, actions, step_index, flags[0])
+    if status != 0:
+        return status
+    n = buf.shape[1]
     n_sub = (c.size - COEF.period_w) // 6 - 1
     active = flags[0]
     max_yield = c[COEF.max_yield]
@@ -1153,8 +1161,8 @@ def step_cars(
     cars = np.empty(BLOCK, dtype=np.int64)
     wy = np.empty((n_sub + 1, BLOCK))
     n_ended = 0
-    for b0 in range(i0, i1, BLOCK):
-        b1 = min(b0 + BLOCK, i1)
+    for b0 in range(0, n, BLOCK):
+        b1 = min(b0 + BLOCK, n)
         m = 0
         for i in range(b0, b1):
             if active[i]:
@@ -1191,47 +1199,6 @@ def step_cars(
             n_ended += ended
         _observe(buf, rng, envk, active, obs, info, ring, step_index, b0, b1)
     return n_ended
-
-
-@numba.njit(cache=True, nogil=True)
-def step(c, n_steps, ahead, actions, buf, step_index, rng, ring, replay, flags, envk, obs, info):
-    """One control period of a batch of cars, with their observations, rewards and info.
-
-    ``c`` coefficients (:data:`COEF`), ``n_steps`` periods per episode, ``ahead`` road
-    samples generated ahead of the car, ``actions`` (N,) commanded yield forces (clipped to
-    ``[0, max_yield]``: the damper's physical range), ``buf`` (CAR.size, N) the cars,
-    ``step_index`` (N,) periods done, ``rng`` (STREAM.size, N) streams, ``ring`` (R, N) road
-    ring, ``replay`` (M, N) stored profiles, ``flags`` (2, N) bool: row 0 the cars to advance
-    (the others hold still), row 1 set where an advanced car's episode just ended; ``envk``
-    (:data:`ENVK`), ``obs`` (N, OBS.size) float32 and ``info`` (INFO.size, N) written.
-
-    Returns the number of episodes that just ended (>= 0), or NOT_FINITE (an action is not
-    finite) / EPISODE_OVER (an active car's episode is over), having changed nothing.
-    """  # pragma: no cover - compiled
-    status = check_step(n_steps, actions, step_index, flags[0])
-    if status != 0:
-        return status
-    n = buf.shape[1]
-    # A call, not the body inlined: one compilation serves this and the threaded path (the
-    # first car as an int64, not the literal 0, so that the two calls have one signature).
-    first = np.int64(0)
-    return step_cars(
-        c,
-        n_steps,
-        ahead,
-        actions,
-        buf,
-        step_index,
-        rng,
-        ring,
-        replay,
-        flags,
-        envk,
-        obs,
-        info,
-        first,
-        n,
-    )
 
 
 @numba.njit(cache=True, nogil=True)

@@ -2,8 +2,7 @@
 
 From a validated :class:`mr_suspension_env.config.EnvConfig`, :class:`Simulator` holds a
 batch of cars, their random streams and their road rings, and steps them with one compiled
-call (:func:`mr_suspension_env._core.step`; a large batch with threads opted in, one call per
-thread, :func:`mr_suspension_env._core.step_cars`). It knows nothing of Gymnasium's spaces or
+call (:func:`mr_suspension_env._core.step`). It knows nothing of Gymnasium's spaces or
 wrappers: :mod:`mr_suspension_env.env` builds both the scalar env (N = 1) and the vector env
 on it, so they cannot diverge.
 """
@@ -16,7 +15,7 @@ from dataclasses import replace
 import numpy as np
 from gymnasium.error import ResetNeeded
 
-from . import _core, _threads, model, road
+from . import _core, model, road
 from ._core import BW, CAR, COEF, COMPONENTS, ENVK, INFO, OBS, RESET, STREAM
 from .config import EnvConfig
 from .params import RoadParams
@@ -81,7 +80,6 @@ class Simulator:
         # no episode yet: stepping raises ResetNeeded until a reset
         self.step_index = np.full(self.n, self.n_steps, dtype=np.int64)
         self.flags = np.ones((2, self.n), dtype=bool)  # [active, truncated] of _core.step
-        self._command = np.zeros(self.n)  # a split step's commands (_step_split)
         self.obs = np.zeros((self.n, OBS.size + config.n_preview), dtype=np.float32)
         self.info = _rows(INFO.size, self.n)
         self.seeded = False
@@ -103,7 +101,6 @@ class Simulator:
         envk[ENVK.preview_distance] = config.preview_distance
         self.envk = envk
         self._reset_constants: dict[tuple[float, float], np.ndarray] = {}
-        self._ranges_for, self._ranges = 0, []  # thread count, its runs of cars
 
     # -- episodes -------------------------------------------------------------------------
     def seed(self, cars, generators) -> None:
@@ -199,16 +196,11 @@ class Simulator:
         """Hold the yield-force ``command`` (N,) for one control period on the cars marked in
         ``flags[0]`` (the others hold still); updates ``obs`` and ``info``; returns the number
         of episodes that just ended (marked in ``flags[1]``). Commands are clipped to the
-        damper's range ``[0, Fy_max]``. With threads opted in
-        (:func:`mr_suspension_env.set_num_threads`), a batch of several blocks of cars is
-        split into runs stepped on several threads, with the same result bit for bit."""
+        damper's range ``[0, Fy_max]``."""
         # float32 -> float64 is exact, and one dtype means one compiled signature of the core
         # (each costs about a minute of compilation on a fresh install)
         command = np.ascontiguousarray(command, dtype=np.float64)
-        if self.n < 2 * _core.BLOCK:  # one run (_threads.split): the scalar env's fast path
-            status = _core.step(self.coef, self.n_steps, self.ahead, command, *self._arrays())
-        else:
-            status = self._step_split(command)
+        status = _core.step(self.coef, self.n_steps, self.ahead, command, *self._arrays())
         if status == _core.NOT_FINITE:
             raise ValueError(f"action (yield force, N) must be finite, got {command}")
         if status == _core.EPISODE_OVER:
@@ -231,28 +223,6 @@ class Simulator:
             self.obs,
             self.info,
         )
-
-    def _step_split(self, command: np.ndarray) -> int:
-        """:meth:`step` on runs of whole blocks of cars, one run per thread."""
-        ranges = self._thread_ranges()
-        if len(ranges) < 2:
-            return _core.step(self.coef, self.n_steps, self.ahead, command, *self._arrays())
-        status = _core.check_step(self.n_steps, command, self.step_index, self.flags[0])
-        if status != 0:
-            return status
-        # one compiled signature of step_cars whatever the command's dtype and layout
-        # (float64 holds a float32 exactly)
-        self._command[:] = command
-        arrays = (self.coef, self._command, *self._arrays())
-        return _threads.run_steps(arrays, self.n_steps, self.ahead, ranges)
-
-    def _thread_ranges(self) -> list[tuple[int, int]]:
-        """:func:`_threads.split` of this batch, kept until the thread count changes."""
-        threads = _threads.get_num_threads()
-        if threads != self._ranges_for:
-            self._ranges = _threads.split(self.n, _core.BLOCK)
-            self._ranges_for = threads
-        return self._ranges
 
     @property
     def state(self) -> np.ndarray:

@@ -4,8 +4,7 @@ bit for bit.
 Steps ``gym.make_vec`` batches of cars under several car, road and timing settings and three
 command laws (uniform random, a sky-hook-like law of the observation, and a square wave
 between 0 and Fy_max), with autoresets, and compares a SHA-256 of every observation, reward
-and MR force per setting with the one the code before the restructuring (commit 5877e3f)
-stepped (one thread, so that the split over threads is not what is compared).
+and MR force per setting with the one the code before the restructuring (commit 5877e3f) stepped.
 
 A fingerprint depends on the floating-point code the compiler and numpy's CPU dispatch emit,
 so the hashes are pinned per build (x86_64, numpy 2.4.6, numba 0.68.1, llvmlite 0.50.0) and
@@ -160,16 +159,8 @@ FULL = {
 }
 
 
-@pytest.fixture
-def one_thread():
-    before = mr_suspension_env.get_num_threads()
-    mr_suspension_env.set_num_threads(1)
-    yield
-    mr_suspension_env.set_num_threads(before)
-
-
 @pytest.mark.parametrize("name", sorted(FAST["other"]))
-def test_fast_fingerprints(name, one_thread):
+def test_fast_fingerprints(name):
     _skip_other_build()
     pinned = FAST[cpu_class()][name]
     assert fingerprint(_settings()[name], periods=120, cars=64) == pinned, cpu_class()
@@ -177,7 +168,7 @@ def test_fast_fingerprints(name, one_thread):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(FULL["other"]))
-def test_full_fingerprints(name, one_thread):
+def test_full_fingerprints(name):
     _skip_other_build()
     pinned = FULL[cpu_class()][name]
     assert fingerprint(_settings()[name], periods=600, cars=256) == pinned, cpu_class()
