@@ -7,10 +7,9 @@ repetition so both see the same machine load; the table reports medians over rep
 1. Scalar env: steps/s of ``gym.make("MRQuarterCar-v0")`` and ``gym.make("CartPole-v1")``, a
    user loop with pre-sampled actions (``action_space.sample()``) that resets when an episode
    ends.
-2. Vector env: steps/s (num_envs x vector steps) of ``gym.make_vec("MRQuarterCar-v0", N)`` on
-   one thread (the default) and, from two blocks of cars on, on two threads (opted in with
-   ``mr_suspension_env.set_num_threads(2)``), and of CartPole's ``vector_entry_point`` env,
-   N = 1, 64, 1024, 4096, and N = 4096 with 2 s episodes. Each repetition spans whole
+2. Vector env: steps/s (num_envs x vector steps) of ``gym.make_vec("MRQuarterCar-v0", N)``
+   and of CartPole's ``vector_entry_point`` env, N = 1, 64, 1024, 4096, and N = 4096 with 2 s
+   episodes. Each repetition spans whole
    episodes of our env, so every car's autoreset is included, as in training.
 3. Memory: resident memory added by ``gym.make_vec(num_envs=1024, episode_seconds=60)`` and
    its reset, in a fresh process.
@@ -39,12 +38,10 @@ import numpy as np
 
 import mr_suspension_env  # noqa: F401  (registers MRQuarterCar-v0)
 from mr_suspension_env import EnvConfig
-from mr_suspension_env._core import BLOCK
 
 OUT_DIR = Path("results/bench")
 CARTPOLE = "CartPole-v1"
 VECTOR_SIZES = (1, 64, 1024, 4096)
-TWO = "MRQuarterCar-v0, two threads"
 
 
 # -- machine ----------------------------------------------------------------------------------
@@ -143,13 +140,11 @@ def vector_run(
     n: int,
     n_steps: int,
     seed: int,
-    threads: int = 1,
     zero_actions: bool = False,
     **kwargs,
 ):
-    """A timed run of whole episodes; ``threads``: step our env on at most that many threads
-    (``mr_suspension_env.set_num_threads``) during the run, then restore the setting;
-    ``zero_actions``: every action 0 instead of ``action_space.sample()``."""
+    """A timed run of whole episodes; ``zero_actions``: every action 0 instead of
+    ``action_space.sample()``."""
     env = gym.make_vec(env_id, num_envs=n, **kwargs)
     env.action_space.seed(seed)
     # a pool of pre-sampled actions, cycled (all n_steps of them would be GBs at N = 4096)
@@ -161,17 +156,12 @@ def vector_run(
         env.step(a)
 
     def run() -> float:
-        before = mr_suspension_env.get_num_threads()
-        mr_suspension_env.set_num_threads(threads)
-        try:
-            env.reset(seed=seed)
-            step = env.step
-            t = time.perf_counter()
-            for k in range(n_steps):
-                step(pool[k % 64])
-            return n * n_steps / (time.perf_counter() - t)
-        finally:
-            mr_suspension_env.set_num_threads(before)
+        env.reset(seed=seed)
+        step = env.step
+        t = time.perf_counter()
+        for k in range(n_steps):
+            step(pool[k % 64])
+        return n * n_steps / (time.perf_counter() - t)
 
     return run
 
@@ -189,12 +179,7 @@ def bench_vector(reps: int, sizes=VECTOR_SIZES, episode_seconds: float | None = 
             "MRQuarterCar-v0": vector_run("MRQuarterCar-v0", n, n_steps, 0, **kwargs),
             CARTPOLE: vector_run(CARTPOLE, n, n_steps, 0, vectorization_mode="vector_entry_point"),
         }
-        threaded = n >= 2 * BLOCK  # below two blocks a batch is one run on one thread
-        if threaded:
-            runs[TWO] = vector_run("MRQuarterCar-v0", n, n_steps, 0, threads=2, **kwargs)
-        samples = alternate(runs, reps)
-        res = summary(samples, "MRQuarterCar-v0", CARTPOLE)
-        res["ratio_two_threads"] = summary(samples, TWO, CARTPOLE)["ratio"] if threaded else None
+        res = summary(alternate(runs, reps), "MRQuarterCar-v0", CARTPOLE)
         res.update(num_envs=n, vector_steps_per_rep=n_steps, episode_seconds=episode * 0.005)
         res["ours_us_per_call"] *= n  # per vector step
         res["ref_us_per_call"] *= n
@@ -314,23 +299,21 @@ def to_markdown(res: dict) -> str:
         "## Steps per second, side by side in one process",
         "",
         "| benchmark | MRQuarterCar-v0 steps/s | CartPole-v1 steps/s | ratio | "
-        "MRQuarterCar µs/call | CartPole µs/call | ratio, two threads (opt-in) |",
-        "|---|---:|---:|---:|---:|---:|---:|",
+        "MRQuarterCar µs/call | CartPole µs/call |",
+        "|---|---:|---:|---:|---:|---:|",
     ]
     s = res["scalar"]
     lines.append(
         f"| `gym.make`, scalar ({s['steps_per_rep']} steps/rep) | {_fmt(s['ours_steps_per_s'])}"
         f" | {_fmt(s['ref_steps_per_s'])} | **{s['ratio']:.2f}x** | "
-        f"{s['ours_us_per_call']:.2f} | {s['ref_us_per_call']:.2f} | - |"
+        f"{s['ours_us_per_call']:.2f} | {s['ref_us_per_call']:.2f} |"
     )
     for v in res["vector"]:
-        two = "-" if v["ratio_two_threads"] is None else f"{v['ratio_two_threads']:.2f}x"
         lines.append(
             f"| `gym.make_vec`, N = {v['num_envs']}, {v['episode_seconds']:g} s episodes "
             f"({v['vector_steps_per_rep']} vector "
             f"steps/rep) | {_fmt(v['ours_steps_per_s'])} | {_fmt(v['ref_steps_per_s'])} | "
-            f"**{v['ratio']:.2f}x** | {v['ours_us_per_call']:.1f} | {v['ref_us_per_call']:.1f} | "
-            f"{two} |"
+            f"**{v['ratio']:.2f}x** | {v['ours_us_per_call']:.1f} | {v['ref_us_per_call']:.1f} |"
         )
     lines += [
         "",
@@ -339,9 +322,7 @@ def to_markdown(res: dict) -> str:
         '`vectorization_mode="vector_entry_point"`. Every repetition covers whole episodes, '
         "so each car's autoreset (a settled start on a new road) is included. Actions are "
         "sampled from the action space (uniform 0 to Fy_max: mostly a locked damper). "
-        "Our env runs on one thread (the default, as CartPole's vector env); the last column "
-        "is the same env with two threads opted in (`set_num_threads(2)`, from two blocks of "
-        "128 cars on), timed in the same alternation.",
+        "Both vector envs step every car in the calling thread.",
         "",
         "## Memory",
         "",
@@ -396,7 +377,7 @@ def targets(res: dict) -> list[tuple[str, str, bool]]:
     """(target, measured, met) for each target of the core."""
     scalar = res["scalar"]["ratio"]
     vrow = next(v for v in res["vector"] if v["num_envs"] == 1024 and v["episode_seconds"] == 10)
-    one, two = vrow["ratio"], vrow["ratio_two_threads"]
+    one = vrow["ratio"]
     acc = res["accuracy"]
     worst_open = max(acc["open loop"][k] for k in ("body_acc", "susp_defl", "tire_load"))
     worst_sky = max(acc["sky-hook"][k] for k in ("body_acc", "susp_defl", "tire_load"))
@@ -404,11 +385,10 @@ def targets(res: dict) -> list[tuple[str, str, bool]]:
     out = [
         ("scalar env >= 1.0x CartPole-v1", f"{scalar:.2f}x", scalar >= 1.0),
         (
-            "vector env, N = 1024, one thread (default), >= 0.45x CartPole's vector env",
+            "vector env, N = 1024, >= 0.45x CartPole's vector env",
             f"{one:.2f}x",
             one >= 0.45,
         ),
-        ("vector env, N = 1024, two threads (opt-in), >= 0.6x", f"{two:.2f}x", two >= 0.6),
         ("memory, 1024 cars x 60 s, <= 8 MB", f"{rss / 1e6:.2f} MB", rss <= 8e6),
         (
             "open loop: body acc, defl., tire load <= 2 %; MR force <= 2 %",
