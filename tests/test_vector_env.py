@@ -196,6 +196,26 @@ def test_each_car_is_the_scalar_env_with_seed_s_plus_i(mode, noise):
     assert ends == n  # every car went through exactly one episode end
 
 
+# -- processes: Gymnasium's AsyncVectorEnv -----------------------------------------------------
+def test_async_make_vec_steps_scalar_envs_in_processes_bit_for_bit():
+    """``vectorization_mode="async"`` ignores the native vector entry point: Gymnasium's
+    ``AsyncVectorEnv`` steps one scalar env per worker process, each the scalar env with seed
+    ``s + i`` bit for bit, through an episode end and its NextStep autoreset."""
+    n, seed = 2, 50
+    venv = gym.make_vec("MRQuarterCar-v0", num_envs=n, vectorization_mode="async", **SHORT)
+    try:
+        assert isinstance(venv, gym.vector.AsyncVectorEnv)
+        assert venv.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+        mirror = ScalarMirror(n, "NextStep", **SHORT)
+        obs, info = venv.reset(seed=seed)
+        e_obs, e_infos = mirror.reset(seed=seed)
+        assert np.array_equal(obs, e_obs)
+        _assert_info_matches(info, e_infos)
+        assert _compare_steps(venv, mirror, _actions(130, n, seed=5), "NextStep") == n
+    finally:
+        venv.close()
+
+
 def test_same_step_end_returns_the_new_episode_and_the_final_obs():
     n, seed = 2, 3
     venv = MRQuarterCarVectorEnv(num_envs=n, autoreset_mode="SameStep", **SHORT)
