@@ -19,10 +19,15 @@ MODES = ("NextStep", "SameStep")
 
 
 class ScalarMirror:
-    """``n`` scalar envs driven the way the vector env's autoreset mode drives its cars."""
+    """``n`` scalar envs driven the way the vector env's autoreset mode drives its cars.
 
-    def __init__(self, n: int, mode: str, **kwargs) -> None:
+    ``reset_info``: what a NextStep reset step reports in ``info`` for the car it resets: the
+    native vector env's zero reward components (``"zero"``) or the scalar env's own reset info
+    as it is (``"scalar"``, what Gymnasium's ``AsyncVectorEnv`` passes on)."""
+
+    def __init__(self, n: int, mode: str, reset_info: str = "zero", **kwargs) -> None:
         self.envs = [MRQuarterCarEnv(**kwargs) for _ in range(n)]
+        self.reset_info = reset_info
         self.mode = AutoresetMode(mode)
         self.pending = [False] * n
         self.obs = [None] * n
@@ -46,7 +51,9 @@ class ScalarMirror:
             if self.pending[i]:  # NextStep: this step only resets car i
                 self.restarted.append(i)
                 self.obs[i], info = env.reset()
-                infos[i] = dict(info, reward_components=dict.fromkeys(COMPONENTS, 0.0))
+                if self.reset_info == "zero":
+                    info = dict(info, reward_components=dict.fromkeys(COMPONENTS, 0.0))
+                infos[i] = info
                 self.pending[i] = False
                 continue
             obs, rewards[i], term, truncs[i], infos[i] = env.step(actions[i])
@@ -206,7 +213,7 @@ def test_async_make_vec_steps_scalar_envs_in_processes_bit_for_bit():
     try:
         assert isinstance(venv, gym.vector.AsyncVectorEnv)
         assert venv.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
-        mirror = ScalarMirror(n, "NextStep", **SHORT)
+        mirror = ScalarMirror(n, "NextStep", reset_info="scalar", **SHORT)
         obs, info = venv.reset(seed=seed)
         e_obs, e_infos = mirror.reset(seed=seed)
         assert np.array_equal(obs, e_obs)
