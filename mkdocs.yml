@@ -31,6 +31,7 @@ nav:
   - Model and numerics:
       - The model: model.md
       - Speed and numerics: speed.md
+  - Architecture: architecture.md
   - Extending: extending.md
   - API reference: api.md
   - Changelog: changelog.md

@@ -12,6 +12,8 @@ from agents.controllers.baselines import (
     Passive,
     Skyhook,
 )
+from agents.controllers.estimators import Estimated, KalmanEstimator, integrated_skyhook
+from agents.controllers.mpc import MPC
 from agents.evaluation.episodes import all_baselines, compare, evaluate
 from agents.evaluation.scenarios import bump_test, robustness
 from agents.seeds import EVAL_SEED
@@ -34,8 +36,11 @@ __all__ = [
     "SHADD",
     "BaselineController",
     "ClippedLQR",
+    "Estimated",
     "Groundhook",
     "Hybrid",
+    "KalmanEstimator",
+    "MPC",
     "OnOffSkyhook",
     "Passive",
     "Skyhook",
@@ -43,6 +48,7 @@ __all__ = [
     "bump_test",
     "compare",
     "evaluate",
+    "integrated_skyhook",
     "load_pretrained",
     "robustness",
 ]

@@ -133,7 +133,7 @@ def elevation_estimate() -> None:
     p, road = QuarterCarParams(), RoadParams()
     P = model.stationary_covariance(p, road.decay_rate, road.diffusion)
     g = MPC()._elevation_estimate()
-    T = np.zeros((6, 7))  # z = T [X; y], the coordinates of lqr_model
+    T = np.zeros((6, 7))  # z = T [X; y], the coordinates of relative_state_space
     T[:3, :3] = np.eye(3)
     T[3, [4, 3]], T[4, [5, 3]], T[5, [3, 6]] = (1.0, -1.0), (1.0, -1.0), (1.0, -1.0)
     explained = g @ T @ P @ T.T @ g

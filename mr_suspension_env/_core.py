@@ -36,10 +36,11 @@ grow with the episode. Replayed profiles are copied from the stored profile into
 from __future__ import annotations
 
 import math
-from collections import namedtuple
 
 import numba
 import numpy as np
+
+from .layout import COMPONENTS, OBS, STATE, layout
 
 __all__ = [
     "CAR",
@@ -67,30 +68,11 @@ __all__ = [
 ]
 
 
-def layout(*fields):
-    """Offsets of named fields laid out one after another.
-
-    ``fields`` are names (size 1) or ``(name, size)`` pairs. Returns a namedtuple of offsets
-    with two extra attributes on its class: ``size`` (the total) and ``sizes``.
-    """
-    names, sizes = [], []
-    for f in fields:
-        name, size = (f, 1) if isinstance(f, str) else f
-        names.append(name)
-        sizes.append(int(size))
-    cls = namedtuple("Layout", names)
-    offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(int).tolist()
-    out = cls(*offsets)
-    cls.size = int(sum(sizes))
-    cls.sizes = dict(zip(names, sizes, strict=True))
-    return out
-
-
 LEVELS = 7  # bisection depth: events located within physics_dt / 2^LEVELS
 _NL = LEVELS + 1  # propagators of h, h/2, ..., h/2^LEVELS
 _FULL = 1 << LEVELS  # a substep in units of the finest level
 
-STATE_NAMES = ("wheel_vel", "body_vel", "motor_vel", "wheel_pos", "body_pos", "motor_pos")
+STATE_NAMES = STATE._fields
 
 # Rows of a batch of cars (one column per car). The state first, in the state-space order.
 CAR = layout(
@@ -189,18 +171,6 @@ COEF = layout(
 # Constants of a reset: the road's OU coefficients and the settled start distribution.
 RESET = layout("std", "rho", "innov", ("gain", 6), ("chol", 36))
 
-OBS = layout(
-    "body_vel",
-    "wheel_vel",
-    "motor_vel",
-    "susp_defl",
-    "susp_vel",
-    "motor_defl",
-    "tire_defl",
-    "body_acc",
-    "mr_force",
-)
-COMPONENTS = ("comfort", "road_holding", "travel")
 INFO = layout(
     "body_acc",
     "wheel_acc",

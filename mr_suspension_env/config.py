@@ -9,14 +9,14 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 
-from ._validation import choice, integer, real
 from .dampers import BoucWen
 from .params import QuarterCarParams, RoadParams, check_physics_dt
+from .reward import DEFAULT_REWARD_WEIGHTS
 from .sensors import Sensors
+from .validation import choice, integer, real
 
 __all__ = ["DEFAULT_REWARD_WEIGHTS", "EnvConfig"]
 
-DEFAULT_REWARD_WEIGHTS = {"comfort": 1.0, "road_holding": 1.0, "travel": 1.0}
 MAX_SUBSTEPS = 10_000  # per control period: the packed period map grows with it
 MAX_WEIGHT = 1e12  # reward weights beyond this overflow the reward of a rough road
 MAX_NOISE = 1e6  # observation noise in units of the passive RMS

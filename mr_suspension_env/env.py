@@ -18,12 +18,12 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import _core
-from ._validation import choice, finite_array, integer
 from .config import DEFAULT_REWARD_WEIGHTS, EnvConfig
 from .params import RoadParams
 from .sensors import OBSERVATION_NAMES as SENSOR_OBSERVATION_NAMES
 from .sensors import SensorBank
 from .simulator import Simulator
+from .validation import choice, finite_array, integer
 
 __all__ = [
     "DEFAULT_REWARD_WEIGHTS",

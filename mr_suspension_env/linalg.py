@@ -1,5 +1,7 @@
-"""The linear algebra of the quarter car: its state space (paper eq. 6) and the same car
-driven by the road filter of paper eq. 1.
+"""The linear algebra of the quarter car: its state space (paper eq. 6), the same car in
+translation-invariant coordinates and driven by the road filter of paper eq. 1, and the two
+solves every model of the package goes through: the exact discretisation of a linear system
+with held (or polynomial) inputs, and the stationary covariance of a linear SDE.
 
 Imports nothing of the package, so that both :mod:`mr_suspension_env.params` (which checks a
 car's stability with it) and :mod:`mr_suspension_env.model` (which discretises it) can import
@@ -12,7 +14,15 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 
-__all__ = ["held_input", "road_augmented_system", "sampled_with_means", "state_space"]
+__all__ = [
+    "held_input",
+    "held_input_discretisation",
+    "relative_state_space",
+    "road_augmented_system",
+    "sampled_with_means",
+    "state_space",
+    "stationary_covariance",
+]
 
 
 def state_space(params) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -63,13 +73,71 @@ def road_augmented_system(
     return A_aug, G
 
 
-def held_input(A: np.ndarray, B: np.ndarray, dt: float) -> np.ndarray:
-    """``int_0^dt e^(A t) dt B``: the input matrix of ``x' = A x + B u`` sampled at ``dt``
-    with ``u`` held (zero-order hold)."""
+def relative_state_space(params) -> tuple[np.ndarray, ...]:
+    """The car in translation-invariant coordinates, derived from paper eq. 6.
+
+    State ``z = [x1', x2', x3', x2 - x1, x3 - x1, x1 - y]`` (m/s, m; the named layout
+    :data:`mr_suspension_env.layout.RELATIVE`), input ``u = F`` (N, on the wheel), disturbance
+    the road velocity ``y'``: ``z' = A z + B u + G y'``. Body acceleration ``x2'' = C_acc z +
+    D_acc u``. Built from :func:`state_space` by the change of coordinates ``z = T [X; y]``
+    (``y`` joins the state as an integrator of ``y'``): the translation ``[0, 0, 0, 1, 1, 1,
+    1]`` (car and road lifted together) is ``T``'s null space and in ``A``'s kernel, so
+    ``A_z = T A_w T^+`` is exact.
+
+    Returns ``(A, B, G, C_acc, D_acc)``.
+    """
+    A, B, C, D = state_space(params)
+    A_w = np.zeros((7, 7))
+    A_w[:6, :6] = A
+    A_w[:6, 6] = B[:, 1]
+    B_w = np.append(B[:, 0], 0.0)
+    G_w = np.eye(7)[6]
+    T = np.zeros((6, 7))
+    T[:3, :3] = np.eye(3)
+    T[3, [4, 3]] = 1.0, -1.0  # x2 - x1
+    T[4, [5, 3]] = 1.0, -1.0  # x3 - x1
+    T[5, [3, 6]] = 1.0, -1.0  # x1 - y
+    T_pinv = np.linalg.pinv(T)
+    C_w = np.append(C[0], D[0, 1])
+    return T @ A_w @ T_pinv, T @ B_w, T @ G_w, C_w @ T_pinv, float(D[0, 0])
+
+
+def held_input_discretisation(
+    A: np.ndarray, B: np.ndarray, dt: float, input_dynamics: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Exact sampling of ``x' = A x + B u`` over ``dt``: ``x(dt) = Phi x(0) + Gamma u(0)``.
+
+    With ``input_dynamics=None`` the input is held over the period (zero-order hold). With a
+    square ``S`` the input follows ``u' = S u`` over the period, e.g. a road elevation and its
+    slope ``[y, s]`` with ``S = [[0, 1], [0, 0]]`` for a first-order hold. Both come from one
+    matrix exponential of the augmented system ``[[A, B], [0, S]] dt`` (Van Loan 1978), the
+    one place in the package where a continuous model meets its sampled form.
+    """
+    A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
+    if B.ndim == 1:
+        B = B[:, None]
     n, m = B.shape
     M = np.zeros((n + m, n + m))
     M[:n, :n], M[:n, n:] = A, B
-    return scipy.linalg.expm(M * dt)[:n, n:]
+    if input_dynamics is not None:
+        M[n:, n:] = input_dynamics
+    E = scipy.linalg.expm(M * dt)
+    return E[:n, :n], E[:n, n:]
+
+
+def held_input(A: np.ndarray, B: np.ndarray, dt: float) -> np.ndarray:
+    """``int_0^dt e^(A t) dt B``: the input matrix of ``x' = A x + B u`` sampled at ``dt``
+    with ``u`` held (zero-order hold)."""
+    return held_input_discretisation(A, B, dt)[1]
+
+
+def stationary_covariance(A: np.ndarray, G: np.ndarray) -> np.ndarray:
+    """The stationary covariance ``P`` of ``dx = A x dt + G dW`` (``A`` stable): the solution
+    of the Lyapunov equation ``A P + P A^T + G G^T = 0``. ``G`` is ``(n, k)`` or a vector
+    ``(n,)`` (one noise input)."""
+    G = np.asarray(G, dtype=float)
+    GGt = np.outer(G, G) if G.ndim == 1 else G @ G.T
+    return scipy.linalg.solve_continuous_lyapunov(A, -GGt)
 
 
 def sampled_with_means(A: np.ndarray, B: np.ndarray, LQL: np.ndarray, dt: float):

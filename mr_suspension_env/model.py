@@ -1,7 +1,12 @@
 """State-space model of the MR quarter car and its exact, batched time stepping.
 
-This module is the project's one physics core: the envs, the baselines, the figures and the
-tests all step cars through :func:`advance`.
+This module discretises the car for the project's one physics core, the compiled
+:mod:`mr_suspension_env._core`: the envs step their cars through
+:class:`~mr_suspension_env.simulator.Simulator` (one compiled call per control period,
+``_core.step``), and :func:`advance` runs the same compiled period on a given road for the
+figures and the tests. Layouts of every vector are in :mod:`mr_suspension_env.layout`, the
+linear algebra (state space, held-input discretisation, Lyapunov solve) in
+:mod:`mr_suspension_env.linalg`.
 
 Equations of motion (paper eqs. 3-5; ``F`` is the MR controllable force)::
 
@@ -19,7 +24,7 @@ needed to hold it is within ``Fy``. Between such events the car is linear in one
 (slip with a constant force, stick with body and wheel moving together), each discretised
 exactly here (:func:`discretize`); the compiled core (:mod:`mr_suspension_env._core`) steps
 the cars and places every stick/slip event inside its substep by bisection on these
-propagators. See ``docs/numerics.md``.
+propagators. See ``docs/model.md`` and ``docs/speed.md`` (accuracy and events).
 """
 
 from __future__ import annotations
@@ -27,10 +32,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg
 
 from . import _core
-from .linalg import road_augmented_system, state_space
+from .linalg import held_input_discretisation, road_augmented_system, state_space
+from .linalg import stationary_covariance as _lyapunov
 from .params import QuarterCarParams
 
 __all__ = [
@@ -71,15 +76,14 @@ def _foh(A: np.ndarray, b_force: np.ndarray, b_road: np.ndarray, dt: float):
     """Exact discretisation of ``x' = A x + b_force F + b_road y`` over ``dt`` with ``F``
     held and ``y`` linear from ``y0`` to ``y1``: ``(Phi, g_force, g_road0, g_road1)`` with
     ``x(dt) = Phi x + g_force F + g_road0 y0 + g_road1 y1``."""
-    # Augmented state [x, F, y, s] with F' = 0, y' = s, s' = 0: its exponential gives
-    # x(dt) = Phi x + g_F F + g_y y(0) + g_s s with s = (y1 - y0)/dt (the road's slope in time).
-    M = np.zeros((9, 9))
-    M[:6, :6] = A
-    M[:6, 6] = b_force
-    M[:6, 7] = b_road
-    M[7, 8] = 1.0
-    E = scipy.linalg.expm(M * dt)
-    Phi, g_force, g_y, g_s = E[:6, :6], E[:6, 6], E[:6, 7], E[:6, 8]
+    # Inputs [F, y, s] with F' = 0, y' = s, s' = 0: x(dt) = Phi x + g_F F + g_y y(0) + g_s s
+    # with s = (y1 - y0)/dt (the road's slope in time).
+    hold = np.zeros((3, 3))
+    hold[1, 2] = 1.0
+    B = np.zeros((6, 3))
+    B[:, 0], B[:, 1] = b_force, b_road
+    Phi, Gamma = held_input_discretisation(A, B, dt, input_dynamics=hold)
+    g_force, g_y, g_s = Gamma.T
     g_road1 = g_s / dt
     return Phi, g_force, g_y - g_road1, g_road1
 
@@ -265,7 +269,7 @@ def stationary_covariance(
     """Stationary covariance (7x7) of ``[X; y]`` for the passive car on the paper-eq.-1 road:
     the solution of ``A_aug P + P A_aug^T + G G^T = 0``."""
     A_aug, G = road_augmented_system(params, decay_rate, diffusion)
-    return scipy.linalg.solve_continuous_lyapunov(A_aug, -G @ G.T)
+    return _lyapunov(A_aug, G)
 
 
 def settled_distribution(

@@ -12,10 +12,9 @@ import warnings
 from dataclasses import dataclass, field, fields
 
 import numpy as np
-import scipy.linalg
 
-from ._validation import real
-from .linalg import road_augmented_system, state_space
+from .linalg import road_augmented_system, state_space, stationary_covariance
+from .validation import real
 
 __all__ = [
     "GRAVITY",
@@ -348,7 +347,7 @@ def _passive_analysis(p: QuarterCarParams) -> tuple[np.ndarray, np.ndarray, np.n
     with warnings.catch_warnings():
         # scipy warns and perturbs when lambda_i + lambda_j is near 0: judged below instead
         warnings.simplefilter("ignore", RuntimeWarning)
-        P = scipy.linalg.solve_continuous_lyapunov(A_aug, -GGt)
+        P = stationary_covariance(A_aug, G)
     reason = _not_positive_definite(A_aug, GGt, P)
     if reason:
         raise ValueError(

@@ -11,8 +11,8 @@ import math
 import numpy as np
 import scipy.signal
 
-from ._validation import choice, finite_array, integer, real
 from .params import RoadParams
+from .validation import choice, finite_array, integer, real
 
 __all__ = [
     "bump",

@@ -34,8 +34,8 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import real
 from .params import GRAVITY
+from .validation import real
 
 __all__ = ["FAULT_KINDS", "SENSOR_NAMES", "SensorBank", "Sensors", "reading_valid"]
 

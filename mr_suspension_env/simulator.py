@@ -19,6 +19,7 @@ from . import _core, model, road
 from ._core import BW, CAR, COEF, COMPONENTS, ENVK, INFO, OBS, RESET, STREAM
 from .config import EnvConfig
 from .params import RoadParams
+from .reward import reference_rms, reward_scales
 
 __all__ = ["Simulator"]
 
@@ -83,16 +84,11 @@ class Simulator:
         self.obs = np.zeros((self.n, OBS.size + config.n_preview), dtype=np.float32)
         self.info = _rows(INFO.size, self.n)
         self.seeded = False
-        # Reward references: the passive car on the standard road (class C, 20 m/s), so
-        # rewards stay comparable across roads and speeds.
-        self.reference_rms = ref = model.passive_stationary_rms(config.params, RoadParams())
+        # the reward's references (mr_suspension_env.reward), also the noise's scale
+        self.reference_rms = ref = reference_rms(config.params)
         envk = np.zeros(ENVK.size)
         envk[ENVK.tire_stiffness] = config.params.k1
-        envk[ENVK.scale : ENVK.scale + 3] = [
-            1 / ref["body_acc"] ** 2,
-            1 / ref["tire_load"] ** 2,
-            1 / ref["susp_defl"] ** 2,
-        ]
+        envk[ENVK.scale : ENVK.scale + 3] = reward_scales(config.params, ref)
         envk[ENVK.weight : ENVK.weight + 3] = [config.reward_weights[c] for c in COMPONENTS]
         for name in OBS._fields[: OBS.mr_force]:  # no noise on the damper's own force
             envk[ENVK.noise + getattr(OBS, name)] = config.observation_noise * ref[name]

@@ -40,6 +40,7 @@ from gymnasium.vector import (
 from gymnasium.vector.utils import batch_space
 
 from .env import OBSERVATION_NAMES
+from .layout import OBS
 from .model import passive_stationary_rms
 from .params import QuarterCarParams, RoadParams
 
@@ -62,8 +63,6 @@ __all__ = [
     "scale_free",
 ]
 
-SUSP_VEL_INDEX = OBSERVATION_NAMES.index("susp_vel")
-BODY_VEL_INDEX = OBSERVATION_NAMES.index("body_vel")
 _MODES = ("force", "damping", "skyhook", "clipped")
 
 
@@ -129,17 +128,17 @@ class YieldForceMap:
         a = np.clip(np.asarray(action, dtype=np.float64).reshape(-1), -1.0, 1.0)
         if self.mode == "skyhook":
             o = np.asarray(obs, dtype=np.float64).reshape(a.size, -1)
-            v2, dv = o[:, BODY_VEL_INDEX], o[:, SUSP_VEL_INDEX]
+            v2, dv = o[:, OBS.body_vel], o[:, OBS.susp_vel]
             gain = self.cap * np.exp2(self.exponent * a)
             return np.where(v2 * dv >= 0.0, gain * np.abs(v2), 0.0)
         if self.mode == "clipped":
-            dv = np.asarray(obs, dtype=np.float64).reshape(a.size, -1)[:, SUSP_VEL_INDEX]
+            dv = np.asarray(obs, dtype=np.float64).reshape(a.size, -1)[:, OBS.susp_vel]
             u = self.cap * np.sign(a) * np.abs(a) ** self.exponent
             return np.where(u * dv >= 0.0, np.abs(u), 0.0)
         level = self.cap * ((a + 1.0) / 2.0) ** self.exponent
         if self.mode == "force":
             return level
-        v = np.asarray(obs, dtype=np.float64).reshape(a.size, -1)[:, SUSP_VEL_INDEX]
+        v = np.asarray(obs, dtype=np.float64).reshape(a.size, -1)[:, OBS.susp_vel]
         return level * np.abs(v)
 
     def to_action(self, force: np.ndarray, obs: np.ndarray | None) -> np.ndarray:
@@ -147,15 +146,15 @@ class YieldForceMap:
         can reach), e.g. to imitate a hand-written controller."""
         f = np.asarray(force, dtype=np.float64).reshape(-1)
         if self.mode == "skyhook":
-            v2 = np.abs(np.asarray(obs, dtype=np.float64).reshape(f.size, -1)[:, BODY_VEL_INDEX])
+            v2 = np.abs(np.asarray(obs, dtype=np.float64).reshape(f.size, -1)[:, OBS.body_vel])
             ratio = np.divide(f, self.cap * v2, out=np.ones_like(f), where=(v2 > 0) & (f > 0))
             return np.clip(np.log2(np.maximum(ratio, 1e-300)) / self.exponent, -1.0, 1.0)
         if self.mode == "clipped":  # the sign the damper gives the force
-            dv = np.asarray(obs, dtype=np.float64).reshape(f.size, -1)[:, SUSP_VEL_INDEX]
+            dv = np.asarray(obs, dtype=np.float64).reshape(f.size, -1)[:, OBS.susp_vel]
             level = np.clip(f / self.cap, 0.0, 1.0) ** (1.0 / self.exponent)
             return np.where(dv >= 0.0, level, -level)
         if self.mode == "damping":
-            v = np.abs(np.asarray(obs, dtype=np.float64).reshape(f.size, -1)[:, SUSP_VEL_INDEX])
+            v = np.abs(np.asarray(obs, dtype=np.float64).reshape(f.size, -1)[:, OBS.susp_vel])
             f = np.divide(f, v, out=np.zeros_like(f), where=v > 0)
         level = np.clip(f / self.cap, 0.0, 1.0)
         return 2.0 * level ** (1.0 / self.exponent) - 1.0

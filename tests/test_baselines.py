@@ -18,11 +18,11 @@ from agents.controllers.baselines import (
     OnOffSkyhook,
     Passive,
     Skyhook,
-    lqr_model,
 )
 from agents.evaluation.episodes import all_baselines
 from mr_suspension_env import _core, model
 from mr_suspension_env.env import OBSERVATION_NAMES
+from mr_suspension_env.linalg import relative_state_space
 from mr_suspension_env.params import QuarterCarParams, RoadParams
 
 PARAMS = QuarterCarParams()
@@ -146,9 +146,9 @@ def test_cap_is_float32_safe():
 # --- clipped LQR -------------------------------------------------------------------------
 
 
-def test_lqr_model_matches_equations_of_motion(seed_values):
+def test_relative_state_space_matches_equations_of_motion(seed_values):
     """z' = A z + B u + G y' against the hand-assembled paper eqs. 3-5 (conftest)."""
-    A, B, G, C_acc, D_acc = lqr_model(PARAMS)
+    A, B, G, C_acc, D_acc = relative_state_space(PARAMS)
     M, C, K = mck(**seed_values)
     A_q = first_order(M, C, K)
     rng = np.random.default_rng(2)
@@ -163,8 +163,8 @@ def test_lqr_model_matches_equations_of_motion(seed_values):
         assert C_acc @ z + D_acc * u == pytest.approx(xdot[1], rel=1e-10)
 
 
-def test_lqr_model_keeps_the_car_modes():
-    A_z = lqr_model(PARAMS)[0]
+def test_relative_state_space_keeps_the_car_modes():
+    A_z = relative_state_space(PARAMS)[0]
     A = model.state_space(PARAMS)[0]
     np.testing.assert_allclose(
         np.sort_complex(np.linalg.eigvals(A_z)), np.sort_complex(np.linalg.eigvals(A)), rtol=1e-9
@@ -178,7 +178,7 @@ def test_lqr_closed_loop_stable_and_better_than_passive_unclipped():
     # must beat K = 0 (the passive car): the design minimises exactly this cost.
     rp = RoadParams()
     ref = model.passive_stationary_rms(PARAMS, rp)
-    A, B, G, C_acc, D_acc = lqr_model(PARAMS)
+    A, B, G, C_acc, D_acc = relative_state_space(PARAMS)
 
     def cost(K):
         Acl = np.zeros((7, 7))

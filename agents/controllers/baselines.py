@@ -29,9 +29,12 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 
-from mr_suspension_env import model
 from mr_suspension_env.env import OBSERVATION_NAMES
+from mr_suspension_env.layout import OBS, RELATIVE_IN_OBS
+from mr_suspension_env.linalg import relative_state_space
 from mr_suspension_env.params import QuarterCarParams, RoadParams
+from mr_suspension_env.reward import performance_outputs
+from mr_suspension_env.validation import real
 
 __all__ = [
     "ADD",
@@ -44,19 +47,8 @@ __all__ = [
     "Passive",
     "Skyhook",
     "float32_cap",
-    "lqr_model",
-    "performance_outputs",
     "realisable_yield_force",
 ]
-
-BODY_VEL = OBSERVATION_NAMES.index("body_vel")
-WHEEL_VEL = OBSERVATION_NAMES.index("wheel_vel")
-MOTOR_VEL = OBSERVATION_NAMES.index("motor_vel")
-SUSP_DEFL = OBSERVATION_NAMES.index("susp_defl")
-SUSP_VEL = OBSERVATION_NAMES.index("susp_vel")
-MOTOR_DEFL = OBSERVATION_NAMES.index("motor_defl")
-TIRE_DEFL = OBSERVATION_NAMES.index("tire_defl")
-BODY_ACC = OBSERVATION_NAMES.index("body_acc")
 
 
 def float32_cap(max_yield_force: float) -> np.float32:
@@ -72,13 +64,6 @@ def realisable_yield_force(u: np.ndarray, susp_vel: np.ndarray) -> np.ndarray:
     ``Fy = |u|`` where ``u (x2' - x1') >= 0`` (the MR force has that sign), else 0; not capped.
     """
     return np.where(u * susp_vel >= 0.0, np.abs(u), 0.0)
-
-
-def _check_gain(name: str, value: float) -> float:
-    value = float(value)
-    if not (np.isfinite(value) and value >= 0):
-        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-    return value
 
 
 class BaselineController:
@@ -141,10 +126,10 @@ class Skyhook(BaselineController):
 
     def __init__(self, c_sky: float = 2000.0, params: QuarterCarParams | None = None) -> None:
         super().__init__(params)
-        self.c_sky = _check_gain("c_sky", c_sky)
+        self.c_sky = real("c_sky", c_sky, low=0.0)
 
     def yield_force(self, obs):
-        return realisable_yield_force(self.c_sky * obs[:, BODY_VEL], obs[:, SUSP_VEL])
+        return realisable_yield_force(self.c_sky * obs[:, OBS.body_vel], obs[:, OBS.susp_vel])
 
     def _gains(self):
         return {"c_sky": self.c_sky}
@@ -158,15 +143,15 @@ class OnOffSkyhook(BaselineController):
     passive; body acceleration rises and travel falls monotonically with ``f_on``, and above
     ~200 N the return worsens fast: 400 N is +28 % body acceleration). It is of the order of
     the paper's sky-hook's typical force ``C_sky rms(x2')`` ~ 2000 x 0.10 = 200 N while on: the
-    scale of "a few hundred newtons" that matters on this road (``docs/numerics.md``).
+    scale of "a few hundred newtons" that matters on this road (``docs/usage.md``, action maps).
     """
 
     def __init__(self, f_on: float = 100.0, params: QuarterCarParams | None = None) -> None:
         super().__init__(params)
-        self.f_on = _check_gain("f_on", f_on)
+        self.f_on = real("f_on", f_on, low=0.0)
 
     def yield_force(self, obs):
-        on = obs[:, BODY_VEL] * obs[:, SUSP_VEL] > 0.0
+        on = obs[:, OBS.body_vel] * obs[:, OBS.susp_vel] > 0.0
         return np.where(on, self.f_on, 0.0)
 
     def _gains(self):
@@ -185,10 +170,10 @@ class Groundhook(BaselineController):
 
     def __init__(self, c_gnd: float = 200.0, params: QuarterCarParams | None = None) -> None:
         super().__init__(params)
-        self.c_gnd = _check_gain("c_gnd", c_gnd)
+        self.c_gnd = real("c_gnd", c_gnd, low=0.0)
 
     def yield_force(self, obs):
-        return realisable_yield_force(-self.c_gnd * obs[:, WHEEL_VEL], obs[:, SUSP_VEL])
+        return realisable_yield_force(-self.c_gnd * obs[:, OBS.wheel_vel], obs[:, OBS.susp_vel])
 
     def _gains(self):
         return {"c_gnd": self.c_gnd}
@@ -213,16 +198,16 @@ class Hybrid(BaselineController):
         params: QuarterCarParams | None = None,
     ) -> None:
         super().__init__(params)
-        self.c_sky = _check_gain("c_sky", c_sky)
-        self.c_gnd = _check_gain("c_gnd", c_gnd)
-        self.alpha = _check_gain("alpha", alpha)
+        self.c_sky = real("c_sky", c_sky, low=0.0)
+        self.c_gnd = real("c_gnd", c_gnd, low=0.0)
+        self.alpha = real("alpha", alpha, low=0.0)
         if self.alpha > 1:
             raise ValueError(f"alpha must be in [0, 1], got {alpha!r}")
 
     def yield_force(self, obs):
-        v = obs[:, SUSP_VEL]
-        sky = realisable_yield_force(self.c_sky * obs[:, BODY_VEL], v)
-        gnd = realisable_yield_force(-self.c_gnd * obs[:, WHEEL_VEL], v)
+        v = obs[:, OBS.susp_vel]
+        sky = realisable_yield_force(self.c_sky * obs[:, OBS.body_vel], v)
+        gnd = realisable_yield_force(-self.c_gnd * obs[:, OBS.wheel_vel], v)
         return self.alpha * sky + (1.0 - self.alpha) * gnd
 
     def _gains(self):
@@ -239,14 +224,14 @@ class _TwoState(BaselineController):
 
     def __init__(self, c_max: float, params: QuarterCarParams | None) -> None:
         super().__init__(params)
-        self.c_max = _check_gain("c_max", c_max)
+        self.c_max = real("c_max", c_max, low=0.0)
         if self.c_max < self.params.c2:
             raise ValueError(
                 f"c_max must be >= the damper's inherent c2 = {self.params.c2} N s/m, got {c_max!r}"
             )
 
     def _on_force(self, obs, on):
-        return np.where(on, (self.c_max - self.params.c2) * np.abs(obs[:, SUSP_VEL]), 0.0)
+        return np.where(on, (self.c_max - self.params.c2) * np.abs(obs[:, OBS.susp_vel]), 0.0)
 
 
 class ADD(_TwoState):
@@ -266,7 +251,7 @@ class ADD(_TwoState):
         super().__init__(c_max, params)
 
     def yield_force(self, obs):
-        return self._on_force(obs, obs[:, BODY_ACC] * obs[:, SUSP_VEL] > 0.0)
+        return self._on_force(obs, obs[:, OBS.body_acc] * obs[:, OBS.susp_vel] > 0.0)
 
     def _gains(self):
         return {"c_max": self.c_max}
@@ -297,10 +282,10 @@ class SHADD(_TwoState):
         super().__init__(c_max, params)
         if alpha is None:
             alpha = np.sqrt(2.0 * self.params.k2 / self.params.m2)
-        self.alpha = _check_gain("alpha", alpha)
+        self.alpha = real("alpha", alpha, low=0.0)
 
     def yield_force(self, obs):
-        vel, acc, v = obs[:, BODY_VEL], obs[:, BODY_ACC], obs[:, SUSP_VEL]
+        vel, acc, v = obs[:, OBS.body_vel], obs[:, OBS.body_acc], obs[:, OBS.susp_vel]
         use_sky = acc**2 - self.alpha**2 * vel**2 <= 0.0
         on = np.where(use_sky, vel * v > 0.0, acc * v > 0.0)
         return self._on_force(obs, on)
@@ -309,59 +294,12 @@ class SHADD(_TwoState):
         return {"c_max": self.c_max, "alpha": self.alpha}
 
 
-def lqr_model(params: QuarterCarParams) -> tuple[np.ndarray, ...]:
-    """The car in translation-invariant coordinates, derived from paper eq. 6.
-
-    State ``z = [x1', x2', x3', x2 - x1, x3 - x1, x1 - y]`` (m/s, m), input ``u = F`` (N, on the
-    wheel), disturbance the road velocity ``y'``: ``z' = A z + B u + G y'``. Body acceleration
-    ``x2'' = C_acc z + D_acc u``. Built from :func:`mr_suspension_env.model.state_space` by the
-    change of coordinates ``z = T [X; y]`` (``y`` joins the state as an integrator of ``y'``):
-    the translation ``[0, 0, 0, 1, 1, 1, 1]`` (car and road lifted together) is ``T``'s null
-    space and in ``A``'s kernel, so ``A_z = T A_w T^+`` is exact.
-
-    Returns ``(A, B, G, C_acc, D_acc)``.
-    """
-    A, B, C, D = model.state_space(params)
-    A_w = np.zeros((7, 7))
-    A_w[:6, :6] = A
-    A_w[:6, 6] = B[:, 1]
-    B_w = np.append(B[:, 0], 0.0)
-    G_w = np.eye(7)[6]
-    T = np.zeros((6, 7))
-    T[:3, :3] = np.eye(3)
-    T[3, [4, 3]] = 1.0, -1.0  # x2 - x1
-    T[4, [5, 3]] = 1.0, -1.0  # x3 - x1
-    T[5, [3, 6]] = 1.0, -1.0  # x1 - y
-    T_pinv = np.linalg.pinv(T)
-    C_w = np.append(C[0], D[0, 1])
-    return T @ A_w @ T_pinv, T @ B_w, T @ G_w, C_w @ T_pinv, float(D[0, 0])
-
-
-def performance_outputs(params: QuarterCarParams, road: RoadParams):
-    """The env's three reward terms as outputs of :func:`lqr_model`'s state: ``e = Ce z +
-    De u`` holds body acceleration, dynamic tire load ``k1 (x1 - y)`` and suspension
-    deflection, each divided by the passive car's exact stationary RMS on ``road``
-    (:func:`mr_suspension_env.model.passive_stationary_rms`), so that ``|e|^2`` with unit
-    weights is the env's default reward. Returns ``(Ce, De, u_ref, ref)``: ``u_ref = c2
-    rms(x2' - x1')``, the passive damper's RMS force, and the RMS values."""
-    _, _, _, C_acc, D_acc = lqr_model(params)
-    ref = model.passive_stationary_rms(params, road)
-    Ce = np.vstack(
-        [
-            C_acc / ref["body_acc"],
-            np.eye(6)[5] * params.k1 / ref["tire_load"],
-            np.eye(6)[3] / ref["susp_defl"],
-        ]
-    )
-    De = np.array([D_acc / ref["body_acc"], 0.0, 0.0])
-    return Ce, De, params.c2 * ref["susp_vel"], ref
-
-
 class ClippedLQR(BaselineController):
     """Clipped-optimal LQR (Tseng & Hedrick 1994 "clipped optimal"; Butsuen 1989).
 
     Design (linear, active, full state): state ``z = [x1', x2', x3', x2 - x1, x3 - x1, x1 - y]``
-    (:func:`lqr_model`), input ``u`` the force on the wheel (``-u`` on the body), cost
+    (:func:`mr_suspension_env.linalg.relative_state_space`), input ``u`` the force on the wheel
+    (``-u`` on the body), cost
 
         J = E[ q_a (x2''/a_ref)^2 + q_t (k1 (x1 - y)/F_ref)^2 + q_d ((x2 - x1)/d_ref)^2
                + r (u/u_ref)^2 ]
@@ -399,15 +337,15 @@ class ClippedLQR(BaselineController):
     ) -> None:
         super().__init__(params)
         self.weights = {
-            "q_body_acc": _check_gain("q_body_acc", q_body_acc),
-            "q_tire_load": _check_gain("q_tire_load", q_tire_load),
-            "q_susp_defl": _check_gain("q_susp_defl", q_susp_defl),
-            "r_force": _check_gain("r_force", r_force),
+            "q_body_acc": real("q_body_acc", q_body_acc, low=0.0),
+            "q_tire_load": real("q_tire_load", q_tire_load, low=0.0),
+            "q_susp_defl": real("q_susp_defl", q_susp_defl, low=0.0),
+            "r_force": real("r_force", r_force, low=0.0),
         }
         if self.weights["r_force"] == 0 and self.weights["q_body_acc"] == 0:
             raise ValueError("r_force and q_body_acc cannot both be 0 (the control is free)")
         self.road_class, self.speed = road_class, float(speed)
-        self.A, self.B, self.G, _, _ = lqr_model(self.params)
+        self.A, self.B, self.G, _, _ = relative_state_space(self.params)
         w = self.weights
         Ce, De, u_ref, _ = performance_outputs(self.params, RoadParams(road_class, speed))
         W = np.diag([w["q_body_acc"], w["q_tire_load"], w["q_susp_defl"]])
@@ -418,14 +356,13 @@ class ClippedLQR(BaselineController):
         P = scipy.linalg.solve_continuous_are(self.A, Bc, Q, R, s=N)
         self.K = np.linalg.solve(R, Bc.T @ P + N.T)[0]
         self.closed_loop = self.A - np.outer(self.B, self.K)
-        self._z_index = [WHEEL_VEL, BODY_VEL, MOTOR_VEL, SUSP_DEFL, MOTOR_DEFL, TIRE_DEFL]
 
     def desired_force(self, obs: np.ndarray) -> np.ndarray:
         """Unclipped LQR force ``u* = -K z`` on the wheel, N, for a batch ``(N, 9)``."""
-        return -np.asarray(obs, dtype=np.float64)[..., self._z_index] @ self.K
+        return -np.asarray(obs, dtype=np.float64)[..., RELATIVE_IN_OBS] @ self.K
 
     def yield_force(self, obs):
-        return realisable_yield_force(self.desired_force(obs), obs[:, SUSP_VEL])
+        return realisable_yield_force(self.desired_force(obs), obs[:, OBS.susp_vel])
 
     def _gains(self):
         return dict(self.weights)

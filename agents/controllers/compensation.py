@@ -30,11 +30,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.linalg
 
 from agents.controllers.baselines import float32_cap
 from mr_suspension_env.env import OBSERVATION_INDEX
-from mr_suspension_env.model import state_space
+from mr_suspension_env.linalg import held_input_discretisation, state_space
 from mr_suspension_env.params import QuarterCarParams
 
 __all__ = ["LATE_DAMPER_HORIZON", "LagCompensated", "StatePredictor"]
@@ -135,11 +134,9 @@ class StatePredictor:
         self.env_kwargs = getattr(policy, "env_kwargs", None) or {}
         self.horizon, self.params = float(horizon), params
         A, B, C, D = state_space(params)
-        # exp of [[A, b_F], [0, 0]] h holds both exp(A h) and the held force's column
-        M = np.zeros((7, 7))
-        M[:6, :6], M[:6, 6] = A * self.horizon, B[:, 0] * self.horizon
-        E = scipy.linalg.expm(M)
-        self._phi, self._g_force = E[:6, :6], E[:6, 6]
+        # the car over the horizon with the force held: exp(A h) and the held force's column
+        self._phi, g_force = held_input_discretisation(A, B[:, 0], self.horizon)
+        self._g_force = g_force[:, 0]
         self._acc_row, self._acc_force = C[0], D[0, 0]  # body acceleration = C[0] X + D F
 
     def predicted(self, observation) -> np.ndarray:

@@ -9,7 +9,7 @@ that every controller of :mod:`agents.controllers.baselines` and every full-stat
 unchanged:
 
 - :class:`KalmanEstimator`: a Kalman filter of the nominal car
-  (:func:`agents.controllers.baselines.lqr_model`,
+  (:func:`mr_suspension_env.linalg.relative_state_space`,
   paper eq. 6) and the road's own stochastic model (paper eq. 1), with the sensor offsets as
   states and the accelerometers as its inputs, the delay compensated by prediction with the
   MR force modelled from the command it knows.
@@ -41,13 +41,18 @@ import scipy.linalg
 import scipy.signal
 import scipy.special
 
-from agents.controllers.baselines import Skyhook, float32_cap, lqr_model
-from mr_suspension_env.env import OBSERVATION_INDEX as OBS
-from mr_suspension_env.env import OBSERVATION_NAMES
-from mr_suspension_env.linalg import sampled_with_means
+from agents.controllers.baselines import Skyhook, float32_cap
+from mr_suspension_env.layout import OBS, RELATIVE, observation_of_relative
+from mr_suspension_env.linalg import (
+    held_input_discretisation,
+    relative_state_space,
+    sampled_with_means,
+    stationary_covariance,
+)
 from mr_suspension_env.params import QuarterCarParams, RoadParams
 from mr_suspension_env.sensors import OBSERVATION_NAMES as SENSOR_NAMES
 from mr_suspension_env.sensors import Sensors, reading_valid
+from mr_suspension_env.validation import real
 
 __all__ = [
     "Estimated",
@@ -56,21 +61,12 @@ __all__ = [
     "integrated_skyhook",
 ]
 
-N_OBS = len(OBSERVATION_NAMES)
+N_OBS = OBS.size
 N_SENSED = len(SENSOR_NAMES)  # body_acc, wheel_acc, susp_defl, last_command
-_Z = 6  # lqr_model's state [x1', x2', x3', x2 - x1, x3 - x1, x1 - y]
+_Z = RELATIVE.size  # z = [x1', x2', x3', x2 - x1, x3 - x1, x1 - y]
 _Y = 6  # road elevation y
 _BIAS = slice(7, 10)  # the three sensor offsets
 _NX = 10
-
-
-def _check(name: str, value: float, low: float, high: float, *, low_open: bool = False) -> float:
-    value = float(value)
-    ok = math.isfinite(value) and (value > low if low_open else value >= low) and value <= high
-    if not ok:
-        bracket = "(" if low_open else "["
-        raise ValueError(f"{name} must be in {bracket}{low:g}, {high:g}], got {value!r}")
-    return value
 
 
 class KalmanEstimator:
@@ -81,19 +77,19 @@ class KalmanEstimator:
     within a period, it lags), so the filter does not model it: the two accelerometers drive
     the velocities directly, and the model supplies everything that does not involve the
     damper. State ``s = [z, y, b]`` (10): ``z = [x1', x2', x3', x2 - x1, x3 - x1, x1 - y]``
-    of :func:`agents.controllers.baselines.lqr_model` (paper eq. 6 in translation-invariant
+    of :func:`mr_suspension_env.linalg.relative_state_space` (paper eq. 6 in translation-invariant
     coordinates), the road elevation ``y`` with its own model ``y' = -a y + sigma w``
     (paper eq. 1; ``a``, ``sigma`` of ``road``) and the offsets ``b`` of the three sensors
     (slow random walks; the ride height's is a constant, as nothing tells it from the
     deflection). Dynamics: ``x1'' = a_wheel - b1``, ``x2'' = a_body - b0`` (the readings are
     the period's mean accelerations, so holding them over the period gives the velocities
-    exactly; their noise is process noise), ``x3''`` the motor's row of ``lqr_model`` (it
+    exactly; their noise is process noise), ``x3''`` the motor's row of ``relative_state_space`` (it
     does not involve the damper), the deflections their velocities' differences,
     ``(x1 - y)' = x1' + a y - sigma w``. Measurements: the ride height ``x2 - x1 + b2`` at
     ``t_k``, and the car's momentum balance ``m1 x1'' + m2 x2'' + m3 x3'' = -k1 (x1 - y)``
-    (the damper's and the springs' forces are internal; the rows of ``lqr_model`` weighted by
-    the masses) over the period: the readings are period means, so it measures the period's
-    mean state, which the filter carries as the second half of its state ``[s_k, mean_k]``
+    (the damper's and the springs' forces are internal; the rows of ``relative_state_space``
+    weighted by the masses) over the period: the readings are period means, so it measures the
+    period's mean state, which the filter carries as the second half of its state ``[s_k, mean_k]``
     (the road moves within a period by as much as the tire's deflection is known, so the mean
     and the end differ). ``R`` is :meth:`mr_suspension_env.sensors.Sensors.measurement_variance`.
     Sampled at ``control_dt``: the transition exactly (``scipy.linalg.expm``), the period
@@ -110,8 +106,8 @@ class KalmanEstimator:
     (clipped, not faulty) is replaced by what the model says it reads.
 
     Readings ``delay`` periods old are filtered at their own instant, and the estimate is
-    predicted to now with the full model of ``lqr_model`` and the commands sent since, the
-    MR force modelled as ``Fy sgn(x2' - x1')`` (paper eq. 2) with the yield force through the
+    predicted to now with the full model of ``relative_state_space`` and the commands sent since,
+    the MR force modelled as ``Fy sgn(x2' - x1')`` (paper eq. 2) with the yield force through the
     damper's lag (``params.mr_time_constant``) and the sign taken in expectation over the
     filter's own uncertainty of ``x2' - x1'``. The ``mr_force`` entry is the force that the
     body's equation of motion needs for the estimated acceleration.
@@ -142,8 +138,8 @@ class KalmanEstimator:
         self.params = QuarterCarParams() if params is None else params
         self.road = RoadParams() if road is None else road
         self.sensors = Sensors.coerce(sensors)
-        self.control_dt = _check("control_dt", control_dt, 0.0, 1.0, low_open=True)
-        self.offset_walk = _check("offset_walk", offset_walk, 0.0, 10.0, low_open=True)
+        self.control_dt = real("control_dt", control_dt, low=0.0, high=1.0, low_open=True)
+        self.offset_walk = real("offset_walk", offset_walk, low=0.0, high=10.0, low_open=True)
         self.delay = self.sensors.delay_periods(self.control_dt)
         self.ranges = self.sensors.ranges()
         self._build()
@@ -151,17 +147,17 @@ class KalmanEstimator:
     # -- the model -----------------------------------------------------------------------
     def _build(self) -> None:
         p, dt = self.params, self.control_dt
-        A, B, G, C_acc, D_acc = lqr_model(p)
+        A, B, G, C_acc, D_acc = relative_state_space(p)
         self.A, self.B = A, B
         a, sigma = self.road.decay_rate, self.road.diffusion
         masses = np.array([p.m1, p.m2, p.m3])
         # the full model [z, y] for the prediction over the delay (force held per period)
         Am = np.zeros((7, 7))
         Am[:_Z, :_Z], Am[:_Z, _Y], Am[_Y, _Y] = A, -a * G, -a
-        M = np.zeros((8, 8))
-        M[:7, :7], M[:_Z, 7] = Am, B
-        E = scipy.linalg.expm(M * dt)
-        self.Phi_model, self.Gamma_model = E[:7, :7], E[:7, 7]
+        Bm = np.zeros(7)
+        Bm[:_Z] = B
+        self.Phi_model, Gamma = held_input_discretisation(Am, Bm, dt)
+        self.Gamma_model = Gamma[:, 0]
         # the filter: accelerometers in, kinematics and the motor's row of the model
         Ac = np.zeros((_NX, _NX))
         Bc = np.zeros((_NX, 2))  # inputs [body, wheel] readings
@@ -197,7 +193,8 @@ class KalmanEstimator:
         self.Gamma = np.vstack([Gamma, Lam])
         Qd = Qj
         # measurements: the ride height at t_k, and m2 a_body + m1 a_wheel = the masses'
-        # rows of lqr_model (less the motor's, which no sensor reads) at m_k, plus offsets
+        # rows of relative_state_space (less the motor's, which no sensor reads) at m_k, plus
+        # offsets
         momentum = masses @ A[:3]  # = -k1 e5 in z coordinates
         H = np.zeros((2, 2 * n))
         H[0, 3], H[0, _BIAS.start + 2] = 1.0, 1.0
@@ -357,16 +354,10 @@ class KalmanEstimator:
 
     def _observation(self, x: np.ndarray, body_acc: np.ndarray) -> np.ndarray:
         obs = np.empty((len(x), N_OBS))
-        obs[:, OBS.body_vel] = x[:, 1]
-        obs[:, OBS.wheel_vel] = x[:, 0]
-        obs[:, OBS.motor_vel] = x[:, 2]
-        obs[:, OBS.susp_defl] = x[:, 3]
-        obs[:, OBS.susp_vel] = x[:, 1] - x[:, 0]
-        obs[:, OBS.motor_defl] = x[:, 4]
-        obs[:, OBS.tire_defl] = x[:, 5]
-        obs[:, OBS.body_acc] = body_acc
-        # the force the body's equation of motion needs: x2'' = A[1] z + B[1] F
-        obs[:, OBS.mr_force] = (body_acc - x[:, :_Z] @ self.A[1]) / self.B[1]
+        # the damper's force from the body's row of the model: x2'' = A[1] z + B[1] F
+        mr_force = (body_acc - x[:, :_Z] @ self.A[1]) / self.B[1]
+        for i, column in observation_of_relative(x[:, :_Z], body_acc, mr_force).items():
+            obs[:, i] = column
         return obs
 
     def __repr__(self) -> str:
@@ -377,7 +368,7 @@ def _passive_covariance(Am: np.ndarray, G: np.ndarray, sigma: float) -> np.ndarr
     """Stationary covariance of ``[z, y]`` for the passive car on the road (Lyapunov)."""
     noise = np.zeros(7)
     noise[:_Z], noise[_Y] = G * sigma, sigma
-    return scipy.linalg.solve_continuous_lyapunov(Am, -np.outer(noise, noise))
+    return stationary_covariance(Am, noise)
 
 
 class IntegratingEstimator:
@@ -406,10 +397,10 @@ class IntegratingEstimator:
         sensors: Sensors | Mapping[str, Any] | None = None,
         control_dt: float = 0.005,
     ) -> None:
-        self.highpass = _check("highpass", highpass, 0.0, 50.0, low_open=True)
-        self.lowpass = _check("lowpass", lowpass, 0.0, 500.0, low_open=True)
+        self.highpass = real("highpass", highpass, low=0.0, high=50.0, low_open=True)
+        self.lowpass = real("lowpass", lowpass, low=0.0, high=500.0, low_open=True)
         self.sensors = Sensors.coerce(sensors)
-        self.control_dt = _check("control_dt", control_dt, 0.0, 1.0, low_open=True)
+        self.control_dt = real("control_dt", control_dt, low=0.0, high=1.0, low_open=True)
         self.delay = self.sensors.delay_periods(self.control_dt)
         self.ranges = self.sensors.ranges()
         wh, wl = 2 * math.pi * self.highpass, 2 * math.pi * self.lowpass
@@ -528,7 +519,9 @@ class Estimated:
         params = getattr(controller, "params", None) or QuarterCarParams()
         self.max_yield_force = params.max_yield_force
         self._cap = float(float32_cap(self.max_yield_force))
-        self.fallback_force = _check("fallback_force", fallback_force, 0.0, self.max_yield_force)
+        self.fallback_force = real(
+            "fallback_force", fallback_force, low=0.0, high=self.max_yield_force
+        )
         if int(freeze_samples) != freeze_samples or not 2 <= freeze_samples <= 10_000:
             raise ValueError(
                 f"freeze_samples must be an integer in [2, 10000], got {freeze_samples!r}"

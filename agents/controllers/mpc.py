@@ -5,7 +5,7 @@ Same conventions as :mod:`agents.controllers.baselines`: the raw observation ``(
 ``(N, 1)`` float32 in ``[0, Fy_max]``. Formulation, the causal road expectation and the
 measurements behind the defaults: ``docs/mpc.md``.
 
-Model. The car of :func:`agents.controllers.baselines.lqr_model` (paper eq. 6 in the
+Model. The car of :func:`mr_suspension_env.linalg.relative_state_space` (paper eq. 6 in the
 translation-invariant state ``z = [x1', x2', x3', x2 - x1, x3 - x1, x1 - y]``), discretised exactly
 over the control period ``h`` with the force ``u`` on the wheel held and the road velocity held (the
 road linear over the period, as the env's first-order hold treats it between its samples). Condensed
@@ -36,30 +36,19 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse
 
-from agents.controllers.baselines import (
-    BODY_VEL,
-    MOTOR_DEFL,
-    MOTOR_VEL,
-    SUSP_DEFL,
-    SUSP_VEL,
-    TIRE_DEFL,
-    WHEEL_VEL,
-    BaselineController,
-    lqr_model,
-    performance_outputs,
-    realisable_yield_force,
-)
+from agents.controllers.baselines import BaselineController, realisable_yield_force
 from mr_suspension_env import model
-from mr_suspension_env._validation import choice, integer, real
+from mr_suspension_env.layout import OBS, RELATIVE_IN_OBS
+from mr_suspension_env.linalg import held_input_discretisation, relative_state_space
 from mr_suspension_env.params import QuarterCarParams, RoadParams
+from mr_suspension_env.reward import performance_outputs
+from mr_suspension_env.validation import choice, integer, real
 
 __all__ = ["DEFAULT_HORIZON", "MPC", "SHIPPED_PREVIEW", "benchmark_policies", "box_qp"]
 
 # The shipped preview policy's road preview (agents/pretrained/preview/config.yml), so that
 # MPC(preview=True) sees exactly what that policy sees.
 SHIPPED_PREVIEW = {"preview_distance": 4.0, "preview_points": 16}
-_Z_INDEX = [WHEEL_VEL, BODY_VEL, MOTOR_VEL, SUSP_DEFL, MOTOR_DEFL, TIRE_DEFL]
-_N_OBS = 9
 MAX_HORIZON = 400
 # chosen on validation roads (experiments/mpc_validation.py, docs/mpc.md)
 DEFAULT_HORIZON = {"causal": 10, "preview": 40}
@@ -274,12 +263,10 @@ class MPC(BaselineController):
 
     def _build(self) -> None:
         p, h, n = self.params, self.control_dt, self.horizon
-        A, B, G, _, _ = lqr_model(p)
-        # z' = A z + B u + G y' over one period with u and y' held: one exponential
-        M = np.zeros((8, 8))
-        M[:6, :6], M[:6, 6], M[:6, 7] = A, B, G
-        E = scipy.linalg.expm(M * h)
-        Ad, Bd, Gd = E[:6, :6], E[:6, 6], E[:6, 7]
+        A, B, G, _, _ = relative_state_space(p)
+        # z' = A z + B u + G y' over one period with u and y' held
+        Ad, BGd = held_input_discretisation(A, np.column_stack([B, G]), h)
+        Bd, Gd = BGd[:, 0], BGd[:, 1]
         self.Ad, self.Bd, self.Gd = Ad, Bd, Gd
         w = self.weights
         Ce, De, u_ref, ref = performance_outputs(p, self.road)
@@ -294,6 +281,8 @@ class MPC(BaselineController):
         else:
             # its mean over the period, (1/h) int_0^h e(t)' Wq e(t) dt (Van Loan 1978)
             Cc = np.hstack([Ce, De[:, None], np.zeros((3, 1))])
+            M = np.zeros((8, 8))  # the held-input system [z, u, w] of the period
+            M[:6, :6], M[:6, 6], M[:6, 7] = A, B, G
             VL = np.zeros((16, 16))
             VL[:8, :8], VL[:8, 8:], VL[8:, 8:] = -M.T, Cc.T @ Wq @ Cc, M
             E2 = scipy.linalg.expm(VL * h)
@@ -388,7 +377,7 @@ class MPC(BaselineController):
         """``g`` of ``E[y | z] = g' z``: the road elevation regressed on the observed state in
         the passive car's stationary joint distribution of car and road (Lyapunov)."""
         P = model.stationary_covariance(self.params, self.road.decay_rate, self.road.diffusion)
-        # z = T [X; y] (the coordinates of lqr_model)
+        # z = T [X; y] (the coordinates of relative_state_space)
         T = np.zeros((6, 7))
         T[:3, :3] = np.eye(3)
         T[3, [4, 3]] = 1.0, -1.0
@@ -399,17 +388,17 @@ class MPC(BaselineController):
     # --- decisions --------------------------------------------------------------------------
 
     def _split(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        z = obs[:, _Z_INDEX]
+        z = obs[:, RELATIVE_IN_OBS]
         if not self.preview:
             return z, np.zeros((obs.shape[0], 0))
-        need = _N_OBS + self.preview_points
+        need = OBS.size + self.preview_points
         if obs.shape[1] != need:
             raise ValueError(
                 f"MPC(preview=True) needs observations of {need} entries (9 states and "
                 f"{self.preview_points} preview points; run the env with .env_kwargs "
                 f"{self.env_kwargs}), got {obs.shape[1]}"
             )
-        return z, obs[:, _N_OBS:need]
+        return z, obs[:, OBS.size : need]
 
     def plan(self, obs: np.ndarray) -> dict[str, np.ndarray]:
         """The planned forces of a batch ``(N, 9[+P])`` of raw observations.
@@ -438,7 +427,7 @@ class MPC(BaselineController):
         # under no force at all; the first one is measured
         guess = u_free if self.sign_start == "unconstrained" else np.zeros_like(u_free)
         sign = np.sign(v_free + guess @ self._Vu.T)
-        sign[:, 0] = np.where(obs[:, SUSP_VEL] >= 0, 1.0, -1.0)
+        sign[:, 0] = np.where(obs[:, OBS.susp_vel] >= 0, 1.0, -1.0)
         sign[sign == 0] = 1.0
         u, held, solves = self._sqp(grad, v_free, sign)
         self.qp_solves += int(solves.sum())
@@ -516,7 +505,7 @@ class MPC(BaselineController):
 
     def yield_force(self, obs):
         u0 = self.plan(obs)["u"][:, 0]
-        return realisable_yield_force(u0, obs[:, SUSP_VEL])
+        return realisable_yield_force(u0, obs[:, OBS.susp_vel])
 
     def _gains(self):
         return {

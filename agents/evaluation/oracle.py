@@ -43,6 +43,7 @@ import mr_suspension_env
 from agents.evaluation.episodes import all_baselines, evaluate, run_episode
 from agents.seeds import EVAL_SEED
 from mr_suspension_env import EnvConfig, model
+from mr_suspension_env.reward import reward_coefficients
 from mr_suspension_env.simulator import Simulator
 
 __all__ = [
@@ -109,13 +110,7 @@ class TorchCar:
         self._kx, self._ky = t(k_x), float(k_y)
         tau = p.mr_time_constant
         self.lag = float(np.exp(-cfg.physics_dt / tau)) if tau > 0 else 0.0
-        ref = model.passive_stationary_rms(p, mr_suspension_env.RoadParams())
-        w = cfg.reward_weights
-        self.weights = (
-            w["comfort"] / ref["body_acc"] ** 2,
-            w["road_holding"] / ref["tire_load"] ** 2,
-            w["travel"] / ref["susp_defl"] ** 2,
-        )
+        self.weights = reward_coefficients(p, cfg.reward_weights)
         self.k1 = p.k1
         self.dtype = dtype
 

@@ -14,6 +14,7 @@ import numpy as np
 from agents.controllers.baselines import Passive, Skyhook
 from agents.controllers.estimators import N_OBS, Estimated, integrated_skyhook
 from agents.evaluation.episodes import evaluate
+from agents.seeds import EVAL_SEED
 from mr_suspension_env.env import OBSERVATION_NAMES
 from mr_suspension_env.sensors import Sensors
 
@@ -26,7 +27,7 @@ __all__ = [
 
 
 def estimation_errors(
-    policy: Estimated, n_roads: int = 20, seed: int = 10_000, **env_kwargs
+    policy: Estimated, n_roads: int = 20, seed: int = EVAL_SEED, **env_kwargs
 ) -> dict[str, dict[str, float]]:
     """Run ``policy`` (an :class:`Estimated`) on ``n_roads`` roads of the sensor env and
     compare its estimator's estimate with ``info["true_observation"]`` every period.
@@ -102,7 +103,7 @@ def sensor_controllers(
 def partial_observability(
     pretrained: Callable[[str], Any],
     n_roads: int = 20,
-    seed: int = 10_000,
+    seed: int = EVAL_SEED,
     bound_return: float | None = None,
     known: Mapping[str, dict] | None = None,
     **env_kwargs,

@@ -10,6 +10,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from mr_suspension_env.layout import METRICS
+
 __all__ = [
     "BENCHMARK_METRICS",
     "BUMP_METRICS",
@@ -23,7 +25,7 @@ __all__ = [
 
 # The three costs a controller trades against each other (comfort, road holding, travel): the
 # Pareto test, the robustness pivots and the sim-to-real table are over these.
-CORE_METRICS = ("rms_body_acc", "rms_tire_load", "rms_susp_defl")
+CORE_METRICS = tuple(f"rms_{m}" for m in METRICS)  # the reward's outputs, in its order
 
 # metric key -> column label (with unit) of the benchmark table
 BENCHMARK_METRICS = {

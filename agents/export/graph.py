@@ -19,7 +19,8 @@ from agents.training.policy import (
     memory_step,
     network_input,
 )
-from mr_suspension_env.wrappers import BODY_VEL_INDEX, SUSP_VEL_INDEX, YieldForceMap, scale_free
+from mr_suspension_env.layout import OBS
+from mr_suspension_env.wrappers import YieldForceMap, scale_free
 
 __all__ = [
     "N_OBS",
@@ -32,7 +33,7 @@ __all__ = [
 ]
 
 
-N_OBS = 9  # the env's own observation; a road preview adds entries after it
+N_OBS = OBS.size  # the env's own observation; a road preview adds entries after it
 
 
 def n_obs(policy) -> int:
@@ -154,9 +155,9 @@ def graph_module(policy: LearnedPolicy, horizon: float = 0.0):
             if squash:
                 a = torch.tanh(a)
             a = torch.clamp(a, -1.0, 1.0)  # what SB3's predict does to a Gaussian's mean
-            dv = obs[:, SUSP_VEL_INDEX : SUSP_VEL_INDEX + 1]
+            dv = obs[:, OBS.susp_vel : OBS.susp_vel + 1]
             if fm.mode == "skyhook":
-                v2 = obs[:, BODY_VEL_INDEX : BODY_VEL_INDEX + 1]
+                v2 = obs[:, OBS.body_vel : OBS.body_vel + 1]
                 gain = fm.cap * torch.exp2(fm.exponent * a)
                 force = torch.where(v2 * dv >= 0.0, gain * torch.abs(v2), 0.0)
             elif fm.mode == "clipped":

@@ -13,6 +13,7 @@ import numpy as np
 
 from agents.export.graph import N_OBS, NumpyPolicy, graph_module, policy_observation, write_onnx
 from agents.training.policy import memory_step
+from mr_suspension_env.layout import observation_of_relative
 
 __all__ = ["NumpySensorPolicy", "check_sensor_export", "export_sensor_policy"]
 
@@ -25,8 +26,6 @@ def _kalman_module(estimator, freeze_samples: int):
     ``(memory, sensed) -> (estimate (N, 9), every reading valid (N,), next memory)``."""
     import torch
     import torch.nn as nn
-
-    from mr_suspension_env.env import OBSERVATION_INDEX as OBS
 
     est = estimator
     d, K = est.delay, len(est.gains)
@@ -98,17 +97,8 @@ def _kalman_module(estimator, freeze_samples: int):
                 mean_f, f = c + (f - c) * est.lag_mean, c + (f - c) * est.lag
                 x = x @ self.Phi_model.T + self._force(x, mean_f)[:, None] * self.Gamma_model
                 body_acc = x[:, :6] @ self.A1 + est.B[1] * self._force(x, f)
-            entries = {
-                OBS.body_vel: x[:, 1],
-                OBS.wheel_vel: x[:, 0],
-                OBS.motor_vel: x[:, 2],
-                OBS.susp_defl: x[:, 3],
-                OBS.susp_vel: x[:, 1] - x[:, 0],
-                OBS.motor_defl: x[:, 4],
-                OBS.tire_defl: x[:, 5],
-                OBS.body_acc: body_acc,
-                OBS.mr_force: (body_acc - x[:, :6] @ self.A1) / est.B[1],
-            }
+            mr_force = (body_acc - x[:, :6] @ self.A1) / est.B[1]
+            entries = observation_of_relative(x[:, :6], body_acc, mr_force)
             estimate = torch.stack([entries[j] for j in range(N_OBS)], dim=1)
             nxt = torch.cat(
                 [post, fy_now[:, None], cmds, (count + 1.0)[:, None], frozen, readings], dim=1

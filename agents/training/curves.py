@@ -8,13 +8,13 @@ import math
 from collections.abc import Mapping
 from pathlib import Path
 
-from agents.evaluation.tables import CORE_METRICS
+from agents.evaluation.verdict import SHORT
 from agents.files import atomic_write
 
 __all__ = ["CURVE_COLUMNS", "LOGGED", "TRACKED", "read_learning_curve", "write_rows"]
 
 # The benchmark metrics the curve tracks, and the short names of their "% vs sky-hook" columns.
-TRACKED = {"mean_return": "return", **{key: key.removeprefix("rms_") for key in CORE_METRICS}}
+TRACKED = {"mean_return": "return", **SHORT}
 # what goes to TensorBoard: the metrics and their % vs sky-hook
 LOGGED = (*TRACKED, *(f"{short}_vs_skyhook_pct" for short in TRACKED.values()))
 CURVE_COLUMNS = (
