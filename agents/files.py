@@ -1,5 +1,5 @@
-"""Files written so that a kill at any instant leaves either the old or the new file (the
-ground floor of :mod:`agents`: the standard library only)."""
+"""Where the repository lies, and files written so that a kill at any instant leaves either the
+old or the new file (the ground floor of :mod:`agents`: the standard library only)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,11 @@ import os
 from collections.abc import Callable
 from pathlib import Path
 
-__all__ = ["atomic_write"]
+__all__ = ["REPO_ROOT", "atomic_write"]
+
+# Resolved from this file, not the working directory, so that results/, hyperparams/ and
+# train.py are found whichever folder a command runs from.
+REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
 def atomic_write(path: Path, write: Callable[[Path], None]) -> None:

@@ -20,7 +20,7 @@ import torch
 
 from agents import EVAL_SEED, Passive, Skyhook, all_baselines, evaluate, load_pretrained
 from agents.evaluation.episodes import run_episode
-from agents.evaluation.oracle import bound, local_optimality
+from agents.evaluation.oracle import DEFAULT_CACHE_DIR, bound, local_optimality
 
 
 def main(argv=None) -> None:
@@ -32,7 +32,7 @@ def main(argv=None) -> None:
     torch.set_num_threads(1)
     n, seed = args.n_roads, args.seed
     t0 = time.perf_counter()
-    b = bound(n, seed, cache_dir=None if args.no_cache else "results/oracle", verbose=True)
+    b = bound(n, seed, cache_dir=None if args.no_cache else DEFAULT_CACHE_DIR, verbose=True)
     print(f"bound() wall time {time.perf_counter() - t0:.1f} s (optimisation {b['seconds']:.1f} s)")
     print(
         "per-road source of the kept forces:",

@@ -1,8 +1,13 @@
 """The clairvoyant bound: its roads, its model against the env, and its honesty (the metrics
 are the env's for the returned forces), that the optimiser beats every baseline on every road,
-and evidence of local optimality that a controller's own sequence fails."""
+evidence of local optimality that a controller's own sequence fails, and a cache that tells
+one car, road, setting or source from another."""
 
 from __future__ import annotations
+
+import dataclasses
+import inspect
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -11,6 +16,7 @@ import torch
 
 import mr_suspension_env
 from agents import Skyhook, all_baselines, evaluate
+from agents.evaluation import oracle
 from agents.evaluation.episodes import compare, run_episode
 from agents.evaluation.oracle import (
     ReplayPolicy,
@@ -20,7 +26,7 @@ from agents.evaluation.oracle import (
     episode_roads,
     local_optimality,
 )
-from mr_suspension_env import EnvConfig
+from mr_suspension_env import EnvConfig, QuarterCarParams
 
 SHORT = {"episode_seconds": 0.5}  # 100 control periods
 SEED = 2000  # validation seeds
@@ -212,3 +218,104 @@ def test_local_optimality_tells_the_bound_from_a_controller(short_bound):
     assert np.all(at_bound["gradient_norm"] < 0.2 * at_sky["gradient_norm"]), (at_bound, at_sky)
     assert np.all(at_sky["descent_gain"] > 0.01), at_sky
     assert np.all(at_bound["descent_gain"] < 0.2 * at_sky["descent_gain"]), (at_bound, at_sky)
+
+
+# The cache key and folder: no optimisation is run by these but the last.
+KEYED = (2, SEED)
+
+
+def _key(settings=FAST, **kwargs):
+    return oracle.cache_key(*KEYED, EnvConfig(**{**SHORT, **kwargs}), settings)
+
+
+def test_cache_key_is_the_same_for_the_same_scenario():
+    assert _key() == _key()
+    assert _key(params=QuarterCarParams()) == _key()  # the default car, given or not
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"params": QuarterCarParams(m2=160.0)},  # the car
+        {"params": QuarterCarParams(mr_time_constant=0.01)},  # the damper
+        {"road_class": "D"},  # the road
+        {"speed": 25.0},
+        {"physics_dt": 0.0005},  # the timing
+        {"control_dt": 0.01},
+        {"episode_seconds": 1.0},
+        {"reward_weights": {"travel": 2.0}},
+    ],
+    ids=lambda c: next(iter(c)),
+)
+def test_cache_key_changes_with_the_config(change):
+    assert _key(**change) != _key()
+
+
+def test_cache_key_changes_with_the_scenario_and_settings():
+    cfg = EnvConfig(**SHORT)
+    base = oracle.cache_key(2, SEED, cfg, FAST)
+    assert oracle.cache_key(3, SEED, cfg, FAST) != base
+    assert oracle.cache_key(2, SEED + 1, cfg, FAST) != base
+    assert oracle.cache_key(2, SEED, cfg, {**FAST, "iterations": (15, 11)}) != base
+
+
+def test_cache_key_serialises_every_config_field():
+    data = oracle._canonical(EnvConfig(observation="sensors"))
+    assert set(data["fields"]) == {f.name for f in dataclasses.fields(EnvConfig)}
+    car = data["fields"]["params"]["fields"]
+    assert set(car) == {f.name for f in dataclasses.fields(QuarterCarParams)}
+    assert data["fields"]["sensors"]["type"] == "Sensors"
+    with pytest.raises(TypeError, match="cache key"):
+        oracle._canonical(object())
+
+
+def test_cache_key_covers_the_package_and_the_oracle_sources():
+    names = [name for name, _ in oracle._source_files()]
+    assert names == sorted(names)
+    package = Path(mr_suspension_env.__file__).resolve().parent
+    assert {f"mr_suspension_env/{p.name}" for p in package.glob("*.py")} <= set(names)
+    # the oracle, the episode runner and the baselines whose sequences start the optimiser,
+    # but not the training stack (which agents/__init__.py reaches, the bound does not)
+    for name in ("evaluation/oracle.py", "evaluation/episodes.py", "controllers/baselines.py"):
+        assert f"agents/{name}" in names
+    assert not [n for n in names if n.startswith("agents/training/")], names
+
+
+def test_cache_key_changes_with_a_source_file(tmp_path, monkeypatch):
+    copies = []
+    for name, path in oracle._source_files():
+        copy = tmp_path / name
+        copy.parent.mkdir(parents=True, exist_ok=True)
+        copy.write_bytes(path.read_bytes())
+        copies.append((name, copy))
+    before = _key()
+    monkeypatch.setattr(oracle, "_source_files", lambda: copies)
+    assert _key() == before  # the same contents: the same key
+    linalg = dict(copies)["mr_suspension_env/linalg.py"]
+    linalg.write_text(linalg.read_text() + "\n# an edit\n")
+    assert _key() != before
+
+
+def test_default_cache_folder_is_the_repository_results(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    repo = Path(__file__).resolve().parents[1]
+    default = inspect.signature(bound).parameters["cache_dir"].default
+    assert default == oracle.DEFAULT_CACHE_DIR == repo / "results" / "oracle"
+    assert Path(default).is_absolute()
+
+
+def test_cached_bound_is_recomputed_for_another_car(tmp_path, monkeypatch):
+    calls = []
+    compute = oracle._compute
+    monkeypatch.setattr(oracle, "_compute", lambda *a: calls.append(a[2]) or compute(*a))
+    tiny = {"starts": ("skyhook",), "widths": (100.0,), "iterations": (2,)}
+    kw = {"episode_seconds": 0.05}
+    first = bound(1, SEED, settings=tiny, cache_dir=tmp_path, **kw)
+    heavier = QuarterCarParams(m2=170.0)
+    second = bound(1, SEED, settings=tiny, cache_dir=tmp_path, params=heavier, **kw)
+    assert [c.params for c in calls] == [QuarterCarParams(), heavier]
+    assert second["seconds"] > 0.0
+    assert len(list(tmp_path.glob("bound-*.npz"))) == 2
+    again = bound(1, SEED, settings=tiny, cache_dir=tmp_path, **kw)
+    assert len(calls) == 2 and again["seconds"] == 0.0  # read back, not recomputed
+    np.testing.assert_array_equal(again["forces"], first["forces"])

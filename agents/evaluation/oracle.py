@@ -23,15 +23,19 @@ Method (``docs/oracle.md``):
   stages, from several starts (baseline controllers' own force sequences). Each stage's
   result is replayed in the env; per road the cheapest replayed candidate is kept, among
   them every baseline's own sequence, so the bound is never worse than any baseline.
+* **Cache.** The forces are kept in :data:`DEFAULT_CACHE_DIR` (the repository's
+  ``results/oracle``) under a key (:func:`cache_key`) that covers the whole config, the
+  optimiser settings and the sources the bound depends on.
 """
 
 from __future__ import annotations
 
+import ast
+import dataclasses
 import hashlib
 import json
 import time
 from collections.abc import Mapping
-from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
@@ -41,11 +45,13 @@ from gymnasium.utils import seeding
 
 import mr_suspension_env
 from agents.evaluation.episodes import all_baselines, evaluate, run_episode
+from agents.files import REPO_ROOT
 from agents.seeds import EVAL_SEED
 from mr_suspension_env import EnvConfig, model
 from mr_suspension_env.simulator import Simulator
 
 __all__ = [
+    "DEFAULT_CACHE_DIR",
     "DEFAULT_SETTINGS",
     "ReplayPolicy",
     "TorchCar",
@@ -64,6 +70,12 @@ DEFAULT_SETTINGS = {
     "widths": (300.0, 60.0, 10.0),
     "iterations": (40, 30, 30),  # L-BFGS-B iterations per stage
 }
+# The repository's results/ folder, not the working directory's: a bound computed from one
+# folder is found from any other.
+DEFAULT_CACHE_DIR = REPO_ROOT / "results" / "oracle"
+# The folder that holds the agents package (found from this file, not by importing agents, so
+# that the import scan of _agents_sources starts from this module's own imports only).
+_AGENTS_PARENT = Path(__file__).resolve().parents[2]
 
 
 def episode_roads(n_roads: int, seed: int, config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -304,19 +316,101 @@ def _optimise(
     return stages, log
 
 
+def _canonical(value):
+    """``value`` (a config, a car, any field of them) as plain JSON data, every dataclass
+    field by name, so that two equal configs give the same text and any change in a field
+    another; a type it does not know is an error rather than a ``repr`` that may hide one."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {
+            "type": type(value).__qualname__,
+            "fields": {
+                f.name: _canonical(getattr(value, f.name)) for f in dataclasses.fields(value)
+            },
+        }
+    if isinstance(value, Mapping):
+        return {str(k): _canonical(v) for k, v in value.items()}  # ordered by json's sort_keys
+    if isinstance(value, (list, tuple)):
+        return [_canonical(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    raise TypeError(f"cannot put a {type(value).__name__} in the bound's cache key: {value!r}")
+
+
+def _agents_module_file(name: str) -> Path | None:
+    """The source file of the :mod:`agents` module ``name`` (dotted), or None for a module
+    outside :mod:`agents` or a name that is not a module."""
+    parts = name.split(".")
+    if parts[0] != "agents":
+        return None
+    base = _AGENTS_PARENT.joinpath(*parts)
+    for path in (base.with_suffix(".py"), base / "__init__.py"):
+        if path.is_file():
+            return path
+    return None
+
+
+def _agents_sources() -> list[Path]:
+    """This module and every :mod:`agents` module it imports, directly or not, read from the
+    import statements (not from ``sys.modules``, which holds whatever else the process has
+    imported), so that a change to, e.g., a baseline the optimiser starts from is seen.
+
+    A package's ``__init__`` is followed only when a name is imported from it: importing
+    ``agents.evaluation.episodes`` runs ``agents/__init__.py`` too, but its re-exports do not
+    take part in the bound."""
+    todo, seen = [Path(__file__).resolve()], set()
+    while todo:
+        path = todo.pop()
+        if path in seen:
+            continue
+        seen.add(path)
+        # the package a relative import starts from: a/b/c.py and a/b/__init__.py are in a.b
+        package = list(path.relative_to(_AGENTS_PARENT).parts[:-1])
+        names = []
+        for node in ast.walk(ast.parse(path.read_bytes(), filename=str(path))):
+            if isinstance(node, ast.Import):
+                names += [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = package[: len(package) - node.level + 1] if node.level else []
+                module = ".".join([*base, *([node.module] if node.module else [])])
+                # ``from agents import seeds`` names a module, ``from agents import Skyhook``
+                # an object of agents/__init__.py
+                names += [
+                    f"{module}.{a.name}" if _agents_module_file(f"{module}.{a.name}") else module
+                    for a in node.names
+                ]
+        todo += [f for f in map(_agents_module_file, names) if f is not None]
+    return sorted(seen)
+
+
+def _source_files() -> list[tuple[str, Path]]:
+    """``(name, path)`` of every source file the bound depends on: each ``.py`` file of
+    :mod:`mr_suspension_env` (the car, its damper, the road, the config's defaults and
+    checks, the env the bound is replayed in) and :func:`_agents_sources`, in sorted order."""
+    package = Path(mr_suspension_env.__file__).resolve().parent
+    files = [(p.relative_to(package.parent).as_posix(), p) for p in package.rglob("*.py")]
+    files += [(p.relative_to(_AGENTS_PARENT).as_posix(), p) for p in _agents_sources()]
+    return sorted(files)
+
+
 def cache_key(n_roads: int, seed: int, config: EnvConfig, settings: Mapping) -> str:
-    """Hash of everything that changes the bound: scenario, seeds, roads, optimiser settings,
-    package version and the sources of this module and of the physics core."""
-    here = Path(__file__).resolve()
-    core = Path(mr_suspension_env.__file__).resolve().parent
-    sources = [here, core / "_core.py", core / "model.py", core / "simulator.py"]
+    """Hash of everything that changes the bound: ``n_roads``, ``seed``, the whole ``config``
+    (every field of the :class:`~mr_suspension_env.EnvConfig`: timing, road, reward, damper,
+    and every field of its car :class:`~mr_suspension_env.params.QuarterCarParams`), the
+    optimiser ``settings``, the package version and the source of every ``.py`` file of
+    :mod:`mr_suspension_env` and of this module and the :mod:`agents` modules it imports
+    (:func:`_source_files`). A change to any of them is a new key, so the cache never hands
+    back a bound of another car, road or code."""
     payload = {
-        "config": {f.name: repr(getattr(config, f.name)) for f in fields(config)},
+        "config": _canonical(config),
         "n_roads": int(n_roads),
         "seed": int(seed),
-        "settings": {k: list(v) if isinstance(v, tuple) else v for k, v in settings.items()},
+        "settings": _canonical(dict(settings)),
         "version": mr_suspension_env.__version__,
-        "sources": [hashlib.sha256(p.read_bytes()).hexdigest() for p in sources],
+        "sources": {
+            name: hashlib.sha256(path.read_bytes()).hexdigest() for name, path in _source_files()
+        },
     }
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:16]
 
@@ -326,7 +420,7 @@ def bound(
     seed: int = EVAL_SEED,
     *,
     settings: Mapping | None = None,
-    cache_dir: str | Path | None = "results/oracle",
+    cache_dir: str | Path | None = DEFAULT_CACHE_DIR,
     verbose: bool = False,
     **env_kwargs,
 ) -> dict:
@@ -340,8 +434,11 @@ def bound(
         Optimiser settings overriding :data:`DEFAULT_SETTINGS` (``starts``, ``widths``,
         ``iterations``).
     cache_dir : path or None
-        Folder of the per-scenario cache (forces only: the metrics are always replayed);
-        None: no cache.
+        Folder of the per-scenario cache, ``bound-<cache_key>.npz`` (forces only: the
+        metrics are always replayed); None: no cache. Default :data:`DEFAULT_CACHE_DIR`,
+        ``results/oracle`` of the repository whatever the working directory (a relative
+        path given here is relative to the working directory). The key
+        (:func:`cache_key`) covers the config, the roads, the settings and the sources.
     verbose : bool
         Print the cost after each optimisation stage.
 

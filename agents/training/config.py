@@ -22,6 +22,7 @@ import yaml
 from agents import seeds
 from agents.errors import UserError, one_line
 from agents.evaluation.verdict import check_best_by
+from agents.files import REPO_ROOT
 from agents.training.cloning import behaviour_clone
 from agents.training.policy import Observation, Randomization
 from mr_suspension_env import ENV_ID
@@ -45,7 +46,6 @@ __all__ = [
     "schedule",
 ]
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
 HYPERPARAMS_DIR = REPO_ROOT / "hyperparams"
 ALGOS = ("ppo", "sac")
 # The zoo's wrapper entries train.py understands, and the map each one means.
