@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
+import subprocess
+import sys
 from pathlib import Path
 
 import gymnasium as gym
@@ -279,6 +281,16 @@ def test_cache_key_covers_the_package_and_the_oracle_sources():
     for name in ("evaluation/oracle.py", "evaluation/episodes.py", "controllers/baselines.py"):
         assert f"agents/{name}" in names
     assert not [n for n in names if n.startswith("agents/training/")], names
+
+
+def test_cache_key_sources_cover_every_agents_module_the_oracle_imports():
+    code = (
+        "import sys, agents.evaluation.oracle\n"
+        "print('\\n'.join(m.__file__ for n, m in sys.modules.items() if n.startswith('agents')))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    imported = {Path(f).resolve() for f in out.stdout.split()}
+    assert imported <= {path.resolve() for _, path in oracle._source_files()}
 
 
 def test_cache_key_changes_with_a_source_file(tmp_path, monkeypatch):

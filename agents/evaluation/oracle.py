@@ -30,7 +30,6 @@ Method (``docs/oracle.md``):
 
 from __future__ import annotations
 
-import ast
 import dataclasses
 import hashlib
 import json
@@ -73,9 +72,6 @@ DEFAULT_SETTINGS = {
 # The repository's results/ folder, not the working directory's: a bound computed from one
 # folder is found from any other.
 DEFAULT_CACHE_DIR = REPO_ROOT / "results" / "oracle"
-# The folder that holds the agents package (found from this file, not by importing agents, so
-# that the import scan of _agents_sources starts from this module's own imports only).
-_AGENTS_PARENT = Path(__file__).resolve().parents[2]
 
 
 def episode_roads(n_roads: int, seed: int, config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -338,59 +334,18 @@ def _canonical(value):
     raise TypeError(f"cannot put a {type(value).__name__} in the bound's cache key: {value!r}")
 
 
-def _agents_module_file(name: str) -> Path | None:
-    """The source file of the :mod:`agents` module ``name`` (dotted), or None for a module
-    outside :mod:`agents` or a name that is not a module."""
-    parts = name.split(".")
-    if parts[0] != "agents":
-        return None
-    base = _AGENTS_PARENT.joinpath(*parts)
-    for path in (base.with_suffix(".py"), base / "__init__.py"):
-        if path.is_file():
-            return path
-    return None
-
-
-def _agents_sources() -> list[Path]:
-    """This module and every :mod:`agents` module it imports, directly or not, read from the
-    import statements (not from ``sys.modules``, which holds whatever else the process has
-    imported), so that a change to, e.g., a baseline the optimiser starts from is seen.
-
-    A package's ``__init__`` is followed only when a name is imported from it: importing
-    ``agents.evaluation.episodes`` runs ``agents/__init__.py`` too, but its re-exports do not
-    take part in the bound."""
-    todo, seen = [Path(__file__).resolve()], set()
-    while todo:
-        path = todo.pop()
-        if path in seen:
-            continue
-        seen.add(path)
-        # the package a relative import starts from: a/b/c.py and a/b/__init__.py are in a.b
-        package = list(path.relative_to(_AGENTS_PARENT).parts[:-1])
-        names = []
-        for node in ast.walk(ast.parse(path.read_bytes(), filename=str(path))):
-            if isinstance(node, ast.Import):
-                names += [a.name for a in node.names]
-            elif isinstance(node, ast.ImportFrom):
-                base = package[: len(package) - node.level + 1] if node.level else []
-                module = ".".join([*base, *([node.module] if node.module else [])])
-                # ``from agents import seeds`` names a module, ``from agents import Skyhook``
-                # an object of agents/__init__.py
-                names += [
-                    f"{module}.{a.name}" if _agents_module_file(f"{module}.{a.name}") else module
-                    for a in node.names
-                ]
-        todo += [f for f in map(_agents_module_file, names) if f is not None]
-    return sorted(seen)
-
-
 def _source_files() -> list[tuple[str, Path]]:
-    """``(name, path)`` of every source file the bound depends on: each ``.py`` file of
-    :mod:`mr_suspension_env` (the car, its damper, the road, the config's defaults and
-    checks, the env the bound is replayed in) and :func:`_agents_sources`, in sorted order."""
-    package = Path(mr_suspension_env.__file__).resolve().parent
-    files = [(p.relative_to(package.parent).as_posix(), p) for p in package.rglob("*.py")]
-    files += [(p.relative_to(_AGENTS_PARENT).as_posix(), p) for p in _agents_sources()]
+    """``(name, path)`` of every source file the bound can depend on, in sorted order: each
+    ``.py`` file of :mod:`mr_suspension_env` (the car, its damper, the road, the config's
+    defaults and checks, the env the bound is replayed in) and of the rooms of :mod:`agents`
+    it runs on (its ground floor, the controllers its starts come from, and evaluation, this
+    module's own room). A superset of what the bound imports: an edit there recomputes a
+    bound that might not have changed, never the other way round."""
+    physics = Path(mr_suspension_env.__file__).resolve().parent
+    agents = Path(__file__).resolve().parents[1]
+    rooms = [agents, agents / "controllers", agents / "evaluation"]
+    files = [(p.relative_to(physics.parent).as_posix(), p) for p in physics.rglob("*.py")]
+    files += [(p.relative_to(agents.parent).as_posix(), p) for r in rooms for p in r.glob("*.py")]
     return sorted(files)
 
 
@@ -399,7 +354,7 @@ def cache_key(n_roads: int, seed: int, config: EnvConfig, settings: Mapping) -> 
     (every field of the :class:`~mr_suspension_env.EnvConfig`: timing, road, reward, damper,
     and every field of its car :class:`~mr_suspension_env.params.QuarterCarParams`), the
     optimiser ``settings``, the package version and the source of every ``.py`` file of
-    :mod:`mr_suspension_env` and of this module and the :mod:`agents` modules it imports
+    :mod:`mr_suspension_env` and of the rooms of :mod:`agents` the bound runs on
     (:func:`_source_files`). A change to any of them is a new key, so the cache never hands
     back a bound of another car, road or code."""
     payload = {
