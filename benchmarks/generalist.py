@@ -39,7 +39,7 @@ from agents.evaluation.scenarios import (
     robustness_scenarios,
     versus_skyhook,
 )
-from agents.training.config import algo_class
+from agents.training.algorithms import algo_class
 from agents.training.policy import LearnedPolicy, one_torch_thread
 from agents.training.runs import load_policy
 from agents.training.tuning import VALIDATION_SEED

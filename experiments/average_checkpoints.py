@@ -19,7 +19,7 @@ from pathlib import Path
 import torch
 import yaml
 
-from agents.training.config import algo_class
+from agents.training.algorithms import algo_class
 
 
 def average(run_dir: Path, out_dir: Path, steps: list[int], norm_from: int | None = None) -> Path:

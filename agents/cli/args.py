@@ -13,6 +13,7 @@ from typing import Any
 
 from agents import seeds
 from agents.errors import UserError
+from agents.training import algorithms
 
 __all__ = [
     "EXIT_USAGE",
@@ -107,9 +108,11 @@ def _add_mpc_flag(p: argparse.ArgumentParser) -> None:
 def _add_train_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--algo",
-        choices=("ppo", "sac"),
+        # the registry's names (no SB3 import: the parser stays quick to build)
+        choices=algorithms.names(),
         default=None,
-        help="algorithm, hyperparameters from hyperparams/<algo>.yml (default: ppo)",
+        help="algorithm, hyperparameters from hyperparams/<algo>.yml "
+        f"(default: {algorithms.DEFAULT_ALGO})",
     )
     p.add_argument(
         "--conf-file",

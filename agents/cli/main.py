@@ -32,6 +32,7 @@ from agents.cli.args import (
     parse_set,
 )
 from agents.errors import UserError
+from agents.training.algorithms import DEFAULT_ALGO
 
 __all__ = ["main", "parse_env_kwargs", "parse_set"]
 
@@ -128,7 +129,7 @@ def _train(args) -> int:
     env_kwargs = parse_env_kwargs(args.env_kwargs)
     _positive("--timesteps", args.timesteps)
     _positive("--n-roads", args.n_roads)
-    algo = args.algo or "ppo"
+    algo = args.algo or DEFAULT_ALGO
     seed = 0 if args.seed is None else args.seed
     if args.resume and args.overwrite:
         raise UserError("--resume and --overwrite exclude each other")
@@ -289,7 +290,7 @@ def _seeds(args) -> int:
     kind = "validation" if args.validation else "evaluation"
     first_road = seeds.RANGES[kind][0] if args.first_road is None else args.first_road
     seeds.check(kind, first_road, args.n_roads, name="--first-road and --n-roads")
-    algo = args.algo or "ppo"
+    algo = args.algo or DEFAULT_ALGO
     # the whole recipe checked here (the last seed has the highest cars), so that a mistake
     # costs no training and leaves no folder
     resolve_config(

@@ -22,19 +22,18 @@ import yaml
 from agents import seeds
 from agents.errors import UserError, one_line
 from agents.evaluation.verdict import check_best_by
+from agents.training.algorithms import DEFAULT_ALGO, algo_class, check_algo
 from agents.training.cloning import behaviour_clone
 from agents.training.policy import Observation, Randomization
 from mr_suspension_env import ENV_ID
 from mr_suspension_env.wrappers import YieldForceMap
 
 __all__ = [
-    "ALGOS",
     "DEFAULT_CHECKPOINT_SECONDS",
     "DEFAULT_EVAL_ROADS",
     "HYPERPARAMS_DIR",
     "REPO_ROOT",
     "SCHEDULES",
-    "algo_class",
     "check_env_kwargs",
     "check_hyperparams",
     "load_hyperparams",
@@ -47,7 +46,6 @@ __all__ = [
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 HYPERPARAMS_DIR = REPO_ROOT / "hyperparams"
-ALGOS = ("ppo", "sac")
 # The zoo's wrapper entries train.py understands, and the map each one means.
 _WRAPPER_MODES = {
     "mr_suspension_env.wrappers.ForceMapAction": "force",
@@ -116,12 +114,6 @@ def schedule(key: str, value: Any):
     return LinearSchedule(start, 0.0, 1.0)
 
 
-def algo_class(algo: str):
-    from stable_baselines3 import PPO, SAC
-
-    return {"ppo": PPO, "sac": SAC}[algo]
-
-
 def _suggest(name: str, choices) -> str:
     close = difflib.get_close_matches(name, list(choices), n=1)
     return f" (did you mean {close[0]!r}?)" if close else ""
@@ -176,8 +168,7 @@ def load_hyperparams(
     """``hyperparams/<algo>.yml[env_id]`` (or ``path``'s) merged with its ``project:``
     settings; the zoo's ``env_wrapper`` entry becomes ``force_map`` (the pipeline applies the
     same map on its batched env)."""
-    if algo not in ALGOS:
-        raise UserError(f"algo must be one of {ALGOS}, got {algo!r}")
+    check_algo(algo)
     path = HYPERPARAMS_DIR / f"{algo}.yml" if path is None else Path(path)
     try:
         with open(path) as f:
@@ -318,7 +309,7 @@ def repo_path(path: str | Path) -> Path:
 
 
 def resolve_config(
-    algo: str = "ppo",
+    algo: str = DEFAULT_ALGO,
     seed: int = 0,
     timesteps: int | None = None,
     env_kwargs: dict[str, Any] | None = None,
@@ -445,8 +436,10 @@ def load_run_config(run_dir: str | Path) -> dict[str, Any]:
     missing = [k for k in required if not isinstance(config, dict) or k not in config]
     if missing:
         raise UserError(f"{path} is not a run config (missing {', '.join(missing)})")
-    if config["algo"] not in ALGOS:
-        raise UserError(f"{path}: algo must be one of {ALGOS}, got {config['algo']!r}")
+    try:
+        check_algo(config["algo"])
+    except UserError as e:
+        raise UserError(f"{path}: {e}") from e
     config.setdefault("keep_best", False)  # a run from before keep_best kept nothing
     config.setdefault("best_by", "return")  # and one from before best_by ranked by return
     config.setdefault("eval_in_background", False)  # and scored its curve in process

@@ -14,7 +14,8 @@ import yaml
 
 from agents.errors import UserError, one_line
 from agents.files import atomic_write
-from agents.training.config import algo_class, load_run_config
+from agents.training.algorithms import algo_class, is_off_policy
+from agents.training.config import load_run_config
 from agents.training.policy import LearnedPolicy, Observation
 from mr_suspension_env.wrappers import YieldForceMap
 
@@ -152,7 +153,7 @@ def load_checkpoint(run_dir: Path, steps: int, config: dict[str, Any], venv, alg
     if isinstance(venv, VecNormalize):
         venv = VecNormalize.load(str(paths["vecnormalize"]), venv.venv)
     model = algo_cls.load(str(paths["model"]), env=venv, device="cpu", tensorboard_log=tb)
-    if config["algo"] == "sac":  # off-policy: continuing needs the replay buffer
+    if is_off_policy(algo_cls):  # continuing needs the replay buffer
         model.load_replay_buffer(str(paths["replay_buffer"]))
     return model, venv
 

@@ -1,8 +1,8 @@
-"""Training: SB3 PPO/SAC on the batched env into a run folder, with the callbacks that
-checkpoint it, draw its validation learning curve and show its progress, and resume from
-its newest valid checkpoint. ``train.py`` is the thin command line over this module; the
-configuration is :mod:`agents.training.config`, the run folder :mod:`agents.training.runs`, the warm
-start
+"""Training: an SB3 algorithm of the registry (:mod:`agents.training.algorithms`) on the
+batched env into a run folder, with the callbacks that checkpoint it, draw its validation
+learning curve and show its progress, and resume from its newest valid checkpoint.
+``train.py`` is the thin command line over this module; the configuration is
+:mod:`agents.training.config`, the run folder :mod:`agents.training.runs`, the warm start
 :mod:`agents.training.cloning`.
 """
 
@@ -19,13 +19,13 @@ from stable_baselines3.common.callbacks import CallbackList
 
 from agents import seeds
 from agents.errors import UserError, one_line
+from agents.training.algorithms import algo_class, is_off_policy
 from agents.training.callbacks import BenchmarkCallback
 from agents.training.cloning import behaviour_clone
 from agents.training.config import (
     DEFAULT_CHECKPOINT_SECONDS,
     DEFAULT_EVAL_ROADS,
     SCHEDULES,
-    algo_class,
     policy_kwargs,
     repo_path,
     schedule,
@@ -145,9 +145,14 @@ def train(
         except (TypeError, ValueError, AssertionError) as e:
             venv.close()
             raise UserError(f"invalid {config['algo']} hyperparameters: {one_line(e)}") from e
-        if config.get("pretrain") and config["algo"] != "ppo":
+        # cloning regresses the actor of an on-policy actor-critic policy (mlp_extractor,
+        # action_net, log_std), which off-policy algorithms do not have
+        if config.get("pretrain") and is_off_policy(algo_cls):
             venv.close()
-            raise UserError("pretrain (behaviour cloning) is implemented for ppo only")
+            raise UserError(
+                f"pretrain (behaviour cloning) is implemented for on-policy algorithms (e.g. "
+                f"ppo) only, not the off-policy {config['algo']}"
+            )
         if config.get("init_from"):
             try:
                 _start_from(model, venv, repo_path(config["init_from"]))
@@ -216,7 +221,7 @@ def _learn_callbacks(config: dict[str, Any], run_dir: Path, force_map: YieldForc
             run_dir,
             max(int(config["checkpoint_freq"]), 1),
             float(config.get("checkpoint_seconds", DEFAULT_CHECKPOINT_SECONDS)),
-            buffer=config["algo"] == "sac",
+            buffer=is_off_policy(config["algo"]),  # resuming one needs its replay buffer
         )
     ]
     eval_freq = int(config.get("eval_freq", config["checkpoint_freq"]))
