@@ -101,6 +101,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--no-train", action="store_true", help="score an existing --run-dir")
     args = ap.parse_args(argv)
     common.check_seeds(args.seed, kind="training")
+    common.check_seeds(VALIDATION_SEED, args.val_roads, flag="--val-roads")
 
     import torch
 

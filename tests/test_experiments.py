@@ -29,6 +29,14 @@ TOOLS = [
 ]
 
 
+def test_ppo_sweep_refuses_validation_roads_that_reach_the_evaluation_roads():
+    from experiments import ppo_sweep
+
+    n = EVAL_SEED - VALIDATION_SEED + 1  # the last one would be road EVAL_SEED
+    with pytest.raises(SystemExit, match="--val-roads: .* seeds do not fit in the validation"):
+        ppo_sweep.main(["--no-train", "--val-roads", str(n)])
+
+
 @pytest.mark.parametrize(("name", "args", "seed"), TOOLS)
 def test_selection_tools_refuse_evaluation_seeds(name, args, seed):
     tool = importlib.import_module(f"experiments.{name}")

@@ -159,6 +159,20 @@ def test_bad_schedule_strings_name_the_hyperparameter(value):
         resolve_config("ppo", overrides={"learning_rate": value})
 
 
+def test_eval_roads_reaching_the_evaluation_roads_are_refused_by_name(tmp_path):
+    """8001 validation roads from the first one (2000) would end on road 10000, an evaluation
+    road: refused when the config is resolved, naming ``eval_roads``; and ``train`` refuses a
+    hand-made config the same way before it writes anything into the run folder."""
+    with pytest.raises(ValueError, match=r"eval_roads: 8001 seeds do not fit in the validation"):
+        resolve_config("ppo", overrides={"eval_roads": 8001})
+    config = _tiny_config()
+    config["eval_roads"] = 8001
+    run = tmp_path / "run"
+    with pytest.raises(ValueError, match=r"eval_roads"):
+        train(config, run, progress_bar=False, tensorboard=False)
+    assert not run.exists()
+
+
 def test_training_seeds_exclude_evaluation_seeds():
     with pytest.raises(ValueError, match="seed"):
         resolve_config("ppo", seed=10_000)

@@ -351,6 +351,9 @@ def resolve_config(
     for key, value, low in (("eval_freq", eval_freq, 0), ("eval_roads", eval_roads, 1)):
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise UserError(f"{key} must be an integer >= {low}, got {value!r}")
+    # the learning curve's roads start at the first validation road: all of them must be
+    # validation roads, refused here, before a run folder exists
+    seeds.check("validation", seeds.VALIDATION_SEED, eval_roads, name="eval_roads")
     eval_in_background = hp.pop("eval_in_background", False)
     if not isinstance(eval_in_background, bool):
         raise UserError(f"eval_in_background must be true or false, got {eval_in_background!r}")

@@ -99,6 +99,9 @@ def train(
     check_run_dir(run_dir, resume, overwrite)
     # a config need not come from resolve_config (a resumed config.yml, a script's dict)
     seeds.check("training", config["seed"], config["n_envs"])
+    if int(config.get("eval_freq", config["checkpoint_freq"])) > 0:
+        n_roads = int(config.get("eval_roads", DEFAULT_EVAL_ROADS))
+        seeds.check("validation", seeds.VALIDATION_SEED, n_roads, name="eval_roads")
     algo_cls = algo_class(config["algo"])
     tb = str(run_dir / "tb") if tensorboard else None
     kwargs = dict(config["algo_kwargs"])
