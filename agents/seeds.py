@@ -1,4 +1,4 @@
-"""The three road-seed ranges and the one check every consumer calls.
+"""The four road-seed ranges and the one check every consumer calls.
 
 Car ``i`` of a batch seeded ``seed`` drives road ``seed + i``, so a run touches a *block* of
 seeds ``[first, first + count)``, never one seed. The ranges are disjoint, and a block is
@@ -9,9 +9,13 @@ can ever be an evaluation road:
   tuning trial's training seed;
 - validation ``[2000, 10000)``: the learning curve of a run, the benchmark that ends it, the
   tuning objective and every selection script (``VALIDATION_SEED`` is its first road);
-- evaluation ``[10000, ...)``: the reported numbers, read only by ``train.py evaluate``,
+- evaluation ``[10000, 20000)``: the reported numbers, read only by ``train.py evaluate``,
   ``train.py seeds`` (once every seed has finished training) and ``train.py report``
-  (``EVAL_SEED`` is its first road).
+  (``EVAL_SEED`` is its first road);
+- final test ``[20000, ...)``: read by one command only, ``train.py final-test``, which scores
+  a finished artefact and appends the numbers to the committed ledger
+  (:mod:`agents.evaluation.ledger`): no training, tuning, selection, learning curve or report
+  reads these roads, so no choice can have been fitted to them (``FINAL_TEST_SEED``).
 
 This module imports nothing beyond the standard library, so scripts can check seeds before
 they load torch.
@@ -21,18 +25,28 @@ from __future__ import annotations
 
 from agents.errors import UserError
 
-__all__ = ["EVAL_SEED", "RANGES", "TRAINING_SEED_LIMIT", "VALIDATION_SEED", "check"]
+__all__ = [
+    "EVAL_SEED",
+    "FINAL_TEST_SEED",
+    "RANGES",
+    "TRAINING_SEED_LIMIT",
+    "VALIDATION_SEED",
+    "check",
+]
 
 TRAINING_SEED_LIMIT = 2_000
 VALIDATION_SEED = 2_000
 EVAL_SEED = 10_000
 """First evaluation seed; evaluation uses ``EVAL_SEED + i`` for road ``i``."""
+FINAL_TEST_SEED = 20_000
+"""First final-test seed: the ledger's roads (``train.py final-test`` only)."""
 
 # kind -> [start, stop); None: no upper end
 RANGES: dict[str, tuple[int, int | None]] = {
     "training": (0, TRAINING_SEED_LIMIT),
     "validation": (VALIDATION_SEED, EVAL_SEED),
-    "evaluation": (EVAL_SEED, None),
+    "evaluation": (EVAL_SEED, FINAL_TEST_SEED),
+    "final_test": (FINAL_TEST_SEED, None),
 }
 
 

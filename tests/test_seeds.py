@@ -1,5 +1,5 @@
-"""Seed hygiene by construction: the training, validation and evaluation road seeds are
-disjoint ranges, every block of roads a run touches is checked against its range, and the
+"""Seed hygiene by construction: the training, validation, evaluation and final-test road
+seeds are disjoint ranges, every block of roads a run touches is checked against its range, and the
 check loads no learning library."""
 
 from __future__ import annotations
@@ -14,11 +14,11 @@ from agents.errors import UserError
 
 
 def test_the_ranges_are_disjoint_and_ordered():
-    (t0, t1), (v0, v1), (e0, e1) = (
-        seeds.RANGES[k] for k in ("training", "validation", "evaluation")
+    (t0, t1), (v0, v1), (e0, e1), (f0, f1) = (
+        seeds.RANGES[k] for k in ("training", "validation", "evaluation", "final_test")
     )
     assert t0 == 0 and t1 == v0 == seeds.VALIDATION_SEED and v1 == e0 == seeds.EVAL_SEED
-    assert e1 is None and t1 == seeds.TRAINING_SEED_LIMIT
+    assert e1 == f0 == seeds.FINAL_TEST_SEED and f1 is None and t1 == seeds.TRAINING_SEED_LIMIT
 
 
 @pytest.mark.parametrize(
@@ -29,7 +29,9 @@ def test_the_ranges_are_disjoint_and_ordered():
         ("validation", 2000, 20),
         ("validation", 9980, 20),  # roads 9980-9999
         ("evaluation", 10_000, 20),
-        ("evaluation", 123_456, 1_000),
+        ("evaluation", 18_000, 2_000),  # roads 18000-19999: the last evaluation block
+        ("final_test", 20_000, 20),
+        ("final_test", 123_456, 1_000),
     ],
 )
 def test_blocks_inside_their_range_pass(kind, first, count):
@@ -45,7 +47,9 @@ def test_blocks_inside_their_range_pass(kind, first, count):
         ("validation", 1999, 4, ["[2000, 9996]", "validation"]),
         ("validation", 9997, 4, ["[2000, 9996]", "9997..10000"]),
         ("validation", 2000, 8001, ["8001 seeds do not fit", "validation"]),
-        ("evaluation", 9999, 20, [">= 10000", "evaluation"]),
+        ("evaluation", 9999, 20, ["[10000, 19980]", "evaluation"]),
+        ("evaluation", 19_990, 20, ["[10000, 19980]", "19990..20009"]),  # 20000+: final test
+        ("final_test", 19_999, 1, [">= 20000", "final_test"]),
         ("training", 0, 0, ["at least one"]),
         ("training", 1.5, 1, ["integer"]),
     ],

@@ -219,6 +219,27 @@ def build_parser() -> argparse.ArgumentParser:
         "closed as a column, as evaluate --bound (default: off)",
     )
 
+    ft = sub.add_parser(
+        "final-test",
+        help="score finished artefacts on the final-test roads and append them to the ledger",
+    )
+    ft.add_argument(
+        "--model",
+        action="append",
+        default=[],
+        help="a run folder or a shipped policy's name (generalist, specialist, preview, "
+        "sensors); repeat for several",
+    )
+    ft.add_argument("--baselines", action="store_true", help="also every baseline (default: off)")
+    ft.add_argument(
+        "--n-roads", type=int, default=20, help="final-test roads (default: 20, seeds 20000+)"
+    )
+    ft.add_argument(
+        "--ledger",
+        default=None,
+        help="the ledger file to append to (default: docs/final_test_ledger.csv)",
+    )
+
     rp = sub.add_parser("report", help="figures and report (results/report/report.md)")
     rp.add_argument("--model", default=None, help=MODEL_HELP)
     rp.add_argument(

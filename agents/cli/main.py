@@ -275,6 +275,32 @@ def _baselines(args) -> int:
     return 0
 
 
+def _final_test(args) -> int:
+    """Score ``--model`` artefacts (and ``--baselines``) on the final-test roads; append one
+    ledger row each."""
+    from agents.evaluation import ledger
+    from agents.evaluation.episodes import all_baselines
+    from agents.training.runs import PRETRAINED_DIR, SHIPPED
+
+    _positive("--n-roads", args.n_roads)
+    if not args.model and not args.baselines:
+        raise UserError("final-test needs --model (one or more) or --baselines")
+    policies, hashes = {}, {}
+    for model in args.model:  # load every one first: a bad --model writes no row
+        policies[model] = _load(model)
+        folder = PRETRAINED_DIR / model if model in SHIPPED else Path(model)
+        hashes[model] = ledger.artefact_hash(folder)
+    if args.baselines:
+        for name, policy in all_baselines().items():
+            policies[name], hashes[name] = policy, ledger.controller_hash(policy)
+    rows = ledger.score(policies, hashes, n_roads=args.n_roads)
+    path = ledger.LEDGER if args.ledger is None else Path(args.ledger)
+    ledger.append(rows, path)
+    print(ledger.table(rows))
+    print(f"\n{len(rows)} rows appended to {path}")
+    return 0
+
+
 def _seeds(args) -> int:
     """Train ``--n`` seeds (subprocesses, ``--jobs`` at a time), then, with every training
     finished, benchmark each final policy on the evaluation roads."""
@@ -439,6 +465,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     handler = {
         "train": _train,
         "evaluate": _evaluate,
+        "final-test": _final_test,
         "baselines": _baselines,
         "report": _report,
         "seeds": _seeds,
