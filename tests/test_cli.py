@@ -55,7 +55,7 @@ def test_every_flag_has_help_with_its_default():
         if isinstance(action, argparse._SubParsersAction):
             parsers += list(action.choices.values())
     assert {p.prog.split()[-1] for p in parsers[1:]} == {
-        "train", "evaluate", "baselines", "report", "seeds", "tune", "export"
+        "train", "evaluate", "baselines", "final-test", "report", "seeds", "tune", "export"
     }  # fmt: skip
     for p in parsers:
         assert p.allow_abbrev is False

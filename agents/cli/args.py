@@ -228,7 +228,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         help="a run folder or a shipped policy's name (generalist, specialist, preview, "
-        "sensors); repeat for several",
+        "sensors); repeat for several (default: none)",
     )
     ft.add_argument("--baselines", action="store_true", help="also every baseline (default: off)")
     ft.add_argument(
