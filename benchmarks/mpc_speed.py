@@ -1,12 +1,15 @@
 """Decision time of :class:`agents.controllers.mpc.MPC`: one car, and a batch of 20 cars.
 
-    python -m benchmarks.mpc_speed            # ~1 min; one BLAS thread, one core
+    python -m benchmarks.mpc_speed [n_steps]   # default 10000 decisions, ~3 min; one core
 
 The observations are those of a validation-road episode (seed ``VALIDATION_SEED``, clipped LQR
 driving, with the shipped preview's road ahead), so the active sets and sign changes are the
-ones a real decision meets. Per setting it prints the median and 99th percentile wall time of
-one ``predict`` for one car (the control period is 5 ms), and for the batch of 20 the median
-time of one batched ``predict`` divided by 20. ``solver="osqp"`` rows time the same decisions
+ones a real decision meets. Per setting it prints the median, 99th and 99.9th percentiles and
+the maximum wall time of one ``predict`` for one car (the control period is 5 ms), the QP
+solves per decision, the decisions whose SQP signs had not settled within the fixed budget
+(``MPC.budget_hits``: the answer is then the last QP's force) and the box QPs handed to OSQP
+(``MPC.fallbacks``), and for the batch of 20 the median time of one batched ``predict``
+divided by 20. ``solver="osqp"`` rows time the same decisions
 with OSQP (one solver per car, warm-started) in place of the dense active-set method.
 """
 
@@ -50,38 +53,40 @@ def observations(n_cars: int, n_steps: int) -> np.ndarray:
     return np.stack(out)
 
 
-def main(n_steps: int = 2000, batch: int = 20) -> None:
+def main(n_steps: int = 10_000, batch: int = 20) -> None:
     single = observations(1, n_steps)[:, 0]
     many = observations(batch, n_steps // 10)
     print(f"{n_steps} single-car decisions; {len(many)} batched decisions of {batch} cars\n")
     print(
-        "| setting | one car: median (ms) | one car: p99 (ms) | QP solves per decision "
+        "| setting | one car: median (ms) | p99 (ms) | p99.9 (ms) | max (ms) "
+        "| QP solves per decision | budget hits | OSQP fallbacks "
         f"| batch of {batch}: median per car (ms) |"
     )
-    print("|---|---:|---:|---:|---:|")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for label, kw in SETTINGS.items():
         mpc = MPC(**kw)
         width = 9 + (mpc.preview_points if mpc.preview else 0)
         for o in single[:20]:  # warm-up: caches, solver setup
             mpc.predict(o[:width])
-        mpc.qp_solves = 0
+        mpc.qp_solves = mpc.budget_hits = mpc.fallbacks = 0
         times = np.empty(n_steps)
         for i, o in enumerate(single):
             t = time.perf_counter()
             mpc.predict(o[:width])
             times[i] = time.perf_counter() - t
-        solves = mpc.qp_solves / n_steps
+        solves, hits, fallbacks = mpc.qp_solves / n_steps, mpc.budget_hits, mpc.fallbacks
         per_batch = np.empty(len(many))
         for i, o in enumerate(many):
             t = time.perf_counter()
             mpc.predict(o[:, :width])
             per_batch[i] = time.perf_counter() - t
-        print(
-            f"| {label} | {1e3 * np.median(times):.3f} | {1e3 * np.percentile(times, 99):.3f} "
-            f"| {solves:.2f} | {1e3 * np.median(per_batch) / batch:.3f} |",
-            flush=True,
-        )
+        ms = 1e3 * np.percentile(times, [50, 99, 99.9, 100])
+        per_car = 1e3 * np.median(per_batch) / batch
+        cells = [*(f"{t:.3f}" for t in ms), f"{solves:.2f}", hits, fallbacks, f"{per_car:.3f}"]
+        print(f"| {label} | " + " | ".join(map(str, cells)) + " |", flush=True)
 
 
 if __name__ == "__main__":
-    main()
+    import sys
+
+    main(*(int(a) for a in sys.argv[1:2]))

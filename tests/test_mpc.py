@@ -394,3 +394,34 @@ def test_docs_evaluation_table_is_what_the_benchmark_gives():
                 assert cell == f"{100 * (r[key] / sky[key] - 1):+.1f}", (label, key)
             assert cells[4] == f"{r['gap_closed']:.3f}" or name == "bound", label
         assert cells[3].startswith(f"{r['mean_return']:.1f}"), label
+
+
+def test_the_sqp_budget_gives_a_defined_answer_and_counts_the_cars_that_hit_it():
+    """With a budget of one QP, exactly the cars whose signs a generous budget changes after
+    the first QP (more than one solve there) are unsettled and counted; the others get the
+    same forces as with the generous budget (the first QP was already the answer), and an
+    unsettled car's decision is still a realisable yield force."""
+    o = observations(200, scale=2.0)
+    generous = MPC(sqp_iterations=50)
+    full = generous.plan(o)
+    assert generous.budget_hits == 0 and full["settled"].all()
+    needed_more = full["qp_solves"] > 1
+    assert needed_more.sum() >= 5  # the test sees some cars whose signs change
+    tight = MPC(sqp_iterations=1)
+    one = tight.plan(o)
+    assert np.array_equal(~one["settled"], needed_more)
+    assert tight.budget_hits == needed_more.sum()
+    np.testing.assert_array_equal(one["u"][~needed_more], full["u"][~needed_more])
+    force = tight.predict(o)[0]
+    assert np.all((force >= 0) & (force <= FY_MAX))
+    assert tight.budget_hits == 2 * needed_more.sum()  # predict plans again: counted again
+
+
+def test_no_osqp_fallback_and_no_budget_hit_on_a_validation_episode():
+    """The default controllers on a validation road: every box QP solved by the active-set
+    method (no OSQP fallback) and every decision's signs settled within the budget."""
+    for kw in ({}, {"preview": True}):
+        mpc = MPC(**kw)
+        evaluate(mpc, n_roads=1, seed=VALIDATION_SEED, episode_seconds=2.0)
+        assert (mpc.fallbacks, mpc.budget_hits) == (0, 0), kw
+        assert mpc.qp_solves > 0

@@ -171,7 +171,10 @@ class MPC(BaselineController):
         The road velocity beyond what is previewed: its conditional mean given the observation
         under the road's own model (``docs/mpc.md``), or zero.
     sqp_iterations : int
-        Most sign updates (QP solves) per decision, in [1, 50].
+        Most sign updates (QP solves) per decision, in [1, 50]: a fixed budget, so that a
+        decision's time is bounded. When a car's signs have not settled within it, the
+        decision is the last QP's first force (feasible for the signs it held, the measured
+        first one included), and :attr:`budget_hits` counts the car.
     sign_start : {"unconstrained", "passive"}
         The SQP's first sign guess for periods 1 to n-1: the relative velocity predicted under
         the unconstrained optimum, or under ``Fy = 0``.
@@ -258,6 +261,8 @@ class MPC(BaselineController):
         self._solvers: list = []
         self.qp_solves = 0  # QP solves so far (the SQP's cost per decision, for benchmarks)
         self.fallbacks = 0  # box QPs handed to OSQP because the active-set method cycled
+        # decisions (cars) whose signs had not settled when the SQP budget ran out
+        self.budget_hits = 0
 
     # --- the condensed problem ------------------------------------------------------------
 
@@ -406,7 +411,8 @@ class MPC(BaselineController):
         Returns ``u`` (N, horizon): the forces on the wheel, N, of the formulation's last QP
         (for ``"clipped"`` the unconstrained optimum); ``unconstrained`` (N, horizon);
         ``sign`` (N, horizon) the predicted relative-velocity signs the last QP held
-        (``"sqp"`` only, else zeros); ``qp_solves`` (N,).
+        (``"sqp"`` only, else zeros); ``qp_solves`` (N,); ``settled`` (N,) bool: the signs
+        settled within ``sqp_iterations`` (always true for ``"clipped"``).
         """
         obs = np.atleast_2d(np.asarray(obs, dtype=np.float64))
         z, r = self._split(obs)
@@ -420,6 +426,7 @@ class MPC(BaselineController):
                 "unconstrained": u_free,
                 "sign": zeros,
                 "qp_solves": np.zeros(n_cars, int),
+                "settled": np.ones(n_cars, bool),
             }
         grad = self.u_ref * (z @ self._Gz.T + r @ self._Gp.T)  # scaled: U = u_ref V
         v_free = z @ self._Vz.T + r @ self._Vp.T  # relative velocity without any force
@@ -429,13 +436,20 @@ class MPC(BaselineController):
         sign = np.sign(v_free + guess @ self._Vu.T)
         sign[:, 0] = np.where(obs[:, OBS.susp_vel] >= 0, 1.0, -1.0)
         sign[sign == 0] = 1.0
-        u, held, solves = self._sqp(grad, v_free, sign)
+        u, held, solves, settled = self._sqp(grad, v_free, sign)
         self.qp_solves += int(solves.sum())
-        return {"u": u, "unconstrained": u_free, "sign": held, "qp_solves": solves}
+        self.budget_hits += int(np.count_nonzero(~settled))
+        return {
+            "u": u,
+            "unconstrained": u_free,
+            "sign": held,
+            "qp_solves": solves,
+            "settled": settled,
+        }
 
     def _sqp(self, grad, v_free, sign):
         """The sign-fixing iteration from the signs ``sign`` (N, n): the last QP's forces
-        (N), the signs it held and the QP solves per car."""
+        (N), the signs it held, the QP solves per car and whether its signs settled."""
         fmax = self.max_yield_force / self.u_ref
         u = np.zeros_like(sign)
         held = sign.copy()
@@ -460,7 +474,9 @@ class MPC(BaselineController):
             todo = todo[changed]
             if todo.size == 0:
                 break
-        return u, held, solves
+        settled = np.ones(sign.shape[0], bool)
+        settled[todo] = False  # still changing when the budget ran out
+        return u, held, solves, settled
 
     def _solve_box(self, cars, g, lo, hi):
         """``argmin 0.5 V'HV + g'V`` over ``lo <= V <= hi`` (scaled forces) for each row."""
