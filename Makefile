@@ -17,7 +17,7 @@ export OMP_NUM_THREADS ?= 1
 export OPENBLAS_NUM_THREADS ?= 1
 export MKL_NUM_THREADS ?= 1
 
-.PHONY: run test test-slow test-all bench report docs clean
+.PHONY: run test test-oldest test-slow test-all bench report docs clean
 
 $(STAMP): pyproject.toml
 	test -d $(VENV) || $(PY) -m venv $(VENV)
@@ -47,6 +47,36 @@ test: $(STAMP)
 	$(BIN)/python -m ruff format --check .
 	$(PYTEST)
 
+# The oldest supported versions (tests/oldest-constraints.txt, pinned exactly) in a venv of
+# their own, with the package installed without extras (no torch), then the torch-free core
+# tests. An explicit list of the test files whose imports need only the runtime dependencies
+# (and hypothesis), rather than a marker on every other file: most other files import torch,
+# stable-baselines3 or the training code at module level, so a marker could not keep them
+# from failing at collection; a new torch-free test file is added here by hand. Inside these
+# files the tests that need the training extras carry the `train` marker and are left out.
+# numba's cache goes into .venv-oldest: one cache file per function holds one numba version's
+# code, so sharing mr_suspension_env/__pycache__ with .venv would recompile the core (about a
+# minute) at every switch between `make test` and `make test-oldest`.
+VENV_OLDEST := .venv-oldest
+BIN_OLDEST := $(VENV_OLDEST)/bin
+STAMP_OLDEST := $(VENV_OLDEST)/.installed
+CORE_TESTS := $(addprefix tests/test_,$(addsuffix .py,analysis bouc_wen bouc_wen_env core env \
+	fuzz metrics model mr_damper params preview reference_trajectories rendering road sensors \
+	stationary vector_env))
+
+$(STAMP_OLDEST): pyproject.toml tests/oldest-constraints.txt
+	test -d $(VENV_OLDEST) || $(PY) -m venv $(VENV_OLDEST)
+	$(BIN_OLDEST)/python -m pip install --upgrade pip
+	$(BIN_OLDEST)/python -m pip install --no-compile -c tests/oldest-constraints.txt -e . \
+		pytest pytest-xdist hypothesis
+	touch $(STAMP_OLDEST)
+
+test-oldest: $(STAMP_OLDEST)
+	$(BIN_OLDEST)/python -c 'import gymnasium, llvmlite, numba, numpy, scipy; \
+		print(*(f"{m.__name__} {m.__version__}" for m in (numba, llvmlite, numpy, scipy, gymnasium)))'
+	NUMBA_CACHE_DIR=$(VENV_OLDEST)/numba-cache $(BIN_OLDEST)/python -m pytest -n auto \
+		--dist loadfile -m 'not slow and not train' $(CORE_TESTS)
+
 # the slow tier: trainings in subprocesses, PostgreSQL (when MR_TEST_POSTGRES_URL or the
 # server binaries are there), the headline numbers recomputed, and the fuzzing at full budget
 test-slow: $(STAMP)
@@ -68,4 +98,4 @@ docs: $(STAMP)
 	NO_MKDOCS_2_WARNING=1 $(BIN)/python -m mkdocs build --strict
 
 clean:
-	rm -rf $(VENV) results build site *.egg-info
+	rm -rf $(VENV) $(VENV_OLDEST) results build site *.egg-info

@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scipy.integrate import solve_ivp
+from scipy.integrate import solve_ivp, trapezoid  # np.trapezoid is numpy >= 2 only
 
 from mr_suspension_env.dampers import BoucWen, _history, bouc_wen_step
 
@@ -267,7 +267,7 @@ def test_loops_are_hysteretic_and_dissipate_more_with_voltage(loops):
         # N): the force-velocity curve is a loop around the origin (as in the paper), the
         # force keeping the sign of the stroke just finished.
         assert f[up] > 50.0 and f[down] < -50.0
-        areas.append(np.trapezoid(f, x))  # one cycle: the work done on the damper, J
+        areas.append(trapezoid(f, x))  # one cycle: the work done on the damper, J
     assert np.all(np.array(areas) > 0) and np.all(np.diff(areas) > 0)
 
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+from scipy.integrate import trapezoid  # np.trapezoid is numpy >= 2 only
 
 import mr_suspension_env  # noqa: F401  (registers the env)
 from benchmarks import bouc_wen_accuracy as accuracy
@@ -146,8 +147,8 @@ def test_damper_dissipates_over_a_cycle(command):
         v.append(info["susp_vel"])
     cycle = round(0.5 / dt)
     f, d, v = (np.array(a[-4 * cycle - 1 :]) for a in (f, d, v))
-    work_mr = np.trapezoid(f, d)
-    work_all = np.trapezoid(f + P.c2 * v, d)
+    work_mr = trapezoid(f, d)
+    work_all = trapezoid(f + P.c2 * v, d)
     assert work_mr > 0.0
     assert work_all > work_mr
 

@@ -85,6 +85,7 @@ def test_gymnasium_check_env_passes_with_only_the_deliberate_warnings():
     assert _unexpected(records) == []
 
 
+@pytest.mark.train
 def test_sb3_check_env_passes_with_only_the_deliberate_warnings():
     from stable_baselines3.common.env_checker import check_env
 

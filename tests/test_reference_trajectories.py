@@ -25,6 +25,11 @@ kernels)::
     Bingham      4.3e-13  3.7e-13  4.2e-13     6.4e-13  0   (susp_defl; others <= 2.8e-13)
     Bouc-Wen     5.7e-09  9.4e-09  1.0e-08     7.8e-09  0   (reward, body_acc, mr_force)
 
+The compiler does not add to this: on a 2-core AMD EPYC VM without AVX-512, under its
+default Haswell kernel, numba 0.59.0 with numpy 1.26.0 and scipy 1.11.1 (the oldest
+supported, ``make test-oldest``) and numba 0.68.1 with numpy 2.4.6 and scipy 1.17.1 step
+every stored quantity bit for bit alike (``docs/speed.md`` has the table of both ends).
+
 **Tolerance.** Each quantity is compared with ``np.testing.assert_allclose`` at ``atol =
 TOL[damper] * rms`` of its stored record (over laws, periods and cars; the observation per
 entry), not at a plain ``rtol``: rounding errors are of the size of the quantity's typical
