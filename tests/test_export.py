@@ -1,5 +1,6 @@
 """ONNX export: one graph from raw observations to newtons that onnxruntime runs without SB3
-or torch, equal to ``predict`` within 0.5 N or 0.1 %, for both action maps."""
+or torch, equal to ``predict`` within 0.5 N or 0.1 %, for both action maps; a sensor policy's
+graph, the Kalman filter inside, within 0.001 N (docs/sensors.md)."""
 
 from __future__ import annotations
 
@@ -228,6 +229,13 @@ def test_cli_export_refuses_bad_paths(tmp_path, monkeypatch, capsys, args, culpr
     assert list(tmp_path.iterdir()) == []
 
 
+# docs/sensors.md: a sensor policy's graph reproduces predict on faulty sensor episodes within
+# 0.001 N, held here as published. The force leaves the graph in float32 (spacing 0.00012 N at
+# 1-2 kN, 0.00049 N at 4-8 kN), so that is a few roundings, while a filter or a network that
+# computes something else is off by far more (a 2 % error in the sign's spread: 0.13 N)
+SENSOR_GRAPH_TOLERANCE_N = 0.001
+
+
 @pytest.fixture(scope="module")
 def sensor_ppo(tmp_path_factory):
     """A small policy trained on the Kalman filter's estimate of the sensor observation."""
@@ -255,6 +263,26 @@ def test_sensor_policy_graph_carries_the_kalman_filter(tmp_path, sensor_ppo):
     path = export_onnx(policy, tmp_path / "sensors.onnx")
     report = check_sensor_export(policy, path, n_envs=4, steps=200)
     assert report["fallback_periods"] > 50  # the faults were seen
-    assert report["max_abs_diff_n"] <= 0.5
-    assert report["numpy_max_abs_diff_n"] <= 0.5
+    # measured 0.00049 N (graph) and 0.00018 N (numpy)
+    assert report["max_abs_diff_n"] <= SENSOR_GRAPH_TOLERANCE_N, report
+    assert report["numpy_max_abs_diff_n"] <= SENSOR_GRAPH_TOLERANCE_N, report
     assert report["filter_memory_max_diff"] < 1e-9
+
+
+def test_the_shipped_sensor_policy_exports_within_the_published_tolerance(tmp_path):
+    # the graph that `train.py export --model sensors` writes, checked as that command checks
+    # it (check_sensor_export's defaults: 8 validation roads, 400 periods, seeded faults);
+    # measured 0.00061 N for the graph and 0.00045 N for NumpySensorPolicy
+    import agents
+    from agents.controllers.estimators import Estimated
+    from agents.export.sensors import check_sensor_export
+
+    policy = agents.load_pretrained("sensors")
+    assert isinstance(policy, Estimated)
+    path = export_onnx(policy, tmp_path / "sensors.onnx")
+    report = check_sensor_export(policy, path)
+    assert report["n_obs"] == 3200
+    assert report["fallback_periods"] > 500  # the fallback was exercised, not only the network
+    assert report["max_abs_diff_n"] <= SENSOR_GRAPH_TOLERANCE_N, report
+    assert report["numpy_max_abs_diff_n"] <= SENSOR_GRAPH_TOLERANCE_N, report
+    assert report["filter_memory_max_diff"] < 1e-9, report
