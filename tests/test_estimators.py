@@ -14,6 +14,7 @@ import mr_suspension_env
 from agents.controllers.baselines import Skyhook
 from agents.controllers.estimators import Estimated, IntegratingEstimator, KalmanEstimator
 from agents.evaluation.partial_observability import estimation_errors
+from agents.seeds import EVAL_SEED
 from mr_suspension_env import QuarterCarParams, Sensors
 from mr_suspension_env.env import OBSERVATION_INDEX as OBS
 from mr_suspension_env.sensors import reading_valid
@@ -58,15 +59,17 @@ def test_kalman_errors_have_the_filters_own_covariance(law):
             assert 0.8 < emp / want < 1.25, (entry, lo, hi, emp, want)
 
 
-def test_kalman_estimates_the_relative_velocity_to_a_few_percent_without_delay():
-    _, errs = _errors("random commands", n_cars=8, seconds=3.0)
-    env = gym.make_vec(mr_suspension_env.ENV_ID, num_envs=8, episode_seconds=3.0)
-    env.reset(seed=2000)
-    true = [env.step(np.full((8, 1), 600.0, np.float32))[0] for _ in range(599)]
-    env.close()
-    scale = np.sqrt(np.mean(np.array(true)[:, :, OBS.susp_vel] ** 2))
-    # after the first 0.1 s (the reset's prior is the passive car's stationary spread)
-    assert np.sqrt(np.mean(errs[20:, :, OBS.susp_vel] ** 2)) < 0.05 * scale
+def test_kalman_estimates_the_relative_velocity_within_2_percent_without_delay():
+    # docs/sensors.md, under its table of estimation errors: without the delay the Kalman
+    # filter's relative velocity is within 2 % and its body velocity within 38 %. Measured as
+    # that table is: RMS error in % of the true RMS of the same run, the Kalman sky-hook in the
+    # loop, the 20 evaluation roads of 10 s, every period from the reset (measured 1.82 % and
+    # 37.6 %; on validation roads 2000-2019 2.10 %, so the figure is the table's roads')
+    sensors = Sensors(delay=0.0).as_dict()
+    policy = Estimated(Skyhook(2000), sensors=sensors)
+    errors = estimation_errors(policy, n_roads=20, seed=EVAL_SEED, sensors=sensors)
+    assert errors["susp_vel"]["relative"] < 0.02, errors["susp_vel"]
+    assert errors["body_vel"]["relative"] < 0.38, errors["body_vel"]
 
 
 def test_the_delay_is_predicted_through():
