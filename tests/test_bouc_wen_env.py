@@ -252,7 +252,8 @@ def test_no_nan_under_extreme_commands():
 def test_zero_command_is_close_to_the_bingham_passive_car():
     """At zero command the damper is a dashpot ``c2`` (exactly, in the model); the only
     difference from the Bingham passive car is the coupling's force held over each substep.
-    Same seeds, same roads (validation seeds): sample by sample within 0.5 % of the RMS."""
+    Same seeds, same roads (validation seeds): sample by sample, body acceleration, tire load
+    and travel within 0.30 %, 0.20 % and 0.061 % of their RMS (docs/bouc_wen.md)."""
     n = 4
     runs = {}
     for damper in ("bingham", "bouc_wen"):
@@ -263,4 +264,8 @@ def test_zero_command_is_close_to_the_bingham_passive_car():
         )
     a, b = runs["bouc_wen"], runs["bingham"]
     rms = np.sqrt(np.mean(b**2, axis=(0, 2)))
-    assert np.all(np.max(np.abs(a - b), axis=(0, 2)) < 0.005 * rms)
+    # measured 0.295 %, 0.1999 % and 0.0607 %: each held to 1.2 times its published figure
+    # (an off-state damping 0.1 % above c2 gives 0.46 %, 0.14 % and 0.18 %)
+    published = np.array([0.30, 0.20, 0.061]) / 100.0
+    worst = np.max(np.abs(a - b), axis=(0, 2)) / rms
+    assert np.all(worst < 1.2 * published), dict(zip(KEYS, 100 * worst, strict=True))
