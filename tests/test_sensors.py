@@ -233,8 +233,46 @@ def test_faults_are_seeded_of_each_kind_and_last_as_long_as_asked():
     np.testing.assert_allclose(
         np.abs(x[out]), 1.5 * np.broadcast_to(ranges, x.shape)[out], rtol=1e-6
     )
-    # share of time in fault ~ rate * duration / (1 + rate * duration) per sensor
-    faulty = (nan | out | frozen)[:, :2].mean()
-    p = 2.0 * duration
-    assert abs(faulty - p / (1 + p)) < 0.06
     assert not np.isnan(readings[:, 3]).any()  # the unit's own command never fails
+    # how long they last, as a share of the time: the next test
+
+
+def test_the_time_in_fault_is_the_fault_process_share():
+    # The expected share, from the fault process itself: per period a healthy sensor starts a
+    # fault with probability q = 1 - exp(-rate dt), and a fault lasts L = ceil(E duration / dt)
+    # periods (E exponential of mean 1), so P(L >= k) = r^(k-1) with r = exp(-dt / duration):
+    # geometric, mean 1 / (1 - r), half a period above duration / dt. A sensor is then a
+    # two-state Markov chain, faulty -> faulty with probability r + (1 - r) q (a new fault may
+    # start in the period after one ends), healthy -> faulty with q. Its stationary share is
+    # q / (q + (1 - r)(1 - q)) = 0.1709 here (rate duration / (1 + rate duration) = 0.1667 is
+    # its continuous-time limit), approached as lam^t, lam = r (1 - q), from the reset, whose
+    # own reading is faulty with probability q.
+    rate, duration, dt, n_cars, steps = 2.0, 0.1, 0.005, 256, 2000
+    q, r = 1.0 - math.exp(-rate * dt), math.exp(-dt / duration)
+    share = q / (q + (1.0 - r) * (1.0 - q))
+    lam = r * (1.0 - q)
+    n = steps + 1  # the reset's reading and one per step
+    expected = share + (q - share) * (1.0 - lam**n) / ((1.0 - lam) * n)
+    s = dict(fault_rate=rate, fault_duration=duration, delay=0.0)
+    env = gym.make_vec(mr_suspension_env.SENSORS_ENV_ID, num_envs=n_cars, sensors=s,
+                       episode_seconds=steps * dt)  # fmt: skip
+    obs, _ = env.reset(seed=0)
+    readings = [obs]
+    for _ in range(steps):
+        readings.append(env.step(np.zeros((n_cars, 1), np.float32))[0])
+    env.close()
+    # the accelerometers (their noisy readings do not repeat on their own, so a frozen one is
+    # seen from its first period): dropped out, at 1.5 x the range, or the last reading again
+    x = np.array(readings, np.float64)[:, :, :2]  # (period, car, sensor)
+    ranges = Sensors().ranges()[:2]
+    faulty = np.isnan(x) | (np.abs(np.nan_to_num(x)) > 1.25 * ranges)
+    faulty[1:] |= x[1:] == x[:-1]
+    # The periods of one sensor are correlated (a fault lasts 20 periods): the variance of its
+    # share over n periods is share (1 - share) (1 + lam) / (1 - lam) / n, 33 times the
+    # binomial one, so the standard error of the mean over the 512 independent sensors is
+    # 0.0022 (the binomial standard error of their 1 024 512 samples, 0.00037, would
+    # understate it 5.8 times). 4 standard errors: 0.0086, against a share that moves +0.014
+    # with 10 % more faults and -0.013 with faults 10 % shorter (measured: 0.1706 against the
+    # expected 0.1695, +0.5 standard errors)
+    se = math.sqrt(share * (1.0 - share) * (1.0 + lam) / (1.0 - lam) / (n * faulty[0].size))
+    assert abs(faulty.mean() - expected) < 4.0 * se, (faulty.mean(), expected, se)
