@@ -335,11 +335,15 @@ def test_bad_arguments_name_the_parameter_and_range(kwargs, message):
 
 
 def test_preview_beats_causal_on_validation_roads():
-    # The road ahead is worth something to the same optimiser (short run: 2 roads, 2 s)
-    kw = {"n_roads": 2, "seed": VALIDATION_SEED, "episode_seconds": 2.0}
-    causal = evaluate(MPC(horizon=40), **kw)["mean_return"]
-    preview = evaluate(MPC(horizon=40, preview=True), **kw)["mean_return"]
-    assert preview > causal * 0.97  # returns are negative: at least 3 % lower cost
+    # The road ahead is worth its published share to the same optimiser: docs/mpc.md's
+    # validation table (20 validation roads of 10 s, the defaults) has causal -5634.0 and
+    # preview -5100.7, 9.5 % less cost, measured again here (7 s). At least 9 % less: a
+    # preview read one point (12.5 ms) late or early, or at half its height, keeps 7.5 %,
+    # 8.3 % or 6.9 % (the former 2 roads of 2 s and 3 % let all three pass)
+    kw = {"n_roads": 20, "seed": VALIDATION_SEED}
+    causal = evaluate(MPC(), **kw)["mean_return"]
+    preview = evaluate(MPC(preview=True), **kw)["mean_return"]
+    assert preview > causal * (1.0 - 0.09), (causal, preview)  # returns are negative
 
 
 def test_cli_baselines_adds_the_mpc_rows(tmp_path, monkeypatch):
