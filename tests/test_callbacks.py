@@ -193,7 +193,22 @@ def test_keep_best_keeps_the_best_evaluation_and_it_scores_as_its_row(tmp_path, 
     train(config, tmp_path, progress_bar=False, tensorboard=False)
     rows = read_learning_curve(tmp_path / "learning_curve.csv")
     assert len(rows) == 9
-    best = max(rows, key=lambda r: selection_rank(r, best_by))
+
+    # The expectation written out, not through selection_rank: a row's shortfall is the
+    # worst of its three metrics against sky-hook (% above it) and its return against the best
+    # baseline's (% of that baseline's cost). A row inside the region (all four below 0) comes
+    # before every row outside it, and among either the smaller worst shortfall wins: both
+    # amount to keeping the first row with the least worst shortfall. These rows are far
+    # outside (body acceleration about 55 % above sky-hook's, the worst of the four in every
+    # row in this run): the kept one is the least bad on body acceleration, the 512-step row.
+    def worst_shortfall(r):
+        metrics = [r[f"{k}_vs_skyhook_pct"] for k in ("body_acc", "tire_load", "susp_defl")]
+        return max(*metrics, 100.0 * (r["mean_return"] / r["best_baseline_return"] - 1.0))
+
+    least = min(worst_shortfall(r) for r in rows)
+    best = next(r for r in rows if worst_shortfall(r) == least)
+    # these rows tell the margin from the return: the best return is another row's
+    assert best is not max(rows, key=lambda r: r["mean_return"])
     kept = json.loads((tmp_path / "best" / "selected.json").read_text())
     assert kept["timesteps"] == best["timesteps"]
     scored = evaluate(load_policy(tmp_path / "best"), n_roads=4, seed=VALIDATION_SEED, **SHORT)
