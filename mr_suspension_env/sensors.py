@@ -82,7 +82,7 @@ class Sensors:
         readings of period ``k`` describe the instant ``t_k - delay``).
     fault_rate : float
         Faults per sensor per second, in [0, 1e3] (0: none). A fault starts at a control
-        instant with probability ``fault_rate x control_dt`` per healthy sensor.
+        instant with probability ``1 - exp(-fault_rate x control_dt)`` per healthy sensor.
     fault_duration : float
         Mean duration of a fault, s, in (0, 1e3]: exponential, at least one period.
     fault_kinds : tuple of str
