@@ -1,0 +1,89 @@
+"""The passive four-corner car on a two-track random road, exactly: frequency responses and
+stationary RMS values, with the wheelbase delay (which no finite state space holds) exact in
+the frequency domain.
+
+The tracks: left and right ISO 8608 tracks of one class, each the quarter car's road (paper
+eq. 1, an Ornstein-Uhlenbeck process in distance: two-sided PSD ``S(w) = 2 s^2 l / (l^2 +
+w^2)`` at the car's speed), with cross-spectrum ``gamma S(w)`` (``gamma`` the coherence,
+constant in frequency: :class:`mr_suspension_env.full_car.FullCarConfig`). The rear wheels
+meet the front ones' road ``D = L / V`` later: ``r = T(w) [Y_L, Y_R]`` with ``T = [[1, 0],
+[0, 1], [e, 0], [0, e]]``, ``e = exp(-i w D)``. An output ``y = H(w) r`` then has the
+variance ``int S_y dw / 2 pi`` with ``S_y = H T S_track T^H H^H``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..params import RoadParams
+from .model import NQ, matrices, state_space
+from .params import FullCarParams
+
+__all__ = ["OUTPUTS", "frequency_response", "output_matrices", "passive_rms"]
+
+OUTPUTS = (
+    "heave_acc",
+    "pitch_acc",
+    "roll_acc",
+    *(f"tire_load_{c}" for c in ("FL", "FR", "RL", "RR")),
+    *(f"susp_defl_{c}" for c in ("FL", "FR", "RL", "RR")),
+)
+
+
+def output_matrices(p: FullCarParams):
+    """``(C, D)`` with ``[outputs] = C x + D r`` for the passive car (no MR force), rows
+    :data:`OUTPUTS`: body heave, pitch and roll accelerations, each wheel's dynamic tire load
+    ``k1 (w - r)``, each corner's suspension deflection."""
+    A, _, B_r = state_space(p)
+    _, _, _, _, U = matrices(p)
+    C = np.zeros((len(OUTPUTS), 2 * NQ))
+    D = np.zeros((len(OUTPUTS), 4))
+    C[:3], D[:3] = A[:3], B_r[:3]
+    for i in range(4):
+        k1 = p.corner(i).k1
+        C[3 + i, NQ + 3 + i] = k1
+        D[3 + i, i] = -k1
+        C[7 + i, NQ:] = U[:, i]
+    return C, D
+
+
+def frequency_response(p: FullCarParams, w: np.ndarray) -> np.ndarray:
+    """``H(i w)`` (len(w), outputs, 4 road inputs) of the passive car, ``w`` in rad/s."""
+    A, _, B_r = state_space(p)
+    C, D = output_matrices(p)
+    n = A.shape[0]
+    out = np.empty((len(w), C.shape[0], 4), dtype=complex)
+    for k, wk in enumerate(np.asarray(w, dtype=float)):
+        out[k] = C @ np.linalg.solve(1j * wk * np.eye(n) - A, B_r) + D
+    return out
+
+
+def passive_rms(
+    p: FullCarParams,
+    road: RoadParams | None = None,
+    coherence: float = 0.0,
+    delay: bool = True,
+    n_points: int = 6000,
+) -> dict[str, float]:
+    """Stationary RMS of each of :data:`OUTPUTS` for the passive car, by integrating the
+    output PSD over frequency (log-spaced trapezoid from 1e-4 to 1e5 rad/s, ``n_points``
+    points; tested against the Lyapunov solution where the delay is absent)."""
+    road = RoadParams() if road is None else road
+    w = np.logspace(-4, 5, n_points)
+    H = frequency_response(p, w)
+    lam, var = road.decay_rate, road.stationary_variance
+    S = 2.0 * var * lam / (lam**2 + w**2)  # two-sided PSD of each track, m^2 s
+    D = p.wheelbase / road.speed if delay else 0.0
+    e = np.exp(-1j * w * D)
+    T = np.zeros((len(w), 4, 2), dtype=complex)
+    T[:, 0, 0] = T[:, 1, 1] = 1.0
+    T[:, 2, 0] = T[:, 3, 1] = e
+    St = np.array([[1.0, coherence], [coherence, 1.0]])
+    HT = H @ T  # (w, out, 2)
+    Sy = np.einsum("wij,jk,wik->wi", HT, St, HT.conj()).real * S[:, None]
+    # two-sided: variance = 2 int_0^inf S_y dw / (2 pi)
+    integrand = Sy * w[:, None]  # d w = w d ln w
+    var_y = np.trapezoid(integrand, np.log(w), axis=0) / np.pi
+    # (an output the road cannot excite, e.g. pitch under one road without delay, is zero up
+    # to rounding, which may come out negative)
+    return dict(zip(OUTPUTS, np.sqrt(np.maximum(var_y, 0.0)), strict=True))

@@ -1,0 +1,167 @@
+"""The configuration of ``MRFullCar-v0``, validated once: :class:`FullCarConfig`."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+
+from ..params import RoadParams
+from ..reward import DEFAULT_REWARD_WEIGHTS
+from ..validation import choice, real
+from .params import FullCarParams
+
+__all__ = ["FullCarConfig"]
+
+MAX_SUBSTEPS = 10_000
+MAX_WEIGHT = 1e12
+OBSERVATIONS = ("state",)
+
+
+@dataclass(frozen=True)
+class FullCarConfig:
+    """Everything that defines ``MRFullCar-v0`` but the random seed.
+
+    Parameters
+    ----------
+    params : FullCarParams or None
+        The car. Default (None): :class:`FullCarParams` ``()``.
+    road_class : str
+        ISO 8608 class of both tracks, ``"A"`` ... ``"H"``. Default ``"C"``.
+    speed : float
+        m/s, in (0, 1000]. Default 20.
+    control_dt, physics_dt : float
+        Control period and physics substep, s (as ``MRQuarterCar-v0``). Defaults 5 ms, 1 ms.
+    episode_seconds : float
+        A whole number of control periods, s. Default 10.
+    reward_weights : mapping, optional
+        Weights of ``comfort``, ``road_holding``, ``travel``, each in [0, 1e12].
+    track_coherence : float
+        Coherence of the left and right tracks, in [0, 1], the same at every wavenumber: 0
+        independent tracks, 1 one track under both sides. Default 0.5 (see
+        ``docs/full_car.md``).
+    wheelbase_delay : bool
+        True (default): each rear wheel meets the road its front wheel met, a wheelbase
+        later. False: the rear wheels meet the front wheels' road at the same instant (a
+        test case: with ``track_coherence=1`` one road lies under all four wheels).
+    settle_seconds : float
+        At each reset the car is put at rest on the road (static equilibrium) and driven
+        passively for this long before the episode starts, so that it starts settled; s, in
+        [0, 60]. Default 3 (the body modes decay by about e^-6 in that time).
+    observation : str
+        ``"state"``: the full state (named, SI units; see ``OBSERVATION_NAMES``).
+    """
+
+    params: FullCarParams | None = None
+    road_class: str = "C"
+    speed: float = 20.0
+    control_dt: float = 0.005
+    physics_dt: float = 0.001
+    episode_seconds: float = 10.0
+    reward_weights: Mapping[str, float] | None = None
+    track_coherence: float = 0.5
+    wheelbase_delay: bool = True
+    settle_seconds: float = 3.0
+    observation: str = "state"
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        if self.params is None:
+            set_(self, "params", FullCarParams())
+        if not isinstance(self.params, FullCarParams):
+            raise TypeError(f"params must be a FullCarParams, got {type(self.params).__name__}")
+        p = self.params
+        if p.front.mr_time_constant != p.rear.mr_time_constant:
+            raise ValueError(
+                "params.front.mr_time_constant and params.rear.mr_time_constant must be equal "
+                f"(one MR lag for the car), got {p.front.mr_time_constant!r} and "
+                f"{p.rear.mr_time_constant!r} s"
+            )
+        set_(self, "speed", RoadParams(road_class=self.road_class, speed=self.speed).speed)
+        for name in ("control_dt", "physics_dt"):
+            set_(
+                self,
+                name,
+                real(name, getattr(self, name), low=0.0, low_open=True, high=1.0, unit="s"),
+            )
+        set_(
+            self,
+            "episode_seconds",
+            real(
+                "episode_seconds", self.episode_seconds, low=0.0, low_open=True, high=1e9, unit="s"
+            ),
+        )
+        ratio = self.control_dt / self.physics_dt
+        if abs(ratio - round(ratio)) > 1e-6 * ratio or not 1 <= round(ratio) <= MAX_SUBSTEPS:
+            raise ValueError(
+                f"physics_dt ({self.physics_dt} s) must divide control_dt ({self.control_dt} s) "
+                f"into a whole number of substeps, 1 to {MAX_SUBSTEPS}"
+            )
+        steps = self.episode_seconds / self.control_dt
+        if round(steps) < 1 or abs(steps - round(steps)) > 1e-6 * steps:
+            raise ValueError(
+                f"episode_seconds ({self.episode_seconds} s) must be a whole number >= 1 of "
+                f"control periods ({self.control_dt} s)"
+            )
+        fastest = p.fastest_mode_period
+        if self.physics_dt > fastest / 8.0:
+            raise ValueError(
+                f"physics_dt must be at most 1/8 of the car's fastest mode period "
+                f"({fastest:.4g} s), i.e. <= {fastest / 8.0:.4g} s, got {self.physics_dt} s"
+            )
+        weights = dict(DEFAULT_REWARD_WEIGHTS)
+        given = {} if self.reward_weights is None else self.reward_weights
+        if not isinstance(given, Mapping):
+            raise TypeError(
+                f"reward_weights must be a mapping of {sorted(weights)} to numbers, "
+                f"got {type(given).__name__}"
+            )
+        for key, w in given.items():
+            if key not in weights:
+                raise ValueError(
+                    f"reward_weights keys must be among {sorted(weights)}, got {key!r}"
+                )
+            weights[key] = real(f"reward_weights[{key!r}]", w, low=0.0, high=MAX_WEIGHT)
+        set_(self, "reward_weights", weights)
+        set_(
+            self,
+            "track_coherence",
+            real("track_coherence", self.track_coherence, low=0.0, high=1.0),
+        )
+        if not isinstance(self.wheelbase_delay, bool):
+            raise TypeError(f"wheelbase_delay must be a bool, got {self.wheelbase_delay!r}")
+        set_(
+            self,
+            "settle_seconds",
+            real("settle_seconds", self.settle_seconds, low=0.0, high=60.0, unit="s"),
+        )
+        choice("observation", self.observation, OBSERVATIONS)
+
+    @classmethod
+    def from_kwargs(cls, config: FullCarConfig | None, kwargs: dict) -> FullCarConfig:
+        names = [f.name for f in fields(cls)]
+        unknown = sorted(set(kwargs) - set(names))
+        if unknown:
+            raise TypeError(f"unknown env argument(s) {unknown}; accepted: {names}")
+        if config is None:
+            return cls(**kwargs)
+        if not isinstance(config, cls):
+            raise TypeError(f"config must be a FullCarConfig, got {type(config).__name__}")
+        return cls(**{**{n: getattr(config, n) for n in names}, **kwargs})
+
+    @property
+    def road_params(self) -> RoadParams:
+        return RoadParams(road_class=self.road_class, speed=self.speed)
+
+    @property
+    def n_sub(self) -> int:
+        return round(self.control_dt / self.physics_dt)
+
+    @property
+    def n_steps(self) -> int:
+        return round(self.episode_seconds / self.control_dt)
+
+    @property
+    def settle_steps(self) -> int:
+        """Physics steps of the settling drive at a reset."""
+        return math.ceil(self.settle_seconds / self.physics_dt - 1e-9)

@@ -1,0 +1,493 @@
+"""The four-corner car's compiled step: the quarter car's event-accurate scheme, per corner.
+
+Between damper events the car is linear in one of 16 modes (the set of stuck corners,
+:mod:`mr_suspension_env.full_car.model`), each discretised exactly. A substep is taken in
+the mode its start state is in; if any corner's mode ended inside it (a slipping corner's
+relative velocity changed sign, or may have dipped through zero and back, by the quarter
+car's cubic-Hermite test; a stuck corner's holding force passed its yield force), the
+substep is redone in aligned dyadic chunks, the coarsest that fits first, down to ``h /
+2^LEVELS``, exactly as the quarter car's ``_event_substep`` (plain bisection): at the finest
+chunk that ends a mode, the corners whose relative velocity changed sign are brought to a
+common velocity (an inelastic, mass-weighted projection) and the Bingham law picks every
+corner's new mode at the chunk's start. So the four dampers' stick/slip events are placed
+within ``h / 2^LEVELS`` (about 8 us at the default 1 ms substep).
+
+The mode is a function of the state, as in the quarter car: a stuck corner has a relative
+velocity of exactly zero (the wheel's velocity is set to the body corner's after every
+projection), and at zero relative velocity the Bingham law decides: the corners at zero
+velocity stick if the forces that hold all of them are within their yield forces; else the
+corner that violates its yield force most slips towards its holding force's sign, and the
+rest are tried again.
+
+The road: per car, the left and right front tracks are streamed one physics step at a time
+into a ring (``ROAD_RING`` samples); the rear wheels read the same samples a wheelbase
+later (a delay of ``n + f`` physics steps, linear between samples).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from .._core import _dips, _normal
+from ..layout import layout
+
+__all__ = ["LEVELS", "OUT", "advance", "reset", "road_at"]
+
+LEVELS = 7
+_FULL = 1 << LEVELS
+NQ = 11
+NX = 22
+
+# Outputs of each car at the end of a control period (rows of ``out``), per corner in FL, FR,
+# RL, RR order where the name has a 4.
+OUT = layout(
+    ("body_acc", 3),  # heave m/s^2, pitch and roll rad/s^2
+    ("corner_acc", 4),  # body acceleration above each wheel, m/s^2
+    ("wheel_acc", 4),
+    ("susp_defl", 4),  # body corner minus wheel, m
+    ("susp_vel", 4),
+    ("tire_defl", 4),  # wheel minus road, m
+    ("motor_defl", 4),  # motor minus wheel, m
+    ("mr_force", 4),  # controllable MR force on the wheel, N
+    ("yield_force", 4),  # yield force at the period's end (after the MR lag), N
+    ("road", 4),  # road height under each wheel, m
+)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _rel_vel(uc, x, i):  # pragma: no cover - compiled
+    """``d_i'``: body corner velocity minus wheel velocity (one expression, so that a stuck
+    corner's is exactly zero after :func:`_fix`)."""
+    return (uc[i, 0] * x[0] + uc[i, 1] * x[1] + uc[i, 2] * x[2]) - x[3 + i]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _fix(uc, x, i):  # pragma: no cover - compiled
+    x[3 + i] = uc[i, 0] * x[0] + uc[i, 1] * x[1] + uc[i, 2] * x[2]
+
+
+@numba.njit(cache=True, nogil=True)
+def _equalise(proj, uc, x, mask):  # pragma: no cover - compiled
+    """The corners in ``mask`` brought to zero relative velocity by the mass-weighted
+    projection of the velocities (``proj[mask]``), exactly zero after."""
+    if mask == 0:
+        return
+    v = np.empty(NQ)
+    for a in range(NQ):
+        acc = 0.0
+        for b in range(NQ):
+            acc += proj[mask, a, b] * x[b]
+        v[a] = acc
+    for a in range(NQ):
+        x[a] = v[a]
+    for i in range(4):
+        if mask >> i & 1:
+            _fix(uc, x, i)
+
+
+@numba.njit(cache=True, nogil=True)
+def _hold(hold, mode, x, f, r, i):  # pragma: no cover - compiled
+    """Corner ``i``'s holding force in ``mode`` (its bit set) at state ``x``, forces ``f``,
+    road ``r``."""
+    acc = 0.0
+    for b in range(NX):
+        acc += hold[mode, i, b] * x[b]
+    for b in range(4):
+        acc += hold[mode, i, NX + b] * f[b] + hold[mode, i, NX + 4 + b] * r[b]
+    return acc
+
+
+@numba.njit(cache=True, nogil=True)
+def _mode_at(hold, uc, x, r, fy, f):  # pragma: no cover - compiled
+    """The Bingham law at state ``x`` on road ``r`` (paper eq. 2, per corner): the mode (bit
+    ``i``: corner ``i`` stuck); ``f`` receives every corner's force (``sgn(d') Fy`` while
+    slipping, the holding force while stuck)."""
+    cand = 0
+    for i in range(4):
+        v = _rel_vel(uc, x, i)
+        if v > 0.0:
+            f[i] = fy[i]
+        elif v < 0.0:
+            f[i] = -fy[i]
+        elif fy[i] > 0.0:
+            cand |= 1 << i
+            f[i] = 0.0
+        else:
+            f[i] = 0.0
+    while cand != 0:
+        worst, excess, sign = -1, 0.0, 1.0
+        for i in range(4):
+            if cand >> i & 1:
+                lam = _hold(hold, cand, x, f, r, i)
+                e = abs(lam) - fy[i]
+                if e > excess:
+                    worst, excess, sign = i, e, (1.0 if lam > 0.0 else -1.0)
+        if worst < 0:
+            break
+        cand &= ~(1 << worst)
+        f[worst] = sign * fy[worst]
+    for i in range(4):
+        if cand >> i & 1:
+            f[i] = _hold(hold, cand, x, f, r, i)
+    return cand
+
+
+@numba.njit(cache=True, nogil=True)
+def _chunk(phi, gf, g0, g1, mode, level, x, f, ra, rb, out):  # pragma: no cover - compiled
+    """``out`` = the state after ``h / 2^level`` in ``mode`` from ``x`` (slipping corners'
+    forces ``f``; the road linear from ``ra`` to ``rb``)."""
+    for a in range(NX):
+        acc = 0.0
+        for b in range(NX):
+            acc += phi[mode, level, a, b] * x[b]
+        for b in range(4):
+            acc += gf[mode, level, a, b] * f[b] + g0[mode, level, a, b] * ra[b]
+            acc += g1[mode, level, a, b] * rb[b]
+        out[a] = acc
+
+
+@numba.njit(cache=True, nogil=True)
+def _rel_acc(accm, uc, mode, x, f, r, i):  # pragma: no cover - compiled
+    """``d_i''`` in ``mode``."""
+    qa = np.empty(4)
+    for k, row in enumerate((0, 1, 2, 3 + i)):
+        acc = 0.0
+        for b in range(NX):
+            acc += accm[mode, row, b] * x[b]
+        for b in range(4):
+            acc += accm[mode, row, NX + b] * f[b] + accm[mode, row, NX + 4 + b] * r[b]
+        qa[k] = acc
+    return (uc[i, 0] * qa[0] + uc[i, 1] * qa[1] + uc[i, 2] * qa[2]) - qa[3]
+
+
+@numba.njit(cache=True, nogil=True)
+def _ended(hold, accm, uc, mode, fy, f, xa, ra, xb, rb, tau, which):  # pragma: no cover
+    """Whether a chunk from ``xa`` to ``xb`` in ``mode`` left it: 2 for certain, 1 if a
+    slipping corner's relative velocity may have dipped through zero and back, else 0.
+    ``which`` gets the corners whose slip certainly ended (bit mask)."""
+    code = 0
+    ends = 0
+    for i in range(4):
+        if fy[i] <= 0.0:
+            continue
+        if mode >> i & 1:
+            if abs(_hold(hold, mode, xb, f, rb, i)) > fy[i]:
+                code = 2
+            continue
+        s = 1.0 if f[i] > 0.0 else -1.0
+        v0, v1 = s * _rel_vel(uc, xa, i), s * _rel_vel(uc, xb, i)
+        if v1 < 0.0:
+            code = 2
+            ends |= 1 << i
+            continue
+        if code == 0:
+            d0 = s * tau * _rel_acc(accm, uc, mode, xa, f, ra, i)
+            d1 = s * tau * _rel_acc(accm, uc, mode, xb, f, rb, i)
+            if _dips(v0, v1, d0, d1):
+                code = 1
+    which[0] = ends
+    return code
+
+
+@numba.njit(cache=True, nogil=True)
+def _same_mode(mode, f, new_mode, fb):  # pragma: no cover - compiled
+    """Whether two modes are the same: the same stuck corners, the same slip directions."""
+    if new_mode != mode:
+        return False
+    for k in range(4):
+        if not (mode >> k & 1) and (f[k] > 0.0) != (fb[k] > 0.0):
+            return False
+    return True
+
+
+@numba.njit(cache=True, nogil=True)
+def _road_in(r0, r1, yk, fk, pos, out):  # pragma: no cover - compiled
+    """The road ``pos / 2^LEVELS`` of the way through a substep: the front wheels' linear
+    from ``r0`` to ``r1``; the rear wheels' through the front sample ``yk`` they meet at
+    ``fk`` of the substep (their track's breakpoint: the wheelbase delay is ``n + fk``
+    substeps), linear either side of it."""
+    t = pos / _FULL
+    for k in range(2):
+        out[k] = r0[k] + (r1[k] - r0[k]) / _FULL * pos
+    for k in range(2, 4):
+        if fk <= 0.0:
+            out[k] = r0[k] + (r1[k] - r0[k]) / _FULL * pos
+        elif t <= fk:
+            out[k] = r0[k] + (yk[k - 2] - r0[k]) * (t / fk)
+        else:
+            out[k] = yk[k - 2] + (r1[k] - yk[k - 2]) * ((t - fk) / (1.0 - fk))
+
+
+@numba.njit(cache=True, nogil=True)
+def _kink(gk, mode, level, pos, size, fk, yk, ra, rb, x):  # pragma: no cover - compiled
+    """Add to ``x`` (a chunk's end state) the response to the rear tracks' breakpoint when it
+    lies inside the chunk ``[pos, pos + size)``: the chunk's road is its chord plus a tent of
+    height ``yk - chord`` peaking at the breakpoint, whose response ``gk[mode, level]`` the
+    model holds (at level ``l`` only one aligned chunk contains it, always at ``frac(fk
+    2^l)`` of its length)."""
+    pk = fk * _FULL
+    if fk <= 0.0 or not (pos < pk < pos + size):
+        return
+    u = (pk - pos) / size
+    for t in range(2):
+        c = yk[t] - (ra[2 + t] + (rb[2 + t] - ra[2 + t]) * u)
+        for a in range(NX):
+            x[a] += gk[mode, level, a, t] * c
+
+
+@numba.njit(cache=True, nogil=True)
+def substep(m, h, fy, r0, r1, x, work, fk, yk):  # pragma: no cover - compiled
+    """One physics substep ``h`` of one car; ``x`` (22,) updated. ``m`` is the tuple of the
+    model's arrays ``(phi, gf, g0, g1, acc, hold, proj, uc, gk)``; ``work`` scratch (>= 38);
+    the rear wheels meet their track's breakpoint ``yk`` at ``fk`` of the substep."""
+    phi, gf, g0, g1, accm, hold, proj, uc, gk = m
+    tmp = work[:NX]
+    f, fb, ra, rb = (
+        work[NX : NX + 4],
+        work[NX + 4 : NX + 8],
+        work[NX + 8 : NX + 12],
+        work[NX + 12 : NX + 16],
+    )
+    which = np.zeros(1, np.int64)
+    mode = _mode_at(hold, uc, x, r0, fy, f)
+    _chunk(phi, gf, g0, g1, mode, 0, x, f, r0, r1, tmp)
+    _kink(gk, mode, 0, 0, _FULL, fk, yk, r0, r1, tmp)
+    if _ended(hold, accm, uc, mode, fy, f, x, r0, tmp, r1, h, which) == 0:
+        for a in range(NX):
+            x[a] = tmp[a]
+        if mode != 0:
+            _equalise(proj, uc, x, mode)
+        return
+    pos = 0
+    reselected = 0
+    while pos < _FULL:
+        size, level = _FULL, 0
+        while pos % size != 0 or pos + size > _FULL:
+            size >>= 1
+            level += 1
+        _road_in(r0, r1, yk, fk, pos, ra)
+        restart = False
+        while True:
+            _road_in(r0, r1, yk, fk, pos + size, rb)
+            _chunk(phi, gf, g0, g1, mode, level, x, f, ra, rb, tmp)
+            _kink(gk, mode, level, pos, size, fk, yk, ra, rb, tmp)
+            ended = _ended(hold, accm, uc, mode, fy, f, x, ra, tmp, rb, h * size / _FULL, which)
+            if ended == 0:
+                break
+            if level < LEVELS:
+                size >>= 1
+                level += 1
+                continue
+            if ended == 1:  # a possible dip below the finest resolution
+                break
+            if which[0] != 0:
+                _equalise(proj, uc, x, which[0] | mode)
+            new_mode = _mode_at(hold, uc, x, ra, fy, fb)
+            if not _same_mode(mode, f, new_mode, fb) and reselected < 2:
+                mode = new_mode
+                for k in range(4):
+                    f[k] = fb[k]
+                reselected += 1
+                restart = True
+            else:  # the law re-selects the mode that ended (a knife edge): kept for the chunk
+                _chunk(phi, gf, g0, g1, mode, level, x, f, ra, rb, tmp)
+                _kink(gk, mode, level, pos, size, fk, yk, ra, rb, tmp)
+            break
+        if restart:
+            continue
+        for a in range(NX):
+            x[a] = tmp[a]
+        if mode != 0:
+            _equalise(proj, uc, x, mode)
+        pos += size
+        reselected = 0
+        _road_in(r0, r1, yk, fk, pos, ra)
+        mode = _mode_at(hold, uc, x, ra, fy, f)
+
+
+# -- the two-track road ----------------------------------------------------------------------
+# Per-car road constants (rows of ``rk``): OU z+ = rho z + innov xi per physics step for the
+# common and the two independent components, their mix (left = a c + b e_L, right = a c + b
+# e_R), and the rear axle's delay n + f physics steps.
+ROAD = layout(
+    "rho",
+    "innov",
+    "std",
+    "mix_common",
+    "mix_own",
+    "delay_steps",
+    "delay_frac",
+    "replay",  # 1: the front tracks come from the stored profile (replay[g - origin])
+    "origin",  # the physics step of the stored profile's first sample
+)
+STREAM = layout("road", "noise")
+
+
+@numba.njit(cache=True, nogil=True)
+def _generate(rk, ou, ring, rng, replay, i, g):  # pragma: no cover - compiled
+    """Front-track sample ``g`` of car ``i`` into its ring (the OU components advanced, or
+    the stored profile's sample, its last one held beyond its end)."""
+    j = g % ring.shape[0]
+    if rk[ROAD.replay, i] != 0.0:
+        idx = min(max(g - np.int64(rk[ROAD.origin, i]), 0), replay.shape[0] - 1)
+        ring[j, 0, i] = replay[idx, 0, i]
+        ring[j, 1, i] = replay[idx, 1, i]
+        return
+    rho, innov = rk[ROAD.rho, i], rk[ROAD.innov, i]
+    for c in range(3):
+        ou[c, i] = rho * ou[c, i] + innov * _normal(rng, STREAM.road, i)
+    a, b = rk[ROAD.mix_common, i], rk[ROAD.mix_own, i]
+    ring[j, 0, i] = a * ou[0, i] + b * ou[1, i]
+    ring[j, 1, i] = a * ou[0, i] + b * ou[2, i]
+
+
+@numba.njit(cache=True, nogil=True)
+def road_at(rk, ring, i, k, out):  # pragma: no cover - compiled
+    """The four corners' road heights of car ``i`` at physics step ``k``: the front tracks'
+    samples, and the rear wheels on the same tracks ``n + f`` steps later (linear between
+    samples: the track is piecewise linear in distance)."""
+    r = ring.shape[0]
+    n, fr = np.int64(rk[ROAD.delay_steps, i]), rk[ROAD.delay_frac, i]
+    j = k % r
+    j1 = (k - n) % r
+    j2 = (k - n - 1) % r
+    for t in range(2):
+        out[t] = ring[j, t, i]
+        out[2 + t] = (1.0 - fr) * ring[j1, t, i] + fr * ring[j2, t, i]
+
+
+@numba.njit(cache=True, nogil=True)
+def _breakpoint(rk, ring, i, k, yk):  # pragma: no cover - compiled
+    """The front sample the rear wheels meet inside substep ``k -> k + 1`` (at ``delay_frac``
+    of it): sample ``k - n`` of each track."""
+    r = ring.shape[0]
+    j = (k - np.int64(rk[ROAD.delay_steps, i])) % r
+    yk[0] = ring[j, 0, i]
+    yk[1] = ring[j, 1, i]
+
+
+@numba.njit(cache=True, nogil=True)
+def _outputs(m, x, f, fy, r, out, i):  # pragma: no cover - compiled
+    phi, gf, g0, g1, accm, hold, proj, uc, gk = m
+    ff = np.empty(4)
+    mode = _mode_at(hold, uc, x, r, fy, ff)
+    qa = np.empty(NQ)
+    for a in range(NQ):
+        acc = 0.0
+        for b in range(NX):
+            acc += accm[mode, a, b] * x[b]
+        for b in range(4):
+            acc += accm[mode, a, NX + b] * ff[b] + accm[mode, a, NX + 4 + b] * r[b]
+        qa[a] = acc
+    for a in range(3):
+        out[OUT.body_acc + a, i] = qa[a]
+    for k in range(4):
+        out[OUT.corner_acc + k, i] = uc[k, 0] * qa[0] + uc[k, 1] * qa[1] + uc[k, 2] * qa[2]
+        out[OUT.wheel_acc + k, i] = qa[3 + k]
+        body = uc[k, 0] * x[NQ] + uc[k, 1] * x[NQ + 1] + uc[k, 2] * x[NQ + 2]
+        out[OUT.susp_defl + k, i] = body - x[NQ + 3 + k]
+        out[OUT.susp_vel + k, i] = _rel_vel(uc, x, k)
+        out[OUT.tire_defl + k, i] = x[NQ + 3 + k] - r[k]
+        out[OUT.motor_defl + k, i] = x[NQ + 7 + k] - x[NQ + 3 + k]
+        out[OUT.mr_force + k, i] = ff[k]
+        out[OUT.yield_force + k, i] = fy[k]
+        out[OUT.road + k, i] = r[k]
+
+
+@numba.njit(cache=True, nogil=True)
+def advance(m, h, n_sub, lag, cars, x, fy, cmd, rk, ou, ring, rng, replay, k_index, out):
+    """One control period of every car ``i`` with ``cars[i]``: ``n_sub`` substeps of ``h``,
+    each yield force following its command ``cmd`` with the MR lag (``fy <- lag fy + (1 -
+    lag) cmd`` at each substep, as the quarter car), the road streamed one sample ahead.
+    ``x`` (n, 22), ``fy`` and ``cmd`` (n, 4), ``k_index`` (n,) the physics step, ``out``
+    (OUT.size, n) the outputs at the period's end."""  # pragma: no cover - compiled
+    work = np.empty(NX + 16)
+    yk = np.empty(2)
+    r0 = np.empty(4)
+    r1 = np.empty(4)
+    xi = np.empty(NX)
+    fyi = np.empty(4)
+    for i in range(x.shape[0]):
+        if not cars[i]:
+            continue
+        for a in range(NX):
+            xi[a] = x[i, a]
+        for c in range(4):
+            fyi[c] = fy[i, c]
+        k = k_index[i]
+        road_at(rk, ring, i, k, r0)
+        for _ in range(n_sub):
+            for c in range(4):
+                fyi[c] = lag * fyi[c] + (1.0 - lag) * cmd[i, c]
+            _generate(rk, ou, ring, rng, replay, i, k + 1)
+            road_at(rk, ring, i, k + 1, r1)
+            _breakpoint(rk, ring, i, k, yk)
+            substep(m, h, fyi, r0, r1, xi, work, rk[ROAD.delay_frac, i], yk)
+            k += 1
+            for c in range(4):
+                r0[c] = r1[c]
+        k_index[i] = k
+        for a in range(NX):
+            x[i, a] = xi[a]
+        for c in range(4):
+            fy[i, c] = fyi[c]
+        _outputs(m, xi, work[:4], fyi, r0, out, i)
+
+
+@numba.njit(cache=True, nogil=True)
+def reset(m, h, cars, x, fy, cmd, rk, ou, ring, rng, replay, k_index, out, static, settle):
+    """New episodes for every car ``i`` with ``cars[i]``: the road's components drawn from
+    their stationary distribution ``delay + 1`` steps behind the front axle's start (the rear
+    wheels need that road), the car at its static equilibrium on the road under it
+    (``static``: ``q = static @ r``), then ``settle`` physics steps driven passively (no
+    yield force) so that the episode starts settled; ``k_index`` restarts at 0."""
+    work = np.empty(NX + 16)
+    yk = np.empty(2)
+    r0 = np.empty(4)
+    r1 = np.empty(4)
+    xi = np.empty(NX)
+    zero = np.zeros(4)
+    for i in range(x.shape[0]):
+        if not cars[i]:
+            continue
+        back = np.int64(rk[ROAD.delay_steps, i]) + 1
+        settle_i = 0 if rk[ROAD.replay, i] != 0.0 else settle  # a stored road: from rest
+        g = -settle_i - back
+        if rk[ROAD.replay, i] != 0.0:
+            _generate(rk, ou, ring, rng, replay, i, g)
+        else:
+            for c in range(3):
+                ou[c, i] = rk[ROAD.std, i] * _normal(rng, STREAM.road, i)
+            a, b = rk[ROAD.mix_common, i], rk[ROAD.mix_own, i]
+            j = g % ring.shape[0]
+            ring[j, 0, i] = a * ou[0, i] + b * ou[1, i]
+            ring[j, 1, i] = a * ou[0, i] + b * ou[2, i]
+        for gg in range(g + 1, -settle_i + 1):
+            _generate(rk, ou, ring, rng, replay, i, gg)
+        k = -settle_i
+        road_at(rk, ring, i, k, r0)
+        for a in range(NX):
+            xi[a] = 0.0
+        for a in range(NQ):
+            acc = 0.0
+            for c in range(4):
+                acc += static[a, c] * r0[c]
+            xi[NQ + a] = acc
+        for _ in range(settle_i):
+            _generate(rk, ou, ring, rng, replay, i, k + 1)
+            road_at(rk, ring, i, k + 1, r1)
+            _breakpoint(rk, ring, i, k, yk)
+            substep(m, h, zero, r0, r1, xi, work, rk[ROAD.delay_frac, i], yk)
+            k += 1
+            for c in range(4):
+                r0[c] = r1[c]
+        k_index[i] = 0
+        for a in range(NX):
+            x[i, a] = xi[a]
+        for c in range(4):
+            fy[i, c] = 0.0
+            cmd[i, c] = 0.0
+        _outputs(m, xi, work[:4], zero, r0, out, i)

@@ -1,0 +1,184 @@
+"""A batch of four-corner cars: the compiled core's arrays, the road's constants, the
+reward. :class:`FullCarSimulator` is what both full-car envs step."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..params import RoadParams
+from . import core
+from .config import FullCarConfig
+from .model import NQ, FullCarModel, matrices
+from .reward import full_car_reward
+
+__all__ = ["FullCarSimulator"]
+
+ROAD_RING_MIN = 8  # samples beyond the wheelbase delay kept in each car's ring
+
+
+class FullCarSimulator:
+    """``n`` cars of one :class:`FullCarConfig`; car ``i`` draws only from its own streams."""
+
+    def __init__(self, config: FullCarConfig, n: int) -> None:
+        self.config = config
+        self.n = int(n)
+        p = config.params
+        self.model = FullCarModel.build(p, config.physics_dt, core.LEVELS)
+        mdl = self.model
+        self._uc = np.array([[1.0, -x, y] for x, y in p.corner_positions])
+        self._kink_frac = None
+        M, C, K, Kr, U = matrices(p)
+        self.static = np.linalg.solve(K, Kr)  # q at rest on road heights r
+        self.lag = (
+            math.exp(-config.physics_dt / p.front.mr_time_constant)
+            if (p.front.mr_time_constant > 0)
+            else 0.0
+        )
+        self.x = np.zeros((self.n, 2 * NQ))
+        self.fy = np.zeros((self.n, 4))
+        self.cmd = np.zeros((self.n, 4))
+        self.rk = np.zeros((core.ROAD.size, self.n))
+        self.ou = np.zeros((3, self.n))
+        self.rng = np.zeros((core.STREAM.size, self.n), dtype=np.uint64)
+        self.k_index = np.zeros(self.n, dtype=np.int64)
+        self.step_index = np.zeros(self.n, dtype=np.int64)
+        self.out = np.zeros((core.OUT.size, self.n))
+        self.road_params = np.empty(self.n, dtype=object)
+        self.ring = np.zeros((1, 2, self.n))
+        self.replay = np.zeros((1, 2, self.n))
+        self.set_road(np.ones(self.n, bool), config.road_params)
+        self.seeded = False
+
+    def seed(self, cars: np.ndarray, seeds) -> None:
+        """Each listed car's streams from its own :class:`numpy.random.SeedSequence`."""
+        for car, s in zip(cars, seeds, strict=True):
+            gen = np.random.default_rng(s)
+            self.rng[:, car] = gen.integers(0, 2**64, size=core.STREAM.size, dtype=np.uint64)
+        self.seeded = True
+
+    def set_road(self, cars: np.ndarray, road: RoadParams) -> None:
+        """The road constants of the listed cars (class and speed)."""
+        cfg = self.config
+        h = cfg.physics_dt
+        rho = math.exp(-road.decay_rate * h)
+        std = math.sqrt(road.stationary_variance)
+        delay = cfg.params.wheelbase / road.speed / h if cfg.wheelbase_delay else 0.0
+        n_d = math.floor(delay)
+        rk = self.rk
+        rk[core.ROAD.rho, cars] = rho
+        rk[core.ROAD.innov, cars] = std * math.sqrt(1.0 - rho * rho)
+        rk[core.ROAD.std, cars] = std
+        rk[core.ROAD.mix_common, cars] = math.sqrt(cfg.track_coherence)
+        rk[core.ROAD.mix_own, cars] = math.sqrt(1.0 - cfg.track_coherence)
+        rk[core.ROAD.delay_steps, cars] = n_d
+        rk[core.ROAD.delay_frac, cars] = delay - n_d
+        need = int(np.max(rk[core.ROAD.delay_steps])) + ROAD_RING_MIN
+        if self.ring.shape[0] < need:
+            self.ring = np.zeros((need, 2, self.n))
+        self.road_params[cars] = road
+        fracs = set(np.unique(rk[core.ROAD.delay_frac]).tolist())
+        if len(fracs) != 1:
+            raise ValueError(
+                "every car of one simulator must have the same wheelbase delay (one speed); "
+                f"got {len(fracs)} delays"
+            )
+        frac = fracs.pop()
+        if frac != self._kink_frac:
+            mdl = self.model
+            gk = mdl.kink_responses(frac)
+            self.arrays = (
+                mdl.phi,
+                mdl.gf,
+                mdl.g0,
+                mdl.g1,
+                mdl.acc,
+                mdl.hold,
+                mdl.proj,
+                self._uc,
+                gk,
+            )
+            self._kink_frac = frac
+
+    def front_samples(self, profile: np.ndarray, spacing: float, car: int) -> np.ndarray:
+        """A two-track profile (``(n, 2)`` heights, m, ``spacing`` m apart, sample 0 under the
+        rear axle at the start) at car ``car``'s front-axle physics steps ``g = -(delay + 1)
+        ...``: linear between samples (exact for a piecewise-linear profile), linearly
+        extrapolated before sample 0 (the rear wheels' first chord). Covers the episode."""
+        cfg = self.config
+        rp = self.road_params[car]
+        step = rp.speed * cfg.physics_dt
+        back = int(self.rk[core.ROAD.delay_steps, car]) + 1
+        delay = self.rk[core.ROAD.delay_steps, car] + self.rk[core.ROAD.delay_frac, car]
+        g = np.arange(-back, cfg.n_steps * cfg.n_sub + 2)
+        s = delay * step + g * step  # distance from the profile's origin
+        dist = spacing * np.arange(profile.shape[0])
+        out = np.empty((g.size, 2))
+        for t in range(2):
+            out[:, t] = np.interp(s, dist, profile[:, t])
+            slope = (profile[1, t] - profile[0, t]) / spacing
+            out[s < 0, t] = profile[0, t] + slope * s[s < 0]
+        return out
+
+    def set_profile(self, cars: np.ndarray, samples: np.ndarray | None) -> None:
+        """The listed cars replay ``samples`` (from :meth:`front_samples`) at their next
+        reset; None: back to the random road."""
+        if samples is None:
+            self.rk[core.ROAD.replay, cars] = 0.0
+            return
+        if self.replay.shape[0] < samples.shape[0]:
+            grown = np.zeros((samples.shape[0], 2, self.n))
+            grown[: self.replay.shape[0]] = self.replay
+            self.replay = grown
+        self.replay[: samples.shape[0], :, cars] = samples[:, :, None]
+        self.replay[samples.shape[0] :, :, cars] = samples[-1][:, None]
+        self.rk[core.ROAD.replay, cars] = 1.0
+        self.rk[core.ROAD.origin, cars] = -(self.rk[core.ROAD.delay_steps, cars] + 1)
+
+    def reset(self, cars: np.ndarray) -> None:
+        mask = np.zeros(self.n, bool)
+        mask[cars] = True
+        core.reset(
+            self.arrays,
+            self.config.physics_dt,
+            mask,
+            self.x,
+            self.fy,
+            self.cmd,
+            self.rk,
+            self.ou,
+            self.ring,
+            self.rng,
+            self.replay,
+            self.k_index,
+            self.out,
+            self.static,
+            self.config.settle_steps,
+        )
+        self.step_index[mask] = 0
+
+    def step(self, commands: np.ndarray, cars: np.ndarray | None = None) -> np.ndarray:
+        """One control period: ``commands`` (n, 4) yield forces, N, already clipped; returns
+        the reward of each car."""
+        mask = np.ones(self.n, bool) if cars is None else cars
+        self.cmd[mask] = commands[mask]
+        core.advance(
+            self.arrays,
+            self.config.physics_dt,
+            self.config.n_sub,
+            self.lag,
+            mask,
+            self.x,
+            self.fy,
+            self.cmd,
+            self.rk,
+            self.ou,
+            self.ring,
+            self.rng,
+            self.replay,
+            self.k_index,
+            self.out,
+        )
+        self.step_index[mask] += 1
+        return full_car_reward(self.config, self.out)
