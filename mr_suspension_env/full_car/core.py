@@ -26,8 +26,6 @@ later (a delay of ``n + f`` physics steps, linear between samples).
 
 from __future__ import annotations
 
-import math
-
 import numba
 import numpy as np
 
@@ -197,7 +195,7 @@ def _same_mode(mode, f, new_mode, fb):  # pragma: no cover - compiled
     """Whether two modes are the same: the same stuck corners, the same slip directions."""
     if new_mode != mode:
         return False
-    for k in range(4):
+    for k in range(4):  # noqa: SIM110 - compiled: no generators
         if not (mode >> k & 1) and (f[k] > 0.0) != (fb[k] > 0.0):
             return False
     return True

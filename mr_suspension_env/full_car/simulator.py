@@ -26,7 +26,6 @@ class FullCarSimulator:
         self.n = int(n)
         p = config.params
         self.model = FullCarModel.build(p, config.physics_dt, core.LEVELS)
-        mdl = self.model
         self._uc = np.array([[1.0, -x, y] for x, y in p.corner_positions])
         self._kink_frac = None
         M, C, K, Kr, U = matrices(p)
