@@ -1,0 +1,271 @@
+"""Gymnasium environments: ``MRFullCar-v0`` (scalar) and its native vector version.
+
+Both are shells over :class:`mr_suspension_env.full_car.simulator.FullCarSimulator`; the
+scalar env is the batch of one, so scalar and vector cannot disagree.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from ..layout import layout
+from ..params import RoadParams
+from ..validation import finite_array, integer, real
+from . import core
+from .config import FullCarConfig
+from .params import CORNERS
+from .reward import COMPONENTS, reward_terms
+from .simulator import FullCarSimulator
+
+__all__ = ["OBS", "MRFullCarEnv", "MRFullCarVectorEnv"]
+
+# The observation of observation="state" (SI units: m/s, rad/s, m, m/s^2, rad/s^2, N).
+OBS = layout(
+    "heave_vel",
+    "pitch_vel",
+    "roll_vel",
+    *(f"wheel_vel_{c}" for c in CORNERS),
+    *(f"motor_vel_{c}" for c in CORNERS),
+    *(f"susp_defl_{c}" for c in CORNERS),
+    *(f"susp_vel_{c}" for c in CORNERS),
+    *(f"motor_defl_{c}" for c in CORNERS),
+    *(f"tire_defl_{c}" for c in CORNERS),
+    "heave_acc",
+    "pitch_acc",
+    "roll_acc",
+    *(f"mr_force_{c}" for c in CORNERS),
+)
+OBSERVATION_NAMES = OBS._fields
+_OUT_IN_OBS = [
+    (OBS.susp_defl_FL, core.OUT.susp_defl, 4),
+    (OBS.susp_vel_FL, core.OUT.susp_vel, 4),
+    (OBS.motor_defl_FL, core.OUT.motor_defl, 4),
+    (OBS.tire_defl_FL, core.OUT.tire_defl, 4),
+    (OBS.heave_acc, core.OUT.body_acc, 3),
+    (OBS.mr_force_FL, core.OUT.mr_force, 4),
+]
+INFO_KEYS = (
+    "body_acc",
+    "corner_acc",
+    "wheel_acc",
+    "susp_defl",
+    "susp_vel",
+    "tire_defl",
+    "tire_load",
+    "motor_defl",
+    "mr_force",
+    "yield_force",
+    "commanded_yield_force",
+    "road",
+)
+_RESET_OPTIONS = ("road_class", "road_profile", "road_spacing")
+
+
+class _Shared:
+    def _setup(self, n: int, config: FullCarConfig | None, kwargs: dict) -> None:
+        self.config = FullCarConfig.from_kwargs(config, kwargs)
+        self.sim = FullCarSimulator(self.config, n)
+        fy = np.array(self.config.params.max_yield_force, dtype=np.float32)
+        self._fy_max = fy.astype(float)
+        self._single_act_space = spaces.Box(np.zeros(4, np.float32), fy, dtype=np.float32)
+        self._single_obs_space = spaces.Box(-np.inf, np.inf, (OBS.size,), dtype=np.float32)
+        self._k1 = np.array([self.config.params.corner(i).k1 for i in range(4)])
+
+    def _observation(self) -> np.ndarray:
+        sim = self.sim
+        obs = np.empty((sim.n, OBS.size))
+        obs[:, :11] = sim.x[:, :11]
+        for o, r, k in _OUT_IN_OBS:
+            obs[:, o : o + k] = sim.out[r : r + k].T
+        return obs.astype(np.float32)
+
+    def _info(self, rewards_terms: np.ndarray) -> dict[str, Any]:
+        sim, O = self.sim, core.OUT
+        info: dict[str, Any] = {}
+        for name in INFO_KEYS[:-3]:
+            if name == "tire_load":
+                info[name] = (self._k1[:, None] * sim.out[O.tire_defl : O.tire_defl + 4]).T
+            else:
+                start = getattr(O, name)
+                info[name] = sim.out[start : start + O.sizes[name]].T.copy()
+        info["mr_force"] = sim.out[O.mr_force : O.mr_force + 4].T.copy()
+        info["yield_force"] = sim.out[O.yield_force : O.yield_force + 4].T.copy()
+        info["commanded_yield_force"] = sim.cmd.copy()
+        info["road"] = sim.out[O.road : O.road + 4].T.copy()
+        info["reward_components"] = {c: rewards_terms[j].copy() for j, c in enumerate(COMPONENTS)}
+        return info
+
+    def _episode_road(self, cars: np.ndarray, options: dict | None) -> None:
+        opts = {} if options is None else options
+        if not isinstance(opts, dict):
+            raise TypeError(f"options must be a dict, got {type(opts).__name__}")
+        unknown = sorted(set(opts) - set(_RESET_OPTIONS) - {"reset_mask"})
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {unknown}; accepted: {list(_RESET_OPTIONS)}")
+        cfg = self.config
+        road = RoadParams(road_class=opts.get("road_class", cfg.road_class), speed=cfg.speed)
+        self.sim.set_road(cars, road)
+        profile = opts.get("road_profile")
+        if profile is None:
+            if "road_spacing" in opts:
+                raise ValueError("road_spacing is used only with road_profile")
+            self.sim.set_profile(cars, None)
+            return
+        profile = finite_array("road_profile", profile, ndim=2, max_abs=10.0, unit="m")
+        if profile.shape[1] != 2 or profile.shape[0] < 2:
+            raise ValueError(
+                "road_profile must be an (n, 2) array of left and right track heights, n >= 2, "
+                f"got shape {profile.shape}"
+            )
+        spacing = real(
+            "road_spacing",
+            opts.get("road_spacing", 0.01),
+            low=0.0,
+            low_open=True,
+            high=100.0,
+            unit="m",
+        )
+        need = cfg.params.wheelbase + cfg.speed * cfg.episode_seconds
+        covered = spacing * (profile.shape[0] - 1)
+        if covered < need:
+            raise ValueError(
+                f"road_profile covers {covered:.3f} m but the episode needs {need:.3f} m (the "
+                f"wheelbase, from the rear axle's start, plus {cfg.speed} m/s for "
+                f"{cfg.episode_seconds} s); pass a longer profile"
+            )
+        self.sim.set_profile(cars, self.sim.front_samples(profile, spacing, int(cars[0])))
+
+    def _actions(self, action, n: int) -> np.ndarray:
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape not in ((n, 4),) + (((4,),) if n == 1 else ()):
+            raise ValueError(
+                f"action must have shape {(4,) if n == 1 else (n, 4)} (yield forces of FL, FR, "
+                f"RL, RR, N), got {a.shape}"
+            )
+        a = a.reshape(n, 4)
+        if not np.isfinite(a).all():
+            raise ValueError("action must be finite (yield forces, N), got NaN or inf")
+        # deliberate clipping to the dampers' physical range [0, Fy_max] (documented)
+        return np.clip(a, 0.0, self._fy_max)
+
+
+def _seed_sequence(seed: int | None, car: int):
+    """Car ``car``'s streams of a run seeded ``seed``: ``SeedSequence(seed,
+    spawn_key=(car,))``, so that no two cars (of one run or of two run seeds) share a road."""
+    if seed is None:
+        return np.random.SeedSequence(spawn_key=(car,))
+    return np.random.SeedSequence(int(seed), spawn_key=(car,))
+
+
+class MRFullCarEnv(_Shared, gym.Env):
+    """The four-corner EV with four MR dampers (``MRFullCar-v0``).
+
+    Action: ``Box(0, Fy_max, (4,))``, the yield forces of FL, FR, RL, RR in N, held over a
+    control period; values outside the dampers' physical range are clipped to it (a
+    semi-active damper cannot do otherwise), NaN or inf raise. Observation
+    (``observation="state"``): :data:`OBS`, 34 named entries in SI units. Reward: see
+    :mod:`mr_suspension_env.full_car.reward`. Episodes end by truncation after
+    ``episode_seconds``. ``info``: every metric per corner (:data:`INFO_KEYS`, arrays of 4, the
+    body's three accelerations in ``body_acc``) and ``reward_components``.
+
+    ``reset(options=...)``: ``road_class`` for that episode; ``road_profile`` (an ``(n, 2)``
+    array of left and right track heights, m, sample 0 under the rear axle at the start) with
+    ``road_spacing`` (m): a stored road, replayed from rest. Seeding: the env seeded ``s``
+    draws from ``SeedSequence(s, spawn_key=(0,))``; car ``i`` of the vector env seeded ``s``
+    from ``spawn_key=(i,)``.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self, config: FullCarConfig | None = None, render_mode: str | None = None, **kwargs
+    ):
+        if render_mode is not None:
+            raise ValueError(f"render_mode must be None, got {render_mode!r}")
+        self._setup(1, config, kwargs)
+        self.observation_space = self._single_obs_space
+        self.action_space = self._single_act_space
+        self.render_mode = None
+        self._cars = np.zeros(1, dtype=np.int64)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        if seed is not None or not self.sim.seeded:
+            self.sim.seed(self._cars, [_seed_sequence(seed, 0)])
+        self._episode_road(self._cars, options)
+        self.sim.reset(self._cars)
+        obs = self._observation()[0]
+        info = self._info(reward_terms(self.config, self.sim.out))
+        return obs, _one(info)
+
+    def step(self, action):
+        if self.sim.step_index[0] >= self.config.n_steps:
+            raise RuntimeError("the episode is over (truncated): call reset() first")
+        reward = self.sim.step(self._actions(action, 1))
+        info = self._info(reward_terms(self.config, self.sim.out))
+        truncated = bool(self.sim.step_index[0] >= self.config.n_steps)
+        return self._observation()[0], float(reward[0]), False, truncated, _one(info)
+
+
+def _one(info: dict) -> dict:
+    out = {k: v[0] for k, v in info.items() if k != "reward_components"}
+    out["reward_components"] = {k: float(v[0]) for k, v in info["reward_components"].items()}
+    return out
+
+
+class MRFullCarVectorEnv(_Shared, VectorEnv):
+    """``num_envs`` cars of :class:`MRFullCarEnv` stepped in one compiled call. Next-step
+    autoreset (Gymnasium's default): the step after an episode ends returns the new
+    episode's first observation with reward 0, ignoring that step's action."""
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(
+        self, num_envs: int = 1, config: FullCarConfig | None = None, *, render_mode=None, **kwargs
+    ):
+        num_envs = integer("num_envs", num_envs, low=1, high=10_000_000)
+        if render_mode is not None:
+            raise ValueError(f"render_mode must be None for the vector env, got {render_mode!r}")
+        self._setup(int(num_envs), config, kwargs)
+        self.num_envs = int(num_envs)
+        self.single_observation_space = self._single_obs_space
+        self.single_action_space = self._single_act_space
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.render_mode = None
+        self._all = np.arange(self.num_envs)
+        self._restart = np.zeros(self.num_envs, dtype=bool)
+
+    def reset(self, *, seed=None, options: dict[str, Any] | None = None):
+        if seed is not None or not self.sim.seeded:
+            self.sim.seed(self._all, [_seed_sequence(seed, i) for i in self._all])
+        self._episode_road(self._all, options)
+        self.sim.reset(self._all)
+        self._restart[:] = False
+        return self._observation(), self._info(reward_terms(self.config, self.sim.out))
+
+    def step(self, actions):
+        sim = self.sim
+        commands = self._actions(actions, self.num_envs)
+        live = ~self._restart
+        reward = sim.step(commands, live)
+        restart = np.flatnonzero(self._restart)
+        if restart.size:
+            sim.reset(restart)
+        terms = reward_terms(self.config, sim.out)
+        reward = -(
+            np.array([self.config.reward_weights[c] for c in COMPONENTS])[:, None] * terms
+        ).sum(0)
+        reward[restart] = 0.0
+        terms[:, restart] = 0.0
+        truncated = sim.step_index >= self.config.n_steps
+        truncated[restart] = False
+        self._restart = truncated.copy()
+        terminated = np.zeros(self.num_envs, dtype=bool)
+        return self._observation(), reward, terminated, truncated, self._info(terms)
