@@ -67,7 +67,8 @@ def passive_rms(
 ) -> dict[str, float]:
     """Stationary RMS of each of :data:`OUTPUTS` for the passive car, by integrating the
     output PSD over frequency (log-spaced trapezoid from 1e-4 to 1e5 rad/s, ``n_points``
-    points; tested against the Lyapunov solution where the delay is absent)."""
+    points, and the road's tail beyond it in closed form; tested against the Lyapunov
+    solution where the delay is absent)."""
     road = RoadParams() if road is None else road
     w = np.logspace(-4, 5, n_points)
     H = frequency_response(p, w)
@@ -84,6 +85,13 @@ def passive_rms(
     # two-sided: variance = 2 int_0^inf S_y dw / (2 pi)
     integrand = Sy * w[:, None]  # d w = w d ln w
     var_y = np.trapezoid(integrand, np.log(w), axis=0) / np.pi
+    # Beyond the grid only the feed-through D (the tire's k1 on its own road) responds:
+    # S_y -> D T S_track T^H D^H S(w), and D pairs no front with a rear input, so the delay
+    # drops out; the OU tail int_wmax^inf S dw / pi in closed form.
+    _, Dm = output_matrices(p)
+    tail = 2.0 * var / np.pi * (np.pi / 2 - np.arctan(w[-1] / lam))
+    for part in (Dm[:, :2], Dm[:, 2:]):
+        var_y += tail * np.einsum("ij,jk,ik->i", part, St, part)
     # (an output the road cannot excite, e.g. pitch under one road without delay, is zero up
     # to rounding, which may come out negative)
     return dict(zip(OUTPUTS, np.sqrt(np.maximum(var_y, 0.0)), strict=True))
