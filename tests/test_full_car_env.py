@@ -1,0 +1,180 @@
+"""MRFullCar-v0 as a Gymnasium env and its two-track road: the checker, scalar against
+vector, seeds, the wheelbase delay, the tracks' PSD and coherence, bad arguments."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import scipy.signal
+from gymnasium.utils.env_checker import check_env
+
+import mr_suspension_env  # noqa: F401 - registers the envs
+from mr_suspension_env import RoadParams
+from mr_suspension_env.full_car import FullCarConfig, FullCarParams, core
+from mr_suspension_env.full_car.env import OBS, MRFullCarEnv
+from mr_suspension_env.full_car.simulator import FullCarSimulator
+
+O = core.OUT
+
+
+def test_gymnasium_checker_passes():
+    env = gym.make("MRFullCar-v0", episode_seconds=0.5)
+    check_env(env.unwrapped, skip_render_check=True)
+    obs, info = env.reset(seed=0)
+    assert obs.shape == (OBS.size,) and env.action_space.shape == (4,)
+    assert info["tire_load"].shape == (4,) and info["body_acc"].shape == (3,)
+
+
+def test_vector_env_cars_are_the_scalar_env_bit_for_bit():
+    venv = gym.make_vec(
+        "MRFullCar-v0", num_envs=3, vectorization_mode="vector_entry_point", episode_seconds=0.1
+    )
+    obs, _ = venv.reset(seed=7)
+    scalar = gym.make("MRFullCar-v0", episode_seconds=0.1)
+    o0, _ = scalar.reset(seed=7)
+    assert np.array_equal(obs[0], o0)
+    rng = np.random.default_rng(0)
+    ended, resets = False, 0
+    for _ in range(45):  # two episodes and the autoresets after them
+        a = rng.uniform(0, 5000, (3, 4)).astype(np.float32)
+        obs, r, te, tr, info = venv.step(a)
+        if ended:  # the next-step autoreset's step: its action is ignored
+            o0, _ = scalar.reset()
+            assert np.array_equal(obs[0], o0) and r[0] == 0.0 and not tr[0]
+            ended, resets = False, resets + 1
+            continue
+        o0, r0, te0, tr0, i0 = scalar.step(a[0])
+        assert np.array_equal(obs[0], o0) and r[0] == r0 and tr[0] == tr0
+        assert np.array_equal(info["tire_load"][0], i0["tire_load"])
+        ended = tr0
+    assert resets == 2
+
+
+def test_no_two_cars_or_run_seeds_share_a_road():
+    """Seed-keyed streams: car i of seed s is SeedSequence(s, spawn_key=(i,)); seed 0's car 1
+    is not seed 1's car 0 (they would be with seed + car offsets)."""
+    roads = {}
+    for seed in (0, 1):
+        venv = gym.make_vec("MRFullCar-v0", num_envs=2, vectorization_mode="vector_entry_point")
+        venv.reset(seed=seed)
+        trace = []
+        for _ in range(20):
+            *_, info = venv.step(np.zeros((2, 4), np.float32))
+            trace.append(info["road"])
+        roads[seed] = np.array(trace)
+    a, b, c = roads[0][:, 0], roads[0][:, 1], roads[1][:, 0]
+    assert not np.allclose(a, b) and not np.allclose(b, c) and not np.allclose(a, c)
+
+
+@pytest.mark.parametrize("speed", [20.0, 13.7, 31.0])
+def test_rear_wheels_meet_the_front_wheels_road_a_wheelbase_later(speed):
+    """Random road: the rear road at every period's end equals the front track at the
+    position a wheelbase back (the front's samples, linear between), at any speed."""
+    cfg = FullCarConfig(speed=speed, episode_seconds=1.0)
+    sim = FullCarSimulator(cfg, 1)
+    sim.seed([0], [5])
+    sim.reset(np.arange(1))
+    ring = sim.ring
+    front = {}
+    for k in range(-int(sim.rk[core.ROAD.delay_steps, 0]) - 1, 1):
+        front[k] = ring[k % ring.shape[0], :, 0].copy()
+    rear = []
+    for _ in range(cfg.n_steps):
+        sim.step(np.zeros((1, 4)))
+        kk = int(sim.k_index[0])
+        for j in range(kk - cfg.n_sub + 1, kk + 1):
+            front[j] = ring[j % ring.shape[0], :, 0].copy()
+        rear.append((kk, sim.out[O.road + 2 : O.road + 4, 0].copy()))
+    delay = cfg.params.wheelbase / (speed * cfg.physics_dt)
+    keys = np.array(sorted(front))
+    vals = np.array([front[k] for k in keys])
+    for kk, r in rear:
+        for t in range(2):
+            assert r[t] == pytest.approx(np.interp(kk - delay, keys, vals[:, t]), abs=1e-15)
+
+
+def test_track_psd_and_coherence_match_the_model():
+    """Each track has the OU road's exact sampled PSD (the AR(1) spectrum of paper eq. 1 at
+    the physics step), the two tracks the configured coherence |gamma| (magnitude-squared
+    coherence gamma^2), over 64 cars x 20 s."""
+    gamma = 0.6
+    cfg = FullCarConfig(track_coherence=gamma, episode_seconds=20.0, settle_seconds=0.0)
+    n = 64
+    sim = FullCarSimulator(cfg, n)
+    sim.seed(np.arange(n), [np.random.SeedSequence(3, spawn_key=(i,)) for i in range(n)])
+    sim.reset(np.arange(n))
+    samples = []
+    for _ in range(cfg.n_steps):
+        sim.step(np.zeros((n, 4)))
+        kk = int(sim.k_index[0])
+        for j in range(kk - cfg.n_sub + 1, kk + 1):
+            samples.append(sim.ring[j % sim.ring.shape[0]].copy())
+    x = np.array(samples)  # (time, track, car)
+    fs = 1.0 / cfg.physics_dt
+    f, pl = scipy.signal.welch(x[:, 0].T, fs=fs, nperseg=1024)
+    _, msc = scipy.signal.coherence(x[:, 0].T, x[:, 1].T, fs=fs, nperseg=1024)
+    road = RoadParams()
+    rho = np.exp(-road.decay_rate / fs)
+    var = road.stationary_variance
+    ar1 = 2 * var * (1 - rho**2) / np.abs(1 - rho * np.exp(-2j * np.pi * f / fs)) ** 2 / fs
+    band = (f > 0.5) & (f < 50)
+    ratio = pl.mean(axis=0)[band] / ar1[band]
+    assert abs(ratio.mean() - 1) < 0.02
+    assert abs(msc.mean(axis=0)[band].mean() - gamma**2) < 0.02
+
+
+def test_memory_does_not_grow_with_the_episode():
+    short = FullCarSimulator(FullCarConfig(episode_seconds=1.0), 1)
+    long = FullCarSimulator(FullCarConfig(episode_seconds=1e5), 1)
+    assert short.ring.shape == long.ring.shape
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"track_coherence": 1.5}, "track_coherence"),
+        ({"speed": -1.0}, "speed"),
+        ({"physics_dt": 0.01}, "physics_dt"),
+        ({"settle_seconds": -1.0}, "settle_seconds"),
+        ({"wheelbase_delay": 1}, "wheelbase_delay"),
+    ],
+)
+def test_bad_env_arguments_name_the_argument(kwargs, name):
+    with pytest.raises((ValueError, TypeError), match=name):
+        MRFullCarEnv(**kwargs)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"pitch_inertia": -5.0}, "pitch_inertia"),
+        ({"a": 0.0}, "a"),
+        ({"b": float("nan")}, "b"),
+        ({"track_front": 0.0}, "track_front"),
+        ({"anti_roll_rear": -1.0}, "anti_roll_rear"),
+        ({"front": "paper"}, "front"),
+    ],
+)
+def test_bad_car_parameters_name_the_parameter(kwargs, name):
+    with pytest.raises((ValueError, TypeError), match=name):
+        FullCarParams(**kwargs)
+
+
+def test_bad_actions_and_roads_get_clear_errors():
+    env = MRFullCarEnv(episode_seconds=0.1)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(3))
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.array([0.0, np.nan, 0.0, 0.0]))
+    with pytest.raises(ValueError, match="road_profile"):
+        env.reset(options={"road_profile": np.zeros((10, 2)), "road_spacing": 0.01})
+    with pytest.raises(ValueError, match="road_profile"):
+        env.reset(options={"road_profile": np.zeros((10, 3))})
+    with pytest.raises(ValueError, match="reset option"):
+        env.reset(options={"speed_kmh": 50})
+    # actions beyond the damper's range are clipped to it (documented), not refused
+    env.reset(seed=0)
+    *_, info = env.step(np.full(4, 1e9, np.float32))
+    assert np.allclose(info["commanded_yield_force"], env.unwrapped.config.params.max_yield_force)
