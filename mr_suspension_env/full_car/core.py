@@ -52,7 +52,15 @@ OUT = layout(
     ("mr_force", 4),  # controllable MR force on the wheel, N
     ("yield_force", 4),  # yield force at the period's end (after the MR lag), N
     ("road", 4),  # road height under each wheel, m
+    ("terms", 3),  # the reward's unweighted comfort, road-holding and travel terms
+    "reward",
 )
+# The reward's constants (mr_suspension_env.full_car.reward): 1 / ref^2 of the three body
+# accelerations, the four tire loads and the four deflections (0: no reference), the
+# weights, the number of outputs with a reference in each term, the tire stiffnesses.
+RW = layout(("scale", 11), ("weight", 3), ("count", 3), ("k1", 4))
+# The observation of observation="state" (env.OBS): the 11 velocities, then rows of OUT.
+OBS_ROWS = ("susp_defl", "susp_vel", "motor_defl", "tire_defl", "body_acc", "mr_force")
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -148,21 +156,18 @@ def _chunk(phi, gf, g0, g1, mode, level, x, f, ra, rb, out):  # pragma: no cover
 
 
 @numba.njit(cache=True, nogil=True)
-def _rel_acc(accm, uc, mode, x, f, r, i):  # pragma: no cover - compiled
-    """``d_i''`` in ``mode``."""
-    qa = np.empty(4)
-    for k, row in enumerate((0, 1, 2, 3 + i)):
-        acc = 0.0
-        for b in range(NX):
-            acc += accm[mode, row, b] * x[b]
-        for b in range(4):
-            acc += accm[mode, row, NX + b] * f[b] + accm[mode, row, NX + 4 + b] * r[b]
-        qa[k] = acc
-    return (uc[i, 0] * qa[0] + uc[i, 1] * qa[1] + uc[i, 2] * qa[2]) - qa[3]
+def _rel_acc(relacc, mode, x, f, r, i):  # pragma: no cover - compiled
+    """``d_i''`` in ``mode``: ``relacc[mode, i] @ [x, F, r]``."""
+    acc = 0.0
+    for b in range(NX):
+        acc += relacc[mode, i, b] * x[b]
+    for b in range(4):
+        acc += relacc[mode, i, NX + b] * f[b] + relacc[mode, i, NX + 4 + b] * r[b]
+    return acc
 
 
 @numba.njit(cache=True, nogil=True)
-def _ended(hold, accm, uc, mode, fy, f, xa, ra, xb, rb, tau, which):  # pragma: no cover
+def _ended(hold, relacc, uc, mode, fy, f, xa, ra, xb, rb, tau, which):  # pragma: no cover
     """Whether a chunk from ``xa`` to ``xb`` in ``mode`` left it: 2 for certain, 1 if a
     slipping corner's relative velocity may have dipped through zero and back, else 0.
     ``which`` gets the corners whose slip certainly ended (bit mask)."""
@@ -182,8 +187,8 @@ def _ended(hold, accm, uc, mode, fy, f, xa, ra, xb, rb, tau, which):  # pragma: 
             ends |= 1 << i
             continue
         if code == 0:
-            d0 = s * tau * _rel_acc(accm, uc, mode, xa, f, ra, i)
-            d1 = s * tau * _rel_acc(accm, uc, mode, xb, f, rb, i)
+            d0 = s * tau * _rel_acc(relacc, mode, xa, f, ra, i)
+            d1 = s * tau * _rel_acc(relacc, mode, xb, f, rb, i)
             if _dips(v0, v1, d0, d1):
                 code = 1
     which[0] = ends
@@ -239,9 +244,9 @@ def _kink(gk, mode, level, pos, size, fk, yk, ra, rb, x):  # pragma: no cover - 
 @numba.njit(cache=True, nogil=True)
 def substep(m, h, fy, r0, r1, x, work, fk, yk):  # pragma: no cover - compiled
     """One physics substep ``h`` of one car; ``x`` (22,) updated. ``m`` is the tuple of the
-    model's arrays ``(phi, gf, g0, g1, acc, hold, proj, uc, gk)``; ``work`` scratch (>= 38);
-    the rear wheels meet their track's breakpoint ``yk`` at ``fk`` of the substep."""
-    phi, gf, g0, g1, accm, hold, proj, uc, gk = m
+    model's arrays ``(phi, gf, g0, g1, acc, hold, proj, uc, gk, relacc)``; ``work`` scratch
+    (>= 38); the rear wheels meet their track's breakpoint ``yk`` at ``fk`` of the substep."""
+    phi, gf, g0, g1, accm, hold, proj, uc, gk, relacc = m
     tmp = work[:NX]
     f, fb, ra, rb = (
         work[NX : NX + 4],
@@ -253,7 +258,7 @@ def substep(m, h, fy, r0, r1, x, work, fk, yk):  # pragma: no cover - compiled
     mode = _mode_at(hold, uc, x, r0, fy, f)
     _chunk(phi, gf, g0, g1, mode, 0, x, f, r0, r1, tmp)
     _kink(gk, mode, 0, 0, _FULL, fk, yk, r0, r1, tmp)
-    if _ended(hold, accm, uc, mode, fy, f, x, r0, tmp, r1, h, which) == 0:
+    if _ended(hold, relacc, uc, mode, fy, f, x, r0, tmp, r1, h, which) == 0:
         for a in range(NX):
             x[a] = tmp[a]
         if mode != 0:
@@ -272,7 +277,7 @@ def substep(m, h, fy, r0, r1, x, work, fk, yk):  # pragma: no cover - compiled
             _road_in(r0, r1, yk, fk, pos + size, rb)
             _chunk(phi, gf, g0, g1, mode, level, x, f, ra, rb, tmp)
             _kink(gk, mode, level, pos, size, fk, yk, ra, rb, tmp)
-            ended = _ended(hold, accm, uc, mode, fy, f, x, ra, tmp, rb, h * size / _FULL, which)
+            ended = _ended(hold, relacc, uc, mode, fy, f, x, ra, tmp, rb, h * size / _FULL, which)
             if ended == 0:
                 break
             if level < LEVELS:
@@ -304,6 +309,47 @@ def substep(m, h, fy, r0, r1, x, work, fk, yk):  # pragma: no cover - compiled
         reselected = 0
         _road_in(r0, r1, yk, fk, pos, ra)
         mode = _mode_at(hold, uc, x, ra, fy, f)
+
+
+# -- the model's arrays in one (numba's call overhead grows with every array argument) ------
+_NL = LEVELS + 1
+_SHAPES = (
+    (16, _NL, NX, NX),  # phi
+    (16, _NL, NX, 4),  # gf
+    (16, _NL, NX, 4),  # g0
+    (16, _NL, NX, 4),  # g1
+    (16, NQ, NX + 8),  # acc
+    (16, 4, NX + 8),  # hold
+    (16, NQ, NQ),  # proj
+    (4, 3),  # uc
+    (16, _NL, NX, 2),  # gk
+    (16, 4, NX + 8),  # relacc
+)
+_SIZES = tuple(int(np.prod(s)) for s in _SHAPES)
+_OFF = tuple(int(v) for v in np.concatenate([[0], np.cumsum(_SIZES)]))
+
+
+def pack(arrays) -> np.ndarray:
+    """The model's arrays (in :data:`_SHAPES` order) as one flat array for the core."""
+    for a, shape in zip(arrays, _SHAPES, strict=True):
+        assert a.shape == shape, (a.shape, shape)
+    return np.concatenate([np.ascontiguousarray(a, dtype=np.float64).ravel() for a in arrays])
+
+
+@numba.njit(cache=True, nogil=True)
+def _unpack(mp):  # pragma: no cover - compiled
+    return (
+        mp[_OFF[0] : _OFF[1]].reshape(_SHAPES[0]),
+        mp[_OFF[1] : _OFF[2]].reshape(_SHAPES[1]),
+        mp[_OFF[2] : _OFF[3]].reshape(_SHAPES[2]),
+        mp[_OFF[3] : _OFF[4]].reshape(_SHAPES[3]),
+        mp[_OFF[4] : _OFF[5]].reshape(_SHAPES[4]),
+        mp[_OFF[5] : _OFF[6]].reshape(_SHAPES[5]),
+        mp[_OFF[6] : _OFF[7]].reshape(_SHAPES[6]),
+        mp[_OFF[7] : _OFF[8]].reshape(_SHAPES[7]),
+        mp[_OFF[8] : _OFF[9]].reshape(_SHAPES[8]),
+        mp[_OFF[9] : _OFF[10]].reshape(_SHAPES[9]),
+    )
 
 
 # -- the two-track road ----------------------------------------------------------------------
@@ -368,8 +414,10 @@ def _breakpoint(rk, ring, i, k, yk):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True)
-def _outputs(m, x, f, fy, r, out, i):  # pragma: no cover - compiled
-    phi, gf, g0, g1, accm, hold, proj, uc, gk = m
+def _outputs(m, x, f, fy, r, out, i, rw, obs):  # pragma: no cover - compiled
+    """The outputs, reward terms and reward (column ``i`` of ``out``) and the observation
+    (row ``i`` of ``obs``) at state ``x`` on road ``r`` with yield forces ``fy``."""
+    phi, gf, g0, g1, accm, hold, proj, uc, gk, relacc = m
     ff = np.empty(4)
     mode = _mode_at(hold, uc, x, r, fy, ff)
     qa = np.empty(NQ)
@@ -393,15 +441,41 @@ def _outputs(m, x, f, fy, r, out, i):  # pragma: no cover - compiled
         out[OUT.mr_force + k, i] = ff[k]
         out[OUT.yield_force + k, i] = fy[k]
         out[OUT.road + k, i] = r[k]
+    # the reward (paper eq. 18's comfort term with pitch and roll beside heave; reward.py)
+    t0, t1, t2 = 0.0, 0.0, 0.0
+    for a in range(3):
+        t0 += rw[RW.scale + a] * qa[a] * qa[a]
+    for k in range(4):
+        load = rw[RW.k1 + k] * out[OUT.tire_defl + k, i]
+        t1 += rw[RW.scale + 3 + k] * load * load
+        d = out[OUT.susp_defl + k, i]
+        t2 += rw[RW.scale + 7 + k] * d * d
+    t0 /= rw[RW.count]
+    t1 /= rw[RW.count + 1]
+    t2 /= rw[RW.count + 2]
+    out[OUT.terms, i], out[OUT.terms + 1, i], out[OUT.terms + 2, i] = t0, t1, t2
+    out[OUT.reward, i] = -(rw[RW.weight] * t0 + rw[RW.weight + 1] * t1 + rw[RW.weight + 2] * t2)
+    for a in range(NQ):
+        obs[i, a] = x[a]
+    o = NQ
+    for k in range(4):
+        obs[i, o + k] = out[OUT.susp_defl + k, i]
+        obs[i, o + 4 + k] = out[OUT.susp_vel + k, i]
+        obs[i, o + 8 + k] = out[OUT.motor_defl + k, i]
+        obs[i, o + 12 + k] = out[OUT.tire_defl + k, i]
+        obs[i, o + 19 + k] = ff[k]
+    for a in range(3):
+        obs[i, o + 16 + a] = qa[a]
 
 
 @numba.njit(cache=True, nogil=True)
-def advance(m, h, n_sub, lag, cars, x, fy, cmd, rk, ou, ring, rng, replay, k_index, out):
+def advance(mp, h, n_sub, lag, cars, x, fy, cmd, rk, ou, ring, rng, replay, k_index, out, rw, obs):
     """One control period of every car ``i`` with ``cars[i]``: ``n_sub`` substeps of ``h``,
     each yield force following its command ``cmd`` with the MR lag (``fy <- lag fy + (1 -
     lag) cmd`` at each substep, as the quarter car), the road streamed one sample ahead.
     ``x`` (n, 22), ``fy`` and ``cmd`` (n, 4), ``k_index`` (n,) the physics step, ``out``
     (OUT.size, n) the outputs at the period's end."""  # pragma: no cover - compiled
+    m = _unpack(mp)
     work = np.empty(NX + 16)
     yk = np.empty(2)
     r0 = np.empty(4)
@@ -432,16 +506,19 @@ def advance(m, h, n_sub, lag, cars, x, fy, cmd, rk, ou, ring, rng, replay, k_ind
             x[i, a] = xi[a]
         for c in range(4):
             fy[i, c] = fyi[c]
-        _outputs(m, xi, work[:4], fyi, r0, out, i)
+        _outputs(m, xi, work[:4], fyi, r0, out, i, rw, obs)
 
 
 @numba.njit(cache=True, nogil=True)
-def reset(m, h, cars, x, fy, cmd, rk, ou, ring, rng, replay, k_index, out, static, settle):
+def reset(
+    mp, h, cars, x, fy, cmd, rk, ou, ring, rng, replay, k_index, out, static, settle, rw, obs
+):
     """New episodes for every car ``i`` with ``cars[i]``: the road's components drawn from
     their stationary distribution ``delay + 1`` steps behind the front axle's start (the rear
     wheels need that road), the car at its static equilibrium on the road under it
     (``static``: ``q = static @ r``), then ``settle`` physics steps driven passively (no
     yield force) so that the episode starts settled; ``k_index`` restarts at 0."""
+    m = _unpack(mp)
     work = np.empty(NX + 16)
     yk = np.empty(2)
     r0 = np.empty(4)
@@ -488,4 +565,4 @@ def reset(m, h, cars, x, fy, cmd, rk, ou, ring, rng, replay, k_index, out, stati
         for c in range(4):
             fy[i, c] = 0.0
             cmd[i, c] = 0.0
-        _outputs(m, xi, work[:4], zero, r0, out, i)
+        _outputs(m, xi, work[:4], zero, r0, out, i, rw, obs)

@@ -20,7 +20,7 @@ from ..validation import finite_array, integer, real
 from . import core
 from .config import FullCarConfig
 from .params import CORNERS
-from .reward import COMPONENTS, reward_terms
+from .reward import COMPONENTS
 from .simulator import FullCarSimulator
 
 __all__ = ["OBS", "MRFullCarEnv", "MRFullCarVectorEnv"]
@@ -42,14 +42,6 @@ OBS = layout(
     *(f"mr_force_{c}" for c in CORNERS),
 )
 OBSERVATION_NAMES = OBS._fields
-_OUT_IN_OBS = [
-    (OBS.susp_defl_FL, core.OUT.susp_defl, 4),
-    (OBS.susp_vel_FL, core.OUT.susp_vel, 4),
-    (OBS.motor_defl_FL, core.OUT.motor_defl, 4),
-    (OBS.tire_defl_FL, core.OUT.tire_defl, 4),
-    (OBS.heave_acc, core.OUT.body_acc, 3),
-    (OBS.mr_force_FL, core.OUT.mr_force, 4),
-]
 INFO_KEYS = (
     "body_acc",
     "corner_acc",
@@ -65,6 +57,11 @@ INFO_KEYS = (
     "road",
 )
 _RESET_OPTIONS = ("road_class", "road_profile", "road_spacing")
+_ROWS = {
+    name: slice(getattr(core.OUT, name), getattr(core.OUT, name) + core.OUT.sizes[name])
+    for name in INFO_KEYS
+    if name not in ("tire_load", "commanded_yield_force")
+}
 
 
 class _Shared:
@@ -78,27 +75,18 @@ class _Shared:
         self._k1 = np.array([self.config.params.corner(i).k1 for i in range(4)])
 
     def _observation(self) -> np.ndarray:
-        sim = self.sim
-        obs = np.empty((sim.n, OBS.size))
-        obs[:, :11] = sim.x[:, :11]
-        for o, r, k in _OUT_IN_OBS:
-            obs[:, o : o + k] = sim.out[r : r + k].T
-        return obs.astype(np.float32)
+        return self.sim.obs.copy()
 
-    def _info(self, rewards_terms: np.ndarray) -> dict[str, Any]:
+    def _info(self) -> dict[str, Any]:
+        """Every metric of every car, from one copy of the core's outputs: arrays ``(n, 4)``
+        (``body_acc``: ``(n, 3)``), and ``reward_components``."""
         sim, O = self.sim, core.OUT
-        info: dict[str, Any] = {}
-        for name in INFO_KEYS[:-3]:
-            if name == "tire_load":
-                info[name] = (self._k1[:, None] * sim.out[O.tire_defl : O.tire_defl + 4]).T
-            else:
-                start = getattr(O, name)
-                info[name] = sim.out[start : start + O.sizes[name]].T.copy()
-        info["mr_force"] = sim.out[O.mr_force : O.mr_force + 4].T.copy()
-        info["yield_force"] = sim.out[O.yield_force : O.yield_force + 4].T.copy()
+        out = sim.out.T.copy()  # (n, rows)
+        info: dict[str, Any] = {name: out[:, _ROWS[name]] for name in _ROWS}
+        info["tire_load"] = self._k1 * info["tire_defl"]
         info["commanded_yield_force"] = sim.cmd.copy()
-        info["road"] = sim.out[O.road : O.road + 4].T.copy()
-        info["reward_components"] = {c: rewards_terms[j].copy() for j, c in enumerate(COMPONENTS)}
+        terms = out[:, O.terms : O.terms + 3]
+        info["reward_components"] = {c: terms[:, j] for j, c in enumerate(COMPONENTS)}
         return info
 
     def _episode_road(self, cars: np.ndarray, options: dict | None) -> None:
@@ -200,21 +188,18 @@ class MRFullCarEnv(_Shared, gym.Env):
             self.sim.seed(self._cars, [_seed_sequence(seed, 0)])
         self._episode_road(self._cars, options)
         self.sim.reset(self._cars)
-        obs = self._observation()[0]
-        info = self._info(reward_terms(self.config, self.sim.out))
-        return obs, _one(info)
+        return self.sim.obs[0].copy(), _one(self._info())
 
     def step(self, action):
         if self.sim.step_index[0] >= self.config.n_steps:
             raise RuntimeError("the episode is over (truncated): call reset() first")
         reward = self.sim.step(self._actions(action, 1))
-        info = self._info(reward_terms(self.config, self.sim.out))
         truncated = bool(self.sim.step_index[0] >= self.config.n_steps)
-        return self._observation()[0], float(reward[0]), False, truncated, _one(info)
+        return self.sim.obs[0].copy(), float(reward[0]), False, truncated, _one(self._info())
 
 
 def _one(info: dict) -> dict:
-    out = {k: v[0] for k, v in info.items() if k != "reward_components"}
+    out = {k: v[0] for k, v in info.items() if k != "reward_components"}  # (views of one copy)
     out["reward_components"] = {k: float(v[0]) for k, v in info["reward_components"].items()}
     return out
 
@@ -248,24 +233,23 @@ class MRFullCarVectorEnv(_Shared, VectorEnv):
         self._episode_road(self._all, options)
         self.sim.reset(self._all)
         self._restart[:] = False
-        return self._observation(), self._info(reward_terms(self.config, self.sim.out))
+        return self._observation(), self._info()
 
     def step(self, actions):
         sim = self.sim
         commands = self._actions(actions, self.num_envs)
         live = ~self._restart
-        reward = sim.step(commands, live)
+        sim.step(commands, live)
         restart = np.flatnonzero(self._restart)
         if restart.size:
             sim.reset(restart)
-        terms = reward_terms(self.config, sim.out)
-        reward = -(
-            np.array([self.config.reward_weights[c] for c in COMPONENTS])[:, None] * terms
-        ).sum(0)
+        info = self._info()
+        reward = sim.out[core.OUT.reward].copy()
         reward[restart] = 0.0
-        terms[:, restart] = 0.0
+        for v in info["reward_components"].values():
+            v[restart] = 0.0
         truncated = sim.step_index >= self.config.n_steps
         truncated[restart] = False
         self._restart = truncated.copy()
         terminated = np.zeros(self.num_envs, dtype=bool)
-        return self._observation(), reward, terminated, truncated, self._info(terms)
+        return self._observation(), reward, terminated, truncated, info

@@ -21,7 +21,7 @@ from ..reward import COMPONENTS, REFERENCE_ROAD
 from . import core
 from .analysis import OUTPUTS, passive_rms
 
-__all__ = ["COMPONENTS", "full_car_reward", "reference_rms", "reward_terms"]
+__all__ = ["COMPONENTS", "reference_rms", "reward_constants"]
 
 
 @functools.lru_cache(maxsize=64)
@@ -42,27 +42,13 @@ def _scales(params, coherence: float, delay: bool) -> tuple[np.ndarray, ...]:
     return inv[:3], inv[3:7], inv[7:11]
 
 
-def reward_terms(config, out: np.ndarray) -> np.ndarray:
-    """``(3, n)``: the unweighted comfort, road-holding and travel terms of each car from the
-    core's outputs ``out`` (:data:`mr_suspension_env.full_car.core.OUT`)."""
+def reward_constants(config) -> np.ndarray:
+    """The compiled core's reward constants (:data:`mr_suspension_env.full_car.core.RW`)."""
     p = config.params
     sa, sf, sd = _scales(p, config.track_coherence, config.wheelbase_delay)
-    O = core.OUT
-    acc = out[O.body_acc : O.body_acc + 3]
-    k1 = np.array([p.corner(i).k1 for i in range(4)])[:, None]
-    load = k1 * out[O.tire_defl : O.tire_defl + 4]
-    defl = out[O.susp_defl : O.susp_defl + 4]
-    # means over the outputs that have a reference (see _scales)
-    return np.stack(
-        [
-            (sa[:, None] * acc**2).sum(axis=0) / np.count_nonzero(sa),
-            (sf[:, None] * load**2).sum(axis=0) / np.count_nonzero(sf),
-            (sd[:, None] * defl**2).sum(axis=0) / np.count_nonzero(sd),
-        ]
-    )
-
-
-def full_car_reward(config, out: np.ndarray) -> np.ndarray:
-    """The reward of each car (``(n,)``)."""
-    w = np.array([config.reward_weights[c] for c in COMPONENTS])
-    return -(w[:, None] * reward_terms(config, out)).sum(axis=0)
+    rw = np.zeros(core.RW.size)
+    rw[core.RW.scale : core.RW.scale + 11] = np.concatenate([sa, sf, sd])
+    rw[core.RW.weight : core.RW.weight + 3] = [config.reward_weights[c] for c in COMPONENTS]
+    rw[core.RW.count : core.RW.count + 3] = [np.count_nonzero(v) for v in (sa, sf, sd)]
+    rw[core.RW.k1 : core.RW.k1 + 4] = [p.corner(i).k1 for i in range(4)]
+    return rw

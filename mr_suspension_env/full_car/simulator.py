@@ -11,7 +11,7 @@ from ..params import RoadParams
 from . import core
 from .config import FullCarConfig
 from .model import NQ, FullCarModel, matrices
-from .reward import full_car_reward
+from .reward import reward_constants
 
 __all__ = ["FullCarSimulator"]
 
@@ -44,6 +44,8 @@ class FullCarSimulator:
         self.k_index = np.zeros(self.n, dtype=np.int64)
         self.step_index = np.zeros(self.n, dtype=np.int64)
         self.out = np.zeros((core.OUT.size, self.n))
+        self.obs = np.zeros((self.n, 2 * NQ + 12), dtype=np.float32)
+        self.rw = reward_constants(config)
         self.road_params = np.empty(self.n, dtype=object)
         self.ring = np.zeros((1, 2, self.n))
         self.replay = np.zeros((1, 2, self.n))
@@ -87,16 +89,24 @@ class FullCarSimulator:
         if frac != self._kink_frac:
             mdl = self.model
             gk = mdl.kink_responses(frac)
-            self.arrays = (
-                mdl.phi,
-                mdl.gf,
-                mdl.g0,
-                mdl.g1,
-                mdl.acc,
-                mdl.hold,
-                mdl.proj,
-                self._uc,
-                gk,
+            uc = self._uc
+            # d_i'' = u_i^T q'': each corner's relative acceleration as one row per mode
+            relacc = np.ascontiguousarray(
+                np.einsum("ij,mjb->mib", uc, mdl.acc[:, :3]) - mdl.acc[:, 3:7]
+            )
+            self.arrays = core.pack(
+                (
+                    mdl.phi,
+                    mdl.gf,
+                    mdl.g0,
+                    mdl.g1,
+                    mdl.acc,
+                    mdl.hold,
+                    mdl.proj,
+                    uc,
+                    gk,
+                    relacc,
+                )
             )
             self._kink_frac = frac
 
@@ -154,6 +164,8 @@ class FullCarSimulator:
             self.out,
             self.static,
             self.config.settle_steps,
+            self.rw,
+            self.obs,
         )
         self.step_index[mask] = 0
 
@@ -178,6 +190,8 @@ class FullCarSimulator:
             self.replay,
             self.k_index,
             self.out,
+            self.rw,
+            self.obs,
         )
         self.step_index[mask] += 1
-        return full_car_reward(self.config, self.out)
+        return self.out[core.OUT.reward]
