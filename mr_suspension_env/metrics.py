@@ -17,6 +17,9 @@ __all__ = [
     "psd",
     "rms",
     "tire_load_ratio",
+    "AXIS_FACTORS",
+    "we_response",
+    "we_rms",
     "wk_response",
     "wk_rms",
     "wk_weight",
@@ -35,6 +38,15 @@ _Q5 = 0.91
 _F6 = 3.35  # upward step: pole pair
 _Q6 = 0.91
 _K = 1.0  # overall gain constant K of ISO 8041; unity for Wk
+# Weighting We (rotational vibration on a seat: roll and pitch) of ISO 2631-1:1997 Annex A:
+# the same band limits, an acceleration-velocity transition at 1 Hz, no upward step.
+_F3_WE = 1.0
+_F4_WE = 1.0
+_Q4_WE = 0.63
+# ISO 2631-1:1997 8.2.3 (comfort, seated): multiplying factors of the rotational axes on the
+# seat surface, m/rad, so that k a_w of a rotation (rad/s^2) adds to the vertical's (m/s^2,
+# factor 1) in the vibration total value sqrt(sum (k a_w)^2).
+AXIS_FACTORS = {"heave": 1.0, "roll": 0.63, "pitch": 0.40}
 
 # Default Welch segment: 4096 samples is 4.1 s at 1 kHz (0.24 Hz bins) and 20 s at 200 Hz, which
 # resolves the body (~1 Hz) and wheel-hop (~10 Hz) modes while still averaging several
@@ -151,6 +163,38 @@ def wk_response(f_hz: np.ndarray) -> np.ndarray:
     return _K * hh * hl * ht * hs
 
 
+def we_response(f_hz: np.ndarray) -> np.ndarray:
+    """Complex frequency response of the ISO 2631-1 We weighting (rotational vibration,
+    seated: roll and pitch): :func:`wk_response`'s band limits ``Hh Hl`` times its
+    acceleration-velocity transition with ``f3 = f4 = 1 Hz``, ``Q4 = 0.63``, no upward step,
+    ``K = 1``. Above 1 Hz it falls as ``1/f`` (angular velocity weighting)."""
+    p = 2j * np.pi * np.asarray(f_hz, dtype=float)
+    w1, w2, w3, w4 = (2.0 * np.pi * f for f in (_F1, _F2, _F3_WE, _F4_WE))
+    hh = p**2 / (p**2 + p * w1 / _Q12 + w1**2)
+    hl = 1.0 / (1.0 + p / (_Q12 * w2) + (p / w2) ** 2)
+    ht = (1.0 + p / w3) / (1.0 + p / (_Q4_WE * w4) + (p / w4) ** 2)
+    return _K * hh * hl * ht
+
+
+def we_rms(signal: np.ndarray, fs: float, axis: int = -1) -> np.ndarray:
+    """Frequency-weighted RMS angular acceleration of ISO 2631-1 (We), as :func:`wk_rms`
+    (rad/s^2; times :data:`AXIS_FACTORS` for the vibration total value)."""
+    return rms(_weighted(signal, fs, axis, we_response), axis=axis)
+
+
+def _weighted(signal, fs, axis, response_of):
+    fs = _check_fs(fs)
+    x = _as_record(signal, axis)
+    n = x.shape[axis]
+    spectrum = np.fft.rfft(x, axis=axis)
+    response = response_of(np.fft.rfftfreq(n, d=1.0 / fs))
+    # Put the frequency axis where the time axis was, so the response broadcasts over the
+    # other dimensions of a batch of records.
+    shape = [1] * x.ndim
+    shape[axis] = response.size
+    return np.fft.irfft(spectrum * response.reshape(shape), n=n, axis=axis)
+
+
 def wk_weight(signal: np.ndarray, fs: float, axis: int = -1) -> np.ndarray:
     """Apply the ISO 2631-1 Wk weighting to an acceleration record.
 
@@ -187,16 +231,7 @@ def wk_weight(signal: np.ndarray, fs: float, axis: int = -1) -> np.ndarray:
         If ``fs`` is not a finite number > 0, or ``signal`` is a scalar or empty along
         ``axis``.
     """
-    fs = _check_fs(fs)
-    x = _as_record(signal, axis)
-    n = x.shape[axis]
-    spectrum = np.fft.rfft(x, axis=axis)
-    response = wk_response(np.fft.rfftfreq(n, d=1.0 / fs))
-    # Put the frequency axis where the time axis was, so the response broadcasts over the
-    # other dimensions of a batch of records.
-    shape = [1] * x.ndim
-    shape[axis] = response.size
-    return np.fft.irfft(spectrum * response.reshape(shape), n=n, axis=axis)
+    return _weighted(signal, fs, axis, wk_response)
 
 
 def wk_rms(signal: np.ndarray, fs: float, axis: int = -1) -> np.ndarray:

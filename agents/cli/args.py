@@ -205,6 +205,13 @@ def build_parser() -> argparse.ArgumentParser:
         "closed as a column (minutes the first time; cached in results/oracle) (default: off)",
     )
     _add_mpc_flag(ev)
+    ev.add_argument(
+        "--env",
+        default="MRQuarterCar-v0",
+        choices=["MRQuarterCar-v0", "MRFullCar-v0"],
+        help="the env of the benchmark; MRFullCar-v0: the four-corner car's table (its "
+        "baselines and the quarter car's generalist at each corner) (default: MRQuarterCar-v0)",
+    )
 
     bl = sub.add_parser("baselines", help="standard benchmark of the eight baselines alone")
     bl.add_argument(

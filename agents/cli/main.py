@@ -239,6 +239,8 @@ def _load(model: str | None):
 
 def _evaluate(args) -> int:
     _positive("--n-roads", args.n_roads)
+    if args.env == "MRFullCar-v0":
+        return _evaluate_full_car(args)
     policy = _load(args.model)  # first: a bad --model leaves no output folder
     out = Path(args.out)
     model_dir = None if args.model is None else Path(args.model)
@@ -246,6 +248,34 @@ def _evaluate(args) -> int:
     extra = {**_teacher_of(model_dir), **_mpc_rows(args)}
     _benchmark(policy, "learned", out, args, "evaluation", extra, extend)
     print(f"\nresults in {out}/")
+    return 0
+
+
+def _evaluate_full_car(args) -> int:
+    """The four-corner car's standard table on its evaluation roads."""
+    from agents.controllers.full_car import PerCorner
+    from agents.evaluation.full_car import full_car_baselines, full_car_benchmark, full_car_table
+    from agents.training.runs import load_pretrained
+
+    if args.model is not None or args.bound or getattr(args, "mpc", False):
+        raise UserError(
+            "--model, --bound and --mpc are not available with --env MRFullCar-v0 (the table "
+            "holds the full car's baselines and the quarter car's generalist at each corner)"
+        )
+    out = Path(args.out)
+    controllers = full_car_baselines()
+    controllers["generalist (per corner, zero-shot)"] = PerCorner(
+        load_pretrained("generalist"), name="generalist"
+    )
+    start = time.perf_counter()
+    rows = full_car_benchmark(controllers, n_roads=args.n_roads)
+    table = full_car_table(rows)
+    print(table)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "full_car_table.md").write_text(table + "\n")
+    print(
+        f"\n{args.n_roads} evaluation roads, {time.perf_counter() - start:.0f} s; results in {out}/"
+    )
     return 0
 
 

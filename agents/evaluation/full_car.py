@@ -1,0 +1,123 @@
+"""The four-corner car's standard benchmark: every controller on the same evaluation roads
+of ``MRFullCar-v0`` (class C, 20 m/s, 10 s), its metrics per corner and combined.
+
+Roads: car ``i`` of the run seeded :data:`agents.seeds.EVAL_SEED` draws its two tracks from
+``SeedSequence(EVAL_SEED, spawn_key=(i,))`` (the full car's seed-keyed streams), so every
+controller meets the same roads and none of them is a training or validation road.
+
+Metrics, over the whole episode (sampled at the 5 ms control period): RMS body heave, pitch
+and roll accelerations; ISO 2631-1 comfort: the vibration total value ``a_v = sqrt(a_wz^2 +
+(0.40 a_w,pitch)^2 + (0.63 a_w,roll)^2)`` (Wk on heave, We on the rotations, the standard's
+seated axis factors, :data:`mr_suspension_env.metrics.AXIS_FACTORS`); RMS dynamic tire load
+and suspension travel, the mean over the four corners and the worst corner; the mean episode
+return. Percentages are relative to the passive car on the same roads.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from agents.controllers.full_car import (
+    ModalSkyhook,
+    Passive,
+    PerCornerADD,
+    PerCornerGroundhook,
+    PerCornerSHADD,
+    PerCornerSkyhook,
+)
+from agents.seeds import EVAL_SEED, check
+from mr_suspension_env.full_car import FullCarConfig
+from mr_suspension_env.full_car.env import MRFullCarVectorEnv
+from mr_suspension_env.metrics import AXIS_FACTORS, we_rms, wk_rms
+
+__all__ = ["METRICS", "full_car_baselines", "full_car_benchmark", "full_car_table", "run_full_car"]
+
+METRICS = {
+    "a_v": "ISO 2631 a_v (m/s^2)",
+    "heave": "heave acc RMS (m/s^2)",
+    "pitch": "pitch acc RMS (rad/s^2)",
+    "roll": "roll acc RMS (rad/s^2)",
+    "tire_load": "tire load RMS (N, mean of 4)",
+    "tire_load_worst": "worst corner (N)",
+    "travel": "travel RMS (mm, mean of 4)",
+    "return": "return",
+}
+
+
+def full_car_baselines(params=None) -> dict:
+    """The full car's hand-written controllers, by table name."""
+    return {
+        "passive": Passive(params),
+        "sky-hook (per corner)": PerCornerSkyhook(params=params),
+        "modal sky-hook": ModalSkyhook(params=params),
+        "ground-hook (per corner)": PerCornerGroundhook(params=params),
+        "ADD (per corner)": PerCornerADD(params=params),
+        "SH-ADD (per corner)": PerCornerSHADD(params=params),
+    }
+
+
+def run_full_car(
+    controller,
+    n_roads: int = 20,
+    seed: int = EVAL_SEED,
+    kind: str = "evaluation",
+    config: FullCarConfig | None = None,
+) -> dict:
+    """One episode of ``controller`` on each of ``n_roads`` roads of the ``kind`` seed block;
+    returns the metrics of :data:`METRICS` (averaged over the roads) and the raw records."""
+    check(kind, seed, n_roads, name="seed")
+    env = MRFullCarVectorEnv(n_roads, config)
+    cfg = env.config
+    obs, _ = env.reset(seed=seed)
+    acc, load, defl, ret = [], [], [], np.zeros(n_roads)
+    for _ in range(cfg.n_steps):
+        action, _ = controller.predict(obs, deterministic=True)
+        obs, reward, _, _, info = env.step(action)
+        ret += reward
+        acc.append(info["body_acc"])
+        load.append(info["tire_load"])
+        defl.append(info["susp_defl"])
+    acc, load, defl = (np.array(v) for v in (acc, load, defl))  # (time, car, k)
+    fs = 1.0 / cfg.control_dt
+    rms = lambda x: np.sqrt(np.mean(x**2, axis=0))  # noqa: E731 - (car, k)
+    awz = wk_rms(acc[:, :, 0], fs, axis=0)
+    awp = we_rms(acc[:, :, 1], fs, axis=0)
+    awr = we_rms(acc[:, :, 2], fs, axis=0)
+    a_v = np.sqrt(awz**2 + (AXIS_FACTORS["pitch"] * awp) ** 2 + (AXIS_FACTORS["roll"] * awr) ** 2)
+    r_acc, r_load, r_defl = rms(acc), rms(load), rms(defl)
+    return {
+        "a_v": float(a_v.mean()),
+        "heave": float(r_acc[:, 0].mean()),
+        "pitch": float(r_acc[:, 1].mean()),
+        "roll": float(r_acc[:, 2].mean()),
+        "tire_load": float(r_load.mean()),
+        "tire_load_worst": float(r_load.mean(axis=0).max()),
+        "travel": float(1e3 * r_defl.mean()),
+        "return": float(ret.mean()),
+    }
+
+
+def full_car_benchmark(
+    controllers: dict, n_roads: int = 20, seed: int = EVAL_SEED, kind: str = "evaluation"
+) -> dict:
+    """:func:`run_full_car` of every controller (a dict name -> controller) on the same
+    roads."""
+    return {name: run_full_car(c, n_roads, seed, kind) for name, c in controllers.items()}
+
+
+def full_car_table(rows: dict) -> str:
+    """A markdown table of :func:`full_car_benchmark`'s rows, each metric with its change
+    against the passive row."""
+    base = rows.get("passive")
+    head = "| controller | " + " | ".join(METRICS.values()) + " |"
+    lines = [head, "|" + "---|" * (len(METRICS) + 1)]
+    for name, r in rows.items():
+        cells = []
+        for k in METRICS:
+            v = r[k]
+            if base is None or name == "passive" or k == "return":
+                cells.append(f"{v:.4g}")
+            else:
+                cells.append(f"{v:.4g} ({100 * (v / base[k] - 1):+.1f} %)")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
