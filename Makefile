@@ -89,6 +89,7 @@ test-all: test test-slow
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks.env_speed
 	$(BIN)/python -m benchmarks.bouc_wen_speed
+	$(BIN)/python -m benchmarks.full_car_speed
 
 report: $(STAMP)
 	$(BIN)/python train.py report
