@@ -167,18 +167,42 @@ def _rel_acc(relacc, mode, x, f, r, i):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True)
-def _ended(hold, relacc, uc, mode, fy, f, xa, ra, xb, rb, tau, which):  # pragma: no cover
-    """Whether a chunk from ``xa`` to ``xb`` in ``mode`` left it: 2 for certain, 1 if a
-    slipping corner's relative velocity may have dipped through zero and back, else 0.
-    ``which`` gets the corners whose slip certainly ended (bit mask)."""
+def _hold_rate(holdrate, mode, x, f, r, rdot, i):  # pragma: no cover - compiled
+    acc = 0.0
+    for b in range(NX):
+        acc += holdrate[mode, i, b] * x[b]
+    for b in range(4):
+        acc += holdrate[mode, i, NX + b] * f[b] + holdrate[mode, i, NX + 4 + b] * r[b]
+        acc += holdrate[mode, i, NX + 8 + b] * rdot[b]
+    return acc
+
+
+@numba.njit(cache=True, nogil=True)
+def _ended(hold, relacc, holdrate, uc, mode, fy, f, xa, ra, xb, rb, tau, which):  # noqa: PLR0913
+    """Whether a chunk from ``xa`` to ``xb`` in ``mode`` left it: 2 for certain, 1 if it may
+    have and come back inside (a slipping corner's relative velocity through zero, or a stuck
+    corner's holding force beyond its yield force: the cubic-Hermite test of the quarter car's
+    slip, here for both), else 0. ``which`` gets the corners whose slip certainly ended (bit
+    mask)."""  # pragma: no cover - compiled
     code = 0
     ends = 0
+    rdot = np.empty(4)
+    for k in range(4):
+        rdot[k] = (rb[k] - ra[k]) / tau
     for i in range(4):
         if fy[i] <= 0.0:
             continue
         if mode >> i & 1:
-            if abs(_hold(hold, mode, xb, f, rb, i)) > fy[i]:
+            l1 = _hold(hold, mode, xb, f, rb, i)
+            if abs(l1) > fy[i]:
                 code = 2
+            elif code == 0:
+                l0 = _hold(hold, mode, xa, f, ra, i)
+                e0 = tau * _hold_rate(holdrate, mode, xa, f, ra, rdot, i)
+                e1 = tau * _hold_rate(holdrate, mode, xb, f, rb, rdot, i)
+                for side in (1.0, -1.0):
+                    if _dips(fy[i] - side * l0, fy[i] - side * l1, -side * e0, -side * e1):
+                        code = 1
             continue
         s = 1.0 if f[i] > 0.0 else -1.0
         v0, v1 = s * _rel_vel(uc, xa, i), s * _rel_vel(uc, xb, i)
@@ -246,7 +270,7 @@ def substep(m, h, fy, r0, r1, x, work, fk, yk):  # pragma: no cover - compiled
     """One physics substep ``h`` of one car; ``x`` (22,) updated. ``m`` is the tuple of the
     model's arrays ``(phi, gf, g0, g1, acc, hold, proj, uc, gk, relacc)``; ``work`` scratch
     (>= 38); the rear wheels meet their track's breakpoint ``yk`` at ``fk`` of the substep."""
-    phi, gf, g0, g1, accm, hold, proj, uc, gk, relacc = m
+    phi, gf, g0, g1, accm, hold, proj, uc, gk, relacc, holdrate = m
     tmp = work[:NX]
     f, fb, ra, rb = (
         work[NX : NX + 4],
@@ -258,7 +282,7 @@ def substep(m, h, fy, r0, r1, x, work, fk, yk):  # pragma: no cover - compiled
     mode = _mode_at(hold, uc, x, r0, fy, f)
     _chunk(phi, gf, g0, g1, mode, 0, x, f, r0, r1, tmp)
     _kink(gk, mode, 0, 0, _FULL, fk, yk, r0, r1, tmp)
-    if _ended(hold, relacc, uc, mode, fy, f, x, r0, tmp, r1, h, which) == 0:
+    if _ended(hold, relacc, holdrate, uc, mode, fy, f, x, r0, tmp, r1, h, which) == 0:
         for a in range(NX):
             x[a] = tmp[a]
         if mode != 0:
@@ -277,7 +301,9 @@ def substep(m, h, fy, r0, r1, x, work, fk, yk):  # pragma: no cover - compiled
             _road_in(r0, r1, yk, fk, pos + size, rb)
             _chunk(phi, gf, g0, g1, mode, level, x, f, ra, rb, tmp)
             _kink(gk, mode, level, pos, size, fk, yk, ra, rb, tmp)
-            ended = _ended(hold, relacc, uc, mode, fy, f, x, ra, tmp, rb, h * size / _FULL, which)
+            ended = _ended(
+                hold, relacc, holdrate, uc, mode, fy, f, x, ra, tmp, rb, h * size / _FULL, which
+            )
             if ended == 0:
                 break
             if level < LEVELS:
@@ -324,6 +350,7 @@ _SHAPES = (
     (4, 3),  # uc
     (16, _NL, NX, 2),  # gk
     (16, 4, NX + 8),  # relacc
+    (16, 4, NX + 12),  # holdrate
 )
 _SIZES = tuple(int(np.prod(s)) for s in _SHAPES)
 _OFF = tuple(int(v) for v in np.concatenate([[0], np.cumsum(_SIZES)]))
@@ -349,6 +376,7 @@ def _unpack(mp):  # pragma: no cover - compiled
         mp[_OFF[7] : _OFF[8]].reshape(_SHAPES[7]),
         mp[_OFF[8] : _OFF[9]].reshape(_SHAPES[8]),
         mp[_OFF[9] : _OFF[10]].reshape(_SHAPES[9]),
+        mp[_OFF[10] : _OFF[11]].reshape(_SHAPES[10]),
     )
 
 
@@ -417,7 +445,7 @@ def _breakpoint(rk, ring, i, k, yk):  # pragma: no cover - compiled
 def _outputs(m, x, f, fy, r, out, i, rw, obs):  # pragma: no cover - compiled
     """The outputs, reward terms and reward (column ``i`` of ``out``) and the observation
     (row ``i`` of ``obs``) at state ``x`` on road ``r`` with yield forces ``fy``."""
-    phi, gf, g0, g1, accm, hold, proj, uc, gk, relacc = m
+    phi, gf, g0, g1, accm, hold, proj, uc, gk, relacc, holdrate = m
     ff = np.empty(4)
     mode = _mode_at(hold, uc, x, r, fy, ff)
     qa = np.empty(NQ)

@@ -150,6 +150,7 @@ class FullCarModel:
     g1: np.ndarray  # (16, L, 22, 4)
     acc: np.ndarray  # (16, 11, 22 + 4 + 4): q'' = acc @ [x, F, r]
     hold: np.ndarray  # (16, 4, 22 + 4 + 4): lambda = hold @ [x, F, r]
+    holdrate: np.ndarray  # (16, 4, 22 + 4 + 4 + 4): lambda' = holdrate @ [x, F, r, r']
     proj: np.ndarray  # (16, 11, 11)
 
     def kink_responses(self, frac: float) -> np.ndarray:
@@ -180,14 +181,17 @@ class FullCarModel:
         gf, g0, g1 = (np.zeros((MODES, L, 2 * NQ, 4)) for _ in range(3))
         acc = np.zeros((MODES, NQ, 2 * NQ + 8))
         hold = np.zeros((MODES, 4, 2 * NQ + 8))
+        holdrate = np.zeros((MODES, 4, 2 * NQ + 12))
         proj = np.zeros((MODES, NQ, NQ))
         for mode in range(MODES):
             A, B_F, B_r, Lx, LF, Lr, P = mode_system(params, mode)
             acc[mode] = np.hstack([A[:NQ], B_F[:NQ], B_r[:NQ]])
             hold[mode] = np.hstack([Lx, LF, Lr])
+            # lambda' = Lx x' + Lr r' (F held), x' = A x + B_F F + B_r r
+            holdrate[mode] = np.hstack([Lx @ A, Lx @ B_F, Lx @ B_r, Lr])
             proj[mode] = P
             for lev in range(L):
                 phi[mode, lev], gf[mode, lev], g0[mode, lev], g1[mode, lev] = _held(
                     A, B_F, B_r, dt / 2**lev
                 )
-        return cls(params, dt, levels, phi, gf, g0, g1, acc, hold, proj)
+        return cls(params, dt, levels, phi, gf, g0, g1, acc, hold, holdrate, proj)

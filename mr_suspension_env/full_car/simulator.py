@@ -106,6 +106,7 @@ class FullCarSimulator:
                     uc,
                     gk,
                     relacc,
+                    mdl.holdrate,
                 )
             )
             self._kink_frac = frac
