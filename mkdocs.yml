@@ -17,6 +17,7 @@ theme:
 nav:
   - Home: index.md
   - The env: env.md
+  - The four-corner car: full_car.md
   - Using the env: usage.md
   - Results: results.md
   - Training: training.md
