@@ -178,3 +178,105 @@ def test_bad_actions_and_roads_get_clear_errors():
     env.reset(seed=0)
     *_, info = env.step(np.full(4, 1e9, np.float32))
     assert np.allclose(info["commanded_yield_force"], env.unwrapped.config.params.max_yield_force)
+
+
+def test_sensor_observation_reads_each_corner_as_the_quarter_cars_sensors():
+    """Ideal sensors (no noise, offset or delay; a 0.1 mm ride-height resolution): the body
+    and wheel accelerometers read each corner's mean acceleration over the period (the
+    velocity change over control_dt, from the true state), the ride heights the deflections
+    to the resolution, and the last entries the commands sent."""
+    from mr_suspension_env import Sensors
+    from mr_suspension_env.full_car.env import SENSOR_OBS
+
+    ideal = Sensors(
+        body_acc_noise_ug=0.0,
+        body_acc_offset_mg=0.0,
+        wheel_acc_noise_ug=0.0,
+        wheel_acc_offset_mg=0.0,
+        defl_offset_mm=0.0,
+        delay=0.0,
+        body_acc_range_g=100.0,
+    )
+    env = MRFullCarEnv(observation="sensors", sensors=ideal, episode_seconds=0.5)
+    obs, info = env.reset(seed=3)
+    assert obs.shape == (SENSOR_OBS.size,)
+    p = env.config.params
+    E = np.array([[1.0, -x, y] for x, y in p.corner_positions])
+    prev = info["true_observation"]
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        cmd = rng.uniform(0, 2000, 4).astype(np.float32)
+        obs, _, _, _, info = env.step(cmd)
+        true = info["true_observation"]
+        body = (
+            E @ true[OBS.heave_vel : OBS.roll_vel + 1] - E @ prev[OBS.heave_vel : OBS.roll_vel + 1]
+        ) / 0.005
+        wheel = (
+            true[OBS.wheel_vel_FL : OBS.wheel_vel_FL + 4]
+            - prev[OBS.wheel_vel_FL : OBS.wheel_vel_FL + 4]
+        ) / 0.005
+        np.testing.assert_allclose(
+            obs[SENSOR_OBS.body_acc_FL : SENSOR_OBS.body_acc_FL + 4], body, rtol=1e-4, atol=1e-4
+        )
+        np.testing.assert_allclose(
+            obs[SENSOR_OBS.wheel_acc_FL : SENSOR_OBS.wheel_acc_FL + 4], wheel, rtol=1e-4, atol=1e-3
+        )
+        defl = true[OBS.susp_defl_FL : OBS.susp_defl_FL + 4]
+        assert (
+            np.abs(obs[SENSOR_OBS.ride_height_FL : SENSOR_OBS.ride_height_FL + 4] - defl).max()
+            <= 0.5e-4 + 1e-7
+        )
+        np.testing.assert_array_equal(obs[SENSOR_OBS.last_command_FL :], cmd)
+        prev = true
+
+
+def test_each_corner_has_its_own_sensor_noise():
+    """Noisy body accelerometers without offset or delay: the four corners' reading errors
+    (against the true period-mean acceleration) are uncorrelated, each of the datasheet's size
+    (150 ug/sqrt(Hz) over the noise bandwidth of a first-order 70 Hz band limit, pi/2 x 70 Hz:
+    1.57 mg RMS)."""
+    from mr_suspension_env import Sensors
+
+    spec = Sensors(body_acc_offset_mg=0.0, delay=0.0)
+    env = MRFullCarEnv(observation="sensors", sensors=spec, episode_seconds=2.0)
+    _, info = env.reset(seed=0)
+    E = np.array([[1.0, -x, y] for x, y in env.config.params.corner_positions])
+    prev, errs = info["true_observation"], []
+    for _ in range(399):
+        obs, _, _, _, info = env.step(np.zeros(4, np.float32))
+        true = info["true_observation"]
+        acc = (E @ true[:3] - E @ prev[:3]) / 0.005
+        errs.append(obs[:4] - acc)
+        prev = true
+    e = np.array(errs)
+    corr = np.corrcoef(e.T)
+    assert np.abs(corr[np.triu_indices(4, 1)]).max() < 0.2  # 399 samples: 1 SE is 0.05
+    std = 150e-6 * 9.81 * np.sqrt(np.pi / 2 * 70.0)
+    np.testing.assert_allclose(e.std(axis=0), std, rtol=0.15)  # 4 SE of a std of 399 draws
+
+
+def test_wheelbase_preview_is_the_road_the_rear_wheels_meet_later():
+    """P = 51 points over L = 2.55 m at 20 m/s: point 2j is 0.1 j m ahead, which the rear wheel
+    reaches j control periods later; the preview then equals the rear road's change."""
+    P = 51
+    env = MRFullCarEnv(wheelbase_preview_points=P, episode_seconds=1.0)
+    obs, info = env.reset(seed=4)
+    records = [(obs, info["road"])]
+    for _ in range(60):
+        obs, _, _, _, info = env.step(np.full(4, 300.0, np.float32))
+        records.append((obs, info["road"]))
+    base = OBS.size
+    for t in range(0, 30):
+        o, road = records[t]
+        for j in (1, 5, 12, 25):
+            for side in range(2):
+                seen = o[base + side * P + 2 * j - 1]
+                later = records[t + j][1][2 + side] - road[2 + side]
+                assert seen == pytest.approx(later, abs=1e-7)  # float32 observation
+
+
+def test_wheelbase_preview_needs_the_delay():
+    with pytest.raises(ValueError, match="wheelbase_preview_points"):
+        MRFullCarEnv(wheelbase_preview_points=4, wheelbase_delay=False)
+    with pytest.raises(ValueError, match="sensors"):
+        MRFullCarEnv(sensors={"delay": 0.0})

@@ -8,14 +8,16 @@ from dataclasses import dataclass, fields
 
 from ..params import RoadParams
 from ..reward import DEFAULT_REWARD_WEIGHTS
-from ..validation import choice, real
+from ..sensors import Sensors
+from ..validation import choice, integer, real
 from .params import FullCarParams
 
 __all__ = ["FullCarConfig"]
 
 MAX_SUBSTEPS = 10_000
 MAX_WEIGHT = 1e12
-OBSERVATIONS = ("state",)
+OBSERVATIONS = ("state", "sensors")
+MAX_PREVIEW_POINTS = 64
 
 
 @dataclass(frozen=True)
@@ -49,7 +51,20 @@ class FullCarConfig:
         passively for this long before the episode starts, so that it starts settled; s, in
         [0, 60]. Default 3 (the body modes decay by about e^-6 in that time).
     observation : str
-        ``"state"``: the full state (named, SI units; see ``OBSERVATION_NAMES``).
+        ``"state"`` (default): the full state (named, SI units; ``env.OBS``). ``"sensors"``:
+        what a production car measures (``env.SENSOR_OBS``): at each corner the quarter car's
+        body accelerometer (on the body above the wheel), wheel accelerometer and ride-height
+        sensor, through ``sensors`` (each corner's own noise, offset, delay and faults), and
+        the four commands it sent; the full state is then in ``info["true_observation"]``.
+    sensors : Sensors, mapping or None
+        The sensor set of ``observation="sensors"`` (the same at every corner). Default
+        (None): :class:`mr_suspension_env.Sensors` ``()``.
+    wheelbase_preview_points : int
+        Wheelbase preview, 0 to 64 points (default 0: none): the observation gains, for each
+        rear wheel, the road the front wheel on its track met at ``j L / P`` ahead of the rear
+        wheel (``j = 1 ... P``, ``L`` the wheelbase), relative to the road under the rear
+        wheel: the true profile, the upper reference of what a car estimates from its front
+        sensors. Needs ``wheelbase_delay=True``.
     """
 
     params: FullCarParams | None = None
@@ -63,6 +78,8 @@ class FullCarConfig:
     wheelbase_delay: bool = True
     settle_seconds: float = 3.0
     observation: str = "state"
+    sensors: Sensors | None = None
+    wheelbase_preview_points: int = 0
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -136,6 +153,28 @@ class FullCarConfig:
             real("settle_seconds", self.settle_seconds, low=0.0, high=60.0, unit="s"),
         )
         choice("observation", self.observation, OBSERVATIONS)
+        if self.observation == "sensors":
+            set_(self, "sensors", Sensors.coerce(self.sensors))
+            self.sensors.delay_periods(self.control_dt)
+        elif self.sensors is not None:
+            raise ValueError(
+                f"sensors is used only with observation='sensors', got {self.observation!r}"
+            )
+        set_(
+            self,
+            "wheelbase_preview_points",
+            integer(
+                "wheelbase_preview_points",
+                self.wheelbase_preview_points,
+                low=0,
+                high=MAX_PREVIEW_POINTS,
+            ),
+        )
+        if self.wheelbase_preview_points and not self.wheelbase_delay:
+            raise ValueError(
+                "wheelbase_preview_points needs wheelbase_delay=True (only with the delay is "
+                "the rear wheels' road the front wheels')"
+            )
 
     @classmethod
     def from_kwargs(cls, config: FullCarConfig | None, kwargs: dict) -> FullCarConfig:

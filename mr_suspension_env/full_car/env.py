@@ -16,6 +16,7 @@ from gymnasium.vector.utils import batch_space
 
 from ..layout import layout
 from ..params import RoadParams
+from ..sensors import SensorBank
 from ..validation import finite_array, integer, real
 from . import core
 from .config import FullCarConfig
@@ -23,7 +24,7 @@ from .params import CORNERS
 from .reward import COMPONENTS
 from .simulator import FullCarSimulator
 
-__all__ = ["OBS", "MRFullCarEnv", "MRFullCarVectorEnv"]
+__all__ = ["OBS", "SENSOR_OBS", "MRFullCarEnv", "MRFullCarVectorEnv"]
 
 # The observation of observation="state" (SI units: m/s, rad/s, m, m/s^2, rad/s^2, N).
 OBS = layout(
@@ -42,6 +43,15 @@ OBS = layout(
     *(f"mr_force_{c}" for c in CORNERS),
 )
 OBSERVATION_NAMES = OBS._fields
+# The observation of observation="sensors": per corner the quarter car's three sensors (the
+# body accelerometer on the body above the wheel, m/s^2; the wheel accelerometer, m/s^2; the
+# ride height, the suspension deflection, m), then the four commands sent (N).
+SENSOR_OBS = layout(
+    *(f"body_acc_{c}" for c in CORNERS),
+    *(f"wheel_acc_{c}" for c in CORNERS),
+    *(f"ride_height_{c}" for c in CORNERS),
+    *(f"last_command_{c}" for c in CORNERS),
+)
 INFO_KEYS = (
     "body_acc",
     "corner_acc",
@@ -71,11 +81,89 @@ class _Shared:
         fy = np.array(self.config.params.max_yield_force, dtype=np.float32)
         self._fy_max = fy.astype(float)
         self._single_act_space = spaces.Box(np.zeros(4, np.float32), fy, dtype=np.float32)
-        self._single_obs_space = spaces.Box(-np.inf, np.inf, (OBS.size,), dtype=np.float32)
-        self._k1 = np.array([self.config.params.corner(i).k1 for i in range(4)])
+        cfg = self.config
+        self.bank = (
+            None if cfg.observation == "state" else SensorBank(cfg.sensors, 4 * n, cfg.control_dt)
+        )
+        base = OBS.size if self.bank is None else SENSOR_OBS.size
+        size = base + 2 * cfg.wheelbase_preview_points
+        self._single_obs_space = spaces.Box(-np.inf, np.inf, (size,), dtype=np.float32)
+        self._k1 = np.array([cfg.params.corner(i).k1 for i in range(4)])
+        self._sensed = np.zeros((n, SENSOR_OBS.size))
+        self._prev_vel = np.zeros((n, 8))
+
+    def _seed_sensors(self, cars: np.ndarray, seed: int | None) -> None:
+        """Each corner's sensor streams: ``SeedSequence(seed, spawn_key=(car, 1, corner))``."""
+        if self.bank is None:
+            return
+        gens = [
+            np.random.default_rng(
+                None
+                if seed is None
+                else np.random.SeedSequence(int(seed), spawn_key=(int(i), 1, c))
+            )
+            for i in cars
+            for c in range(4)
+        ]
+        self.bank.seed((4 * np.asarray(cars)[:, None] + np.arange(4)).ravel(), gens)
+
+    def _sense(self, cars: np.ndarray, reset: bool) -> None:
+        """The sensors' readings of ``cars`` after the core stepped (or reset) them. As the
+        quarter car's: the accelerometers read the mean acceleration over the period just
+        ended (the velocity change over ``control_dt``; at a reset, that of the instant)."""
+        if self.bank is None or len(cars) == 0:
+            return
+        sim, O = self.sim, core.OUT
+        x = sim.x[cars]
+        vel = np.hstack([x[:, :3] @ sim._uc.T, x[:, 3:7]])
+        if reset:
+            acc = np.hstack(
+                [
+                    sim.out[O.corner_acc : O.corner_acc + 4, cars].T,
+                    sim.out[O.wheel_acc : O.wheel_acc + 4, cars].T,
+                ]
+            )
+        else:
+            acc = (vel - self._prev_vel[cars]) / self.config.control_dt
+        self._prev_vel[cars] = vel
+        defl = sim.out[O.susp_defl : O.susp_defl + 4, cars].T
+        true = np.stack([acc[:, :4], acc[:, 4:], defl], axis=-1).reshape(-1, 3)
+        corners = (4 * np.asarray(cars)[:, None] + np.arange(4)).ravel()
+        readings = (self.bank.reset if reset else self.bank.advance)(corners, true)
+        r = readings.reshape(len(cars), 4, 3)
+        sensed = self._sensed
+        sensed[cars, 0:4], sensed[cars, 4:8], sensed[cars, 8:12] = (
+            r[:, :, 0],
+            r[:, :, 1],
+            r[:, :, 2],
+        )
+        sensed[cars, 12:16] = sim.cmd[cars]
+
+    def _preview(self) -> np.ndarray:
+        """``(n, 2P)``: for each rear wheel (RL, then RR) the road the front wheel on its track
+        met at ``j L / P`` ahead of it, relative to the road under it (the front track's
+        samples, linear between them)."""
+        P = self.config.wheelbase_preview_points
+        sim = self.sim
+        rk, ring = sim.rk, sim.ring
+        delay = rk[core.ROAD.delay_steps] + rk[core.ROAD.delay_frac]
+        pos = sim.k_index[:, None] - delay[:, None] * (1.0 - np.arange(1, P + 1) / P)
+        lo = np.floor(pos)
+        w = pos - lo
+        lo = lo.astype(np.int64)
+        R = ring.shape[0]
+        cars = np.arange(sim.n)[:, None]
+        parts = []
+        for t in range(2):
+            ahead = (1.0 - w) * ring[lo % R, t, cars] + w * ring[(lo + 1) % R, t, cars]
+            parts.append(ahead - sim.out[core.OUT.road + 2 + t][:, None])
+        return np.hstack(parts)
 
     def _observation(self) -> np.ndarray:
-        return self.sim.obs.copy()
+        base = self.sim.obs if self.bank is None else self._sensed
+        if not self.config.wheelbase_preview_points:
+            return base.astype(np.float32)
+        return np.hstack([base, self._preview()]).astype(np.float32)
 
     def _info(self) -> dict[str, Any]:
         """Every metric of every car, from one copy of the core's outputs: arrays ``(n, 4)``
@@ -186,16 +274,26 @@ class MRFullCarEnv(_Shared, gym.Env):
         super().reset(seed=seed)
         if seed is not None or not self.sim.seeded:
             self.sim.seed(self._cars, [_seed_sequence(seed, 0)])
+        if seed is not None or (self.bank is not None and self.bank.gens[0] is None):
+            self._seed_sensors(self._cars, seed)
         self._episode_road(self._cars, options)
         self.sim.reset(self._cars)
-        return self.sim.obs[0].copy(), _one(self._info())
+        self._sense(self._cars, reset=True)
+        return self._observation()[0], self._one_info()
 
     def step(self, action):
         if self.sim.step_index[0] >= self.config.n_steps:
             raise RuntimeError("the episode is over (truncated): call reset() first")
         reward = self.sim.step(self._actions(action, 1))
+        self._sense(self._cars, reset=False)
         truncated = bool(self.sim.step_index[0] >= self.config.n_steps)
-        return self.sim.obs[0].copy(), float(reward[0]), False, truncated, _one(self._info())
+        return self._observation()[0], float(reward[0]), False, truncated, self._one_info()
+
+    def _one_info(self) -> dict:
+        info = _one(self._info())
+        if self.bank is not None:
+            info["true_observation"] = self.sim.obs[0].copy()
+        return info
 
 
 def _one(info: dict) -> dict:
@@ -230,20 +328,30 @@ class MRFullCarVectorEnv(_Shared, VectorEnv):
     def reset(self, *, seed=None, options: dict[str, Any] | None = None):
         if seed is not None or not self.sim.seeded:
             self.sim.seed(self._all, [_seed_sequence(seed, i) for i in self._all])
+            self._seed_sensors(self._all, seed)
         self._episode_road(self._all, options)
         self.sim.reset(self._all)
+        self._sense(self._all, reset=True)
         self._restart[:] = False
-        return self._observation(), self._info()
+        return self._observation(), self._vector_info()
+
+    def _vector_info(self) -> dict:
+        info = self._info()
+        if self.bank is not None:
+            info["true_observation"] = self.sim.obs.copy()
+        return info
 
     def step(self, actions):
         sim = self.sim
         commands = self._actions(actions, self.num_envs)
         live = ~self._restart
         sim.step(commands, live)
+        self._sense(np.flatnonzero(live), reset=False)
         restart = np.flatnonzero(self._restart)
         if restart.size:
             sim.reset(restart)
-        info = self._info()
+            self._sense(restart, reset=True)
+        info = self._vector_info()
         reward = sim.out[core.OUT.reward].copy()
         reward[restart] = 0.0
         for v in info["reward_components"].values():
