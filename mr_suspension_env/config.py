@@ -12,6 +12,7 @@ from dataclasses import dataclass, field, fields
 from .dampers import BoucWen
 from .params import QuarterCarParams, RoadParams, check_physics_dt
 from .reward import DEFAULT_REWARD_WEIGHTS
+from .roads import RoadProfile, check_road
 from .sensors import Sensors
 from .validation import choice, integer, real
 
@@ -77,6 +78,12 @@ class EnvConfig:
     sensors : Sensors, mapping or None
         The sensor set of ``observation="sensors"`` (a mapping of its fields is accepted, as
         a configuration file gives it). Default (None): :class:`Sensors` ``()``.
+    road : str, RoadProfile or None
+        A measured or built road every episode drives in place of the random road: a
+        :class:`~mr_suspension_env.roads.RoadProfile` or a registered name
+        (:data:`~mr_suspension_env.roads.ROAD_NAMES`: ``"belgian_block"``, ``"speed_bump"``,
+        ...; built for each episode's speed). Default (None): the ISO 8608 road of
+        ``road_class``. See ``docs/roads.md``.
     """
 
     params: QuarterCarParams = field(default_factory=QuarterCarParams)
@@ -93,6 +100,7 @@ class EnvConfig:
     bouc_wen: BoucWen | None = None
     observation: str = "state"
     sensors: Sensors | None = None
+    road: str | RoadProfile | None = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -188,6 +196,7 @@ class EnvConfig:
             raise ValueError(
                 f"sensors is used only with observation='sensors', got {self.observation!r}"
             )
+        check_road("road", self.road)
 
     @classmethod
     def from_kwargs(cls, config: EnvConfig | None, kwargs: dict) -> EnvConfig:

@@ -20,6 +20,7 @@ from gymnasium.vector.utils import batch_space
 from . import _core
 from .config import DEFAULT_REWARD_WEIGHTS, EnvConfig
 from .params import RoadParams
+from .roads import check_road
 from .sensors import OBSERVATION_NAMES as SENSOR_OBSERVATION_NAMES
 from .sensors import SensorBank
 from .simulator import Simulator
@@ -40,7 +41,7 @@ OBSERVATION_NAMES = _core.OBS._fields
 OBSERVATION_INDEX = _core.OBS
 # info keys: every INFO row but the reward and its components (those go in reward_components)
 INFO_KEYS = _core.INFO._fields[: _core.INFO.comfort]
-_RESET_OPTIONS = ("road_class", "speed", "road_profile", "road_spacing")
+_RESET_OPTIONS = ("road_class", "speed", "road_profile", "road_spacing", "road", "lateral_offset")
 _ONE = np.zeros(1, dtype=np.int64)
 _NATIVE_FLOATS = (np.dtype(np.float64), np.dtype(np.float32))
 _SENSED_ROWS = [_core.INFO.body_acc, _core.INFO.wheel_acc, _core.INFO.susp_defl]
@@ -117,7 +118,14 @@ class _Shared:
             road_class=opts.get("road_class", self.road_params.road_class),
             speed=opts.get("speed", self.road_params.speed),
         )
-        return rp, opts.get("road_profile"), opts.get("road_spacing")
+        road = check_road("road", opts.get("road"))
+        return (
+            rp,
+            opts.get("road_profile"),
+            opts.get("road_spacing"),
+            road,
+            opts.get("lateral_offset"),
+        )
 
     # -- production sensors (observation="sensors") -----------------------------------------
     def _sense(self, cars: np.ndarray, reset: bool) -> None:
@@ -199,12 +207,13 @@ class MRQuarterCarEnv(_Shared, gym.Env):
 
     ## Starting State
     Random road: road and car drawn from their joint stationary distribution (exact for the
-    passive car; the episode does not begin with a transient from rest). Replayed profile: at
-    rest in static equilibrium on the profile's first sample.
+    passive car; the episode does not begin with a transient from rest). Replayed profile or
+    measured road: at rest in static equilibrium on the road's first sample.
 
     ## Episode End
     Never terminates (no failure state); truncated after ``episode_seconds`` (a configuration
-    field, so the env truncates itself; the registration sets no ``max_episode_steps``).
+    field, so the env truncates itself; the registration sets no ``max_episode_steps``), or
+    earlier where a measured road with ``ending="truncate"`` ends.
     ``step()`` after the end, or before the first ``reset()``, raises Gymnasium's
     ``ResetNeeded``.
 
@@ -230,9 +239,16 @@ class MRQuarterCarEnv(_Shared, gym.Env):
     the passive car's damping (0 at zero command), and ``yield_force`` the quasi-static yield
     force of the filtered voltage. See ``docs/bouc_wen.md``.
 
+    ``road`` (a :class:`mr_suspension_env.roads.RoadProfile` or a registered name such as
+    ``"belgian_block"``, ``"speed_bump"``; default None, the random road): a measured or
+    built road in place of the random one, every episode (``docs/roads.md``).
+
     ``reset(options=...)`` keys, for that episode only: ``road_class``, ``speed``,
     ``road_profile`` (1-D finite elevations, m, covering the episode) with ``road_spacing``
-    (m between samples).
+    (m between samples), ``road`` (as the argument) and ``lateral_offset`` (m, the road's
+    track the car drives; default the road's ``default_offset``). A road that ends before
+    ``episode_seconds`` either truncates the episode at its last control period (its
+    ``ending="truncate"``) or loops (``"loop"``).
 
     ## Info
     Every step, SI units: ``body_acc, wheel_acc, susp_defl, susp_vel, tire_defl, tire_load``
@@ -278,13 +294,13 @@ class MRQuarterCarEnv(_Shared, gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        rp, profile, spacing = self._episode_road(options)
+        rp, profile, spacing, road, offset = self._episode_road(options)
         sim = self.sim
         if seed is not None or not sim.seeded:
             sim.seed(_ONE, [self.np_random])
             if self.sensors is not None:
                 self.sensors.seed(_ONE, [self.np_random])
-        sim.reset(_ONE, rp, profile, spacing)
+        sim.reset(_ONE, rp, profile, spacing, road, offset)
         self._episode_speed = rp.speed
         if self.render_mode == "human":
             self.render()
@@ -414,12 +430,12 @@ class MRQuarterCarVectorEnv(_Shared, VectorEnv):
         return np.flatnonzero(m)
 
     def reset(self, *, seed=None, options: dict[str, Any] | None = None):
-        rp, profile, spacing = self._episode_road(options)
+        rp, profile, spacing, road, offset = self._episode_road(options)
         cars = self._mask_cars((options or {}).get("reset_mask"))
         sim = self.sim
         if seed is not None or not sim.seeded:
             self._seed_all(seed)
-        sim.reset(cars, rp, profile, spacing)
+        sim.reset(cars, rp, profile, spacing, road, offset)
         sim.flags[0, cars] = True
         self._restarting = not sim.flags[0].all()
         info = _info_dict(tuple(sim.info.copy()))

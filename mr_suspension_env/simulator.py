@@ -15,7 +15,7 @@ from dataclasses import replace
 import numpy as np
 from gymnasium.error import ResetNeeded
 
-from . import _core, model, road
+from . import _core, model, road, roads
 from ._core import BW, CAR, COEF, COMPONENTS, ENVK, INFO, OBS, RESET, STREAM
 from .config import EnvConfig
 from .params import RoadParams
@@ -80,6 +80,10 @@ class Simulator:
         self.replay = np.zeros((1, self.n))  # grows to hold replayed profiles
         # no episode yet: stepping raises ResetNeeded until a reset
         self.step_index = np.full(self.n, self.n_steps, dtype=np.int64)
+        # the control period at which each car's episode ends: n_steps, or earlier where a
+        # measured road that truncates ends first (checked in Python only while one does)
+        self.end_step = np.full(self.n, self.n_steps, dtype=np.int64)
+        self._ends_early = False
         self.flags = np.ones((2, self.n), dtype=bool)  # [active, truncated] of _core.step
         self.obs = np.zeros((self.n, OBS.size + config.n_preview), dtype=np.float32)
         self.info = _rows(INFO.size, self.n)
@@ -119,18 +123,30 @@ class Simulator:
         road_params: RoadParams | None = None,
         profile: np.ndarray | None = None,
         spacing: float | None = None,
+        measured: str | roads.RoadProfile | None = None,
+        lateral_offset: float | None = None,
     ) -> None:
         """Start new episodes for ``cars``, continuing their random streams.
 
         A random road (default ``config.road_params``) starts settled: road and car drawn
         from their joint stationary distribution (exact for the passive car). A replayed
-        ``profile`` (elevations ``spacing`` m apart) starts at rest on its first sample.
+        ``profile`` (elevations ``spacing`` m apart) starts at rest on its first sample; so
+        does a ``measured`` road (a :class:`~mr_suspension_env.roads.RoadProfile` or a
+        registered name; default ``config.road``), driven along its track at
+        ``lateral_offset`` (default the profile's ``default_offset``), looped or ending the
+        episode where it ends (its ``ending``).
         """
         cars = np.asarray(cars, dtype=np.int64)
         rp = self.config.road_params if road_params is None else road_params
         cfg = self.config
         if (profile is None) != (spacing is None):
             raise ValueError("road_profile and road_spacing must be given together")
+        if profile is not None and measured is not None:
+            raise ValueError("road and road_profile cannot be given together: pass one road")
+        if profile is None and measured is None:
+            measured = cfg.road
+        if measured is None and lateral_offset is not None:
+            raise ValueError("lateral_offset needs a road (a RoadProfile or a registered name)")
         if cfg.n_preview and rp.speed < self.preview_speed:
             raise ValueError(
                 f"speed must be >= {self.preview_speed} m/s with a road preview (the road "
@@ -138,10 +154,13 @@ class Simulator:
                 f"got {rp.speed}"
             )
         self.buf[CAR.samples_per_metre, cars] = 1.0 / (rp.speed * cfg.physics_dt)
+        periods = self.n_steps
+        if measured is not None:
+            profile, spacing, periods = self._measured(measured, lateral_offset, rp.speed)
         if profile is None:
             self.buf[CAR.replay, cars] = 0.0
         elif len(cars):
-            samples = self.n_steps * cfg.n_sub + 1
+            samples = periods * cfg.n_sub + 1
             y = road.replay(profile, spacing, rp.speed, cfg.physics_dt, samples)
             if self.ahead:  # the road ahead also sees what the profile holds past the episode
                 metres = (np.asarray(profile).size - 1) * spacing
@@ -153,6 +172,8 @@ class Simulator:
             self.replay[: y.size, cars] = y[:, None]
             self.replay[y.size :, cars] = y[-1]  # held beyond the profile's end
             self.buf[CAR.replay, cars] = 1.0
+        self.end_step[cars] = periods
+        self._ends_early = bool((self.end_step < self.n_steps).any())
         _core.reset_cars(
             self.coef,
             self.ahead,
@@ -169,6 +190,28 @@ class Simulator:
         _core.observe(
             self.buf, self.rng, self.envk, mask, self.obs, self.info, self.ring, self.step_index
         )
+
+    def _measured(self, measured, lateral_offset, speed: float) -> tuple[np.ndarray, float, int]:
+        """The track a measured road gives the episode at ``speed``: its heights (looped to
+        cover the episode and the road ahead if it loops), spacing, and the control periods
+        the episode lasts (fewer than ``n_steps`` where a truncating road ends first: the
+        last period whose end the tire reaches still on the road)."""
+        cfg = self.config
+        prof = roads.resolve(measured, speed)
+        need = (self.n_steps * cfg.n_sub + self.ahead) * speed * cfg.physics_dt
+        track = prof.covering(need + prof.spacing, lateral_offset)
+        periods = self.n_steps
+        if prof.ending == "truncate":
+            covered = (track.size - 1) * prof.spacing
+            # a road of exactly k periods lasts k periods despite rounding (replay accepts a
+            # distance up to a relative 1e-12 beyond the profile)
+            periods = min(periods, math.floor(covered / (speed * cfg.control_dt) * (1 + 5e-13)))
+            if periods < 1:
+                raise ValueError(
+                    f"road {prof.name!r} covers {covered:.4g} m, less than one control period "
+                    f"at {speed} m/s ({speed * cfg.control_dt:.4g} m)"
+                )
+        return track, prof.spacing, periods
 
     def _reset_constants_for(self, rp: RoadParams) -> np.ndarray:
         """The RESET array of a road filter (a Lyapunov solve each, so cached)."""
@@ -196,7 +239,10 @@ class Simulator:
         # float32 -> float64 is exact, and one dtype means one compiled signature of the core
         # (each costs about a minute of compilation on a fresh install)
         command = np.ascontiguousarray(command, dtype=np.float64)
-        status = _core.step(self.coef, self.n_steps, self.ahead, command, *self._arrays())
+        if self._ends_early and (self.flags[0] & (self.step_index >= self.end_step)).any():
+            status = _core.EPISODE_OVER
+        else:
+            status = _core.step(self.coef, self.n_steps, self.ahead, command, *self._arrays())
         if status == _core.NOT_FINITE:
             raise ValueError(f"action (yield force, N) must be finite, got {command}")
         if status == _core.EPISODE_OVER:
@@ -204,6 +250,10 @@ class Simulator:
                 "the episode is over (episode_seconds reached) or has not started: "
                 "call reset() before step()"
             )
+        if self._ends_early:  # the cars whose measured road just ended end their episode
+            ended = self.flags[0] & (self.step_index >= self.end_step) & ~self.flags[1]
+            self.flags[1] |= ended
+            status += int(ended.sum())
         return status
 
     def _arrays(self) -> tuple:

@@ -10,7 +10,7 @@ same object.
 
 from .events import kerb, level_crossing, pothole, speed_bump
 from .profile import DEFAULT_BLEND, MAX_DEVIATION, MAX_STEP, RoadProfile, loop, rolling_circle
-from .registry import ROAD_NAMES, belgian_block, named_road, resolve
+from .registry import ROAD_NAMES, belgian_block, check_road, named_road, resolve
 from .sources import from_array, read_crg, read_csv
 
 __all__ = [
@@ -20,6 +20,7 @@ __all__ = [
     "ROAD_NAMES",
     "RoadProfile",
     "belgian_block",
+    "check_road",
     "from_array",
     "kerb",
     "level_crossing",

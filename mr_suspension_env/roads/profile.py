@@ -206,12 +206,12 @@ class RoadProfile:
                 f"{name} must be within the road's tracks, >= {offsets[0]:g} and "
                 f"<= {offsets[-1]:g} m, got {v!r}"
             )
-        if offsets is not None and not self.interpolate:
-            if min(abs(v - o) for o in offsets) > _SAME_OFFSET:
-                raise ValueError(
-                    f"{name} must be one of the road's tracks {list(offsets)} m (it holds "
-                    f"separate tracks, not a surface between them), got {v!r}"
-                )
+        separate = offsets is not None and not self.interpolate
+        if separate and min(abs(v - o) for o in offsets) > _SAME_OFFSET:
+            raise ValueError(
+                f"{name} must be one of the road's tracks {list(offsets)} m (it holds "
+                f"separate tracks, not a surface between them), got {v!r}"
+            )
         return v
 
     # -- what it holds ----------------------------------------------------------------------
@@ -242,8 +242,8 @@ class RoadProfile:
         """One track per requested lateral position, (len(lateral_offsets), n_samples), m.
 
         Between two stored tracks the height is interpolated linearly across the road (as
-        OpenCRG evaluates its grid) where ``interpolate``; outside them, a ``ValueError``. Default: the quarter car's
-        track ``[default_offset]``.
+        OpenCRG evaluates its grid) where ``interpolate``; outside them, a ``ValueError``.
+        Default: the quarter car's track ``[default_offset]``.
         """
         if lateral_offsets is None:
             lateral_offsets = [self.default_offset]

@@ -24,6 +24,7 @@ __all__ = [
     "ROAD_NAMES",
     "RUN_OUT_SECONDS",
     "belgian_block",
+    "check_road",
     "named_road",
     "resolve",
 ]
@@ -100,6 +101,19 @@ def named_road(name: str, speed: float) -> RoadProfile:
     name = choice("road", name, ROAD_NAMES)
     speed = real("speed", speed, low=0.0, low_open=True, high=1e3, unit="m/s")
     return _named(name, speed)
+
+
+def check_road(name: str, road):
+    """``road`` if it is None, a :class:`RoadProfile` or a registered name; else the error
+    naming the parameter ``name`` and what it accepts."""
+    if isinstance(road, str):
+        return choice(name, road, ROAD_NAMES)
+    if road is not None and not isinstance(road, RoadProfile):
+        raise TypeError(
+            f"{name} must be None, a RoadProfile or one of {list(ROAD_NAMES)}, got "
+            f"{type(road).__name__}"
+        )
+    return road
 
 
 def resolve(road, speed: float) -> RoadProfile:

@@ -183,11 +183,15 @@ def read_csv(
         data = []
         for i, row in enumerate(rows, start=2):
             if len(row) != len(names) + 1:
-                raise ValueError(f"{path}: data row {i} has {len(row)} cells, the header names {len(names) + 1}")
+                raise ValueError(
+                    f"{path}: data row {i} has {len(row)} cells, the header names {len(names) + 1}"
+                )
             try:
                 data.append([float(c) for c in row])
             except ValueError:
-                raise ValueError(f"{path}: data row {i} holds a cell that is not a number: {row}") from None
+                raise ValueError(
+                    f"{path}: data row {i} holds a cell that is not a number: {row}"
+                ) from None
     table = np.asarray(data, dtype=np.float64).reshape(-1, len(names) + 1)
     if table.shape[0] < 2:
         raise ValueError(f"{path}: a profile needs >= 2 data rows, got {table.shape[0]}")
@@ -195,7 +199,9 @@ def read_csv(
     heights = finite_array("heights", table[:, 1:].T * np.asarray(factors)[:, None], unit="m")
     if kind == "time":
         if speed is None:
-            raise ValueError(f"{path}: a time_s column needs the speed it was recorded at (speed=, m/s)")
+            raise ValueError(
+                f"{path}: a time_s column needs the speed it was recorded at (speed=, m/s)"
+            )
         x = x * real("speed", speed, low=0.0, low_open=True, high=1e3, unit="m/s")
     step = np.diff(x)
     if not np.all(step > 0):
