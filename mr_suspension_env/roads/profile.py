@@ -193,8 +193,9 @@ class RoadProfile:
         track, at = np.unravel_index(np.argmax(dh), dh.shape)
         if dh[track, at] > limit:
             raise ValueError(
-                f"heights change by {dh[track, at]:.4g} m between adjacent samples at "
-                f"{at * self.spacing:.4g} m{self._where(track)}, above max_step = {limit:g} m "
+                f"heights change by {dh[track, at]:.4g} m between the samples at "
+                f"{at * self.spacing:.4g} and {(at + 1) * self.spacing:.4g} m{self._where(track)}, "
+                f"above max_step = {limit:g} m "
                 "(a step the tire cannot follow, or a gap in the data); pass max_step to accept it"
             )
 

@@ -169,7 +169,9 @@ def read_csv(
     Parameters
     ----------
     lateral_offsets : sequence of float, optional
-        The tracks' lateral positions, m; required for more than one height column.
+        The tracks' lateral positions, m, ascending; required for more than one height column.
+        The tracks are separate (``interpolate=False``: no road between them) unless
+        ``interpolate=True`` is passed.
     speed : float, optional
         The speed the record was taken at, m/s; required with a ``time_s`` column.
     resample : bool
@@ -228,4 +230,5 @@ def read_csv(
             f"{path}: {tracks.shape[0]} height columns {names} need lateral_offsets (m), one each"
         )
     label = os.path.basename(os.fspath(path)) if name is None else name
+    kwargs.setdefault("interpolate", False)  # a CSV's columns are wheel tracks, not a surface
     return RoadProfile(tracks, spacing, lateral_offsets, name=label, **kwargs)
