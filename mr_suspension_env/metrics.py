@@ -17,6 +17,7 @@ __all__ = [
     "psd",
     "rms",
     "tire_load_ratio",
+    "vdv",
     "wk_response",
     "wk_rms",
     "wk_weight",
@@ -222,6 +223,19 @@ def wk_rms(signal: np.ndarray, fs: float, axis: int = -1) -> np.ndarray:
         As :func:`wk_weight`.
     """
     return rms(wk_weight(signal, fs, axis=axis), axis=axis)
+
+
+def vdv(signal: np.ndarray, fs: float, axis: int = -1) -> np.ndarray:
+    """Fourth-power vibration dose value of ISO 2631-1 (6.3.2), Wk-weighted, m/s^1.75.
+
+    ``VDV = (integral of a_w(t)^4 dt)^(1/4)`` over the record, with ``a_w`` the
+    :func:`wk_weight` of ``signal`` and the integral the sum of samples over ``fs``. Unlike
+    the RMS it grows with the record's length and weighs shocks heavily: the standard's
+    measure where the crest factor exceeds 9, as over a bump or a pothole.
+    """
+    fs = _check_fs(fs)
+    aw = wk_weight(signal, fs, axis=axis)
+    return (np.sum(aw**4, axis=axis) / fs) ** 0.25
 
 
 def psd(
