@@ -18,6 +18,7 @@ nav:
   - Home: index.md
   - The env: env.md
   - Using the env: usage.md
+  - Measured roads: roads.md
   - Results: results.md
   - Training: training.md
   - Evidence:

@@ -158,6 +158,17 @@ def spearman(a: list[float], b: list[float]) -> float:
     return float(np.corrcoef(ra, rb)[0, 1])
 
 
+def markdown_table(rows: dict[str, dict]) -> str:
+    """One scenario's results as the Markdown table ``docs/roads.md`` prints."""
+    head = "| policy | " + " | ".join(label for _, label, _ in COLUMNS) + " |"
+    lines = [head, "|---" * (len(COLUMNS) + 1) + "|"]
+    for name, row in rows.items():
+        lines.append(
+            f"| {name} | " + " | ".join(fmt.format(row[k]).strip() for k, _, fmt in COLUMNS) + " |"
+        )
+    return "\n".join(lines)
+
+
 def figure(path: str) -> None:
     """The Belgian block's wheel tracks and their spatial PSD against the ISO 8608 classes."""
     import matplotlib
@@ -196,6 +207,7 @@ def main(argv=None) -> None:
     parser.add_argument("--iso-roads", type=int, default=20, help="ISO roads for the ranking")
     parser.add_argument("--json", help="write the results here")
     parser.add_argument("--figure", help="draw the Belgian block figure to this path and stop")
+    parser.add_argument("--markdown", help="write the tables as Markdown here")
     args = parser.parse_args(argv)
     if args.figure:
         figure(args.figure)
@@ -237,6 +249,10 @@ def main(argv=None) -> None:
     )
     print(f"  Spearman rank correlation {rho:.2f}")
     print(f"\ntotal {time.perf_counter() - t0:.0f} s")
+    if args.markdown:
+        with open(args.markdown, "w") as f:
+            for c in cases:
+                f.write(f"### {c['name']} m/s\n\n{markdown_table(results[c['name']])}\n\n")
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"results": results, "iso": iso, "spearman": rho}, f, indent=1)

@@ -411,3 +411,37 @@ def test_env_road_arguments_are_checked_by_name():
     short = roads.RoadProfile([0.0, 0.0], 0.05)
     with pytest.raises(ValueError, match="less than one control period"):
         env.reset(options={"road": short})
+
+
+# -- the published benchmark (slow tier) ------------------------------------------------------
+def _published(scenario: str) -> dict[str, list[str]]:
+    """The rows of the table under ``### <scenario> m/s`` in docs/roads.md."""
+    from pathlib import Path
+
+    lines = (Path(__file__).resolve().parents[1] / "docs" / "roads.md").read_text().splitlines()
+    start = lines.index(f"### {scenario} m/s") + 4  # heading, blank, header, rule
+    rows = {}
+    for line in lines[start:]:
+        if not line.startswith("|"):
+            break
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        rows[cells[0]] = cells[1:]
+    return rows
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", ["belgian_block 20", "speed_bump 8", "level_crossing 14"])
+def test_the_published_measured_road_table_is_reproduced(scenario):
+    """Every baseline's row of the published table, recomputed and printed as it prints (the
+    bound's and the generalist's rows are not recomputed here: ``python -m
+    benchmarks.measured_roads`` does)."""
+    from agents import all_baselines
+    from agents.evaluation.episodes import run_episode
+    from benchmarks import measured_roads as bench
+
+    case = next(c for c in bench.scenarios() if c["name"] == scenario)
+    published = _published(scenario)
+    for name, policy in all_baselines().items():
+        row = bench.measures(run_episode(policy, 1, 0, **case["env"]), case["skip"])
+        printed = [fmt.format(row[k]).strip() for k, _, fmt in bench.COLUMNS]
+        assert printed == published[name], name

@@ -90,10 +90,14 @@ class RoadProfile:
         Largest accepted deviation of a track from its best straight line, m (default
         :data:`MAX_DEVIATION`); beyond it the profile "looks like millimetres".
 
-    Raises ``ValueError`` naming the parameter for non-finite heights, fewer than 2 samples,
-    a height change above ``max_step`` between samples, a deviation above ``max_deviation``,
-    offsets that do not match the tracks or are not increasing; ``TypeError`` for heights that
-    are not numeric.
+    Raises
+    ------
+    ValueError
+        Naming the parameter: non-finite heights, fewer than 2 samples, a height change above
+        ``max_step`` between samples, a deviation above ``max_deviation``, offsets that do not
+        match the tracks or are not increasing.
+    TypeError
+        Heights that are not numeric.
     """
 
     __slots__ = (
