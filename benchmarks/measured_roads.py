@@ -241,13 +241,15 @@ def main(argv=None) -> None:
             print(f"  {name:14s}{cells}")
     loop = results["belgian_block_loop 20"]
     names = list(pols)
-    rho = spearman([iso[n] for n in names], [loop[n]["rms_wk"] for n in names])
-    print("\nranking by Wk-weighted RMS body acceleration (best first):")
-    print("  ISO 8608 class C, 20 m/s:", ", ".join(sorted(names, key=iso.get)))
-    print(
-        "  Belgian block loop, 20 m/s:", ", ".join(sorted(names, key=lambda n: loop[n]["rms_wk"]))
-    )
-    print(f"  Spearman rank correlation {rho:.2f}")
+    rho = {}
+    for key, what in (("rms_wk", "Wk-weighted RMS body acceleration"), ("cost", "cost")):
+        on_iso = sorted(names, key=lambda n, key=key: iso[n][key])
+        on_loop = sorted(names, key=lambda n, key=key: loop[n][key])
+        rho[key] = spearman([iso[n][key] for n in names], [loop[n][key] for n in names])
+        print(f"\nranking by {what} (best first):")
+        print("  ISO 8608 class C, 20 m/s:   ", ", ".join(on_iso))
+        print("  Belgian block loop, 20 m/s: ", ", ".join(on_loop))
+        print(f"  Spearman rank correlation {rho[key]:.2f}")
     print(f"\ntotal {time.perf_counter() - t0:.0f} s")
     if args.markdown:
         with open(args.markdown, "w") as f:
