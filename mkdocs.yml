@@ -19,6 +19,7 @@ nav:
   - The env: env.md
   - The four-corner car: full_car.md
   - Using the env: usage.md
+  - Measured roads: roads.md
   - Results: results.md
   - Training: training.md
   - Evidence:
