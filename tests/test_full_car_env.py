@@ -280,3 +280,44 @@ def test_wheelbase_preview_needs_the_delay():
         MRFullCarEnv(wheelbase_preview_points=4, wheelbase_delay=False)
     with pytest.raises(ValueError, match="sensors"):
         MRFullCarEnv(sensors={"delay": 0.0})
+
+
+def test_measured_roads_drive_the_full_car_and_end_its_episode():
+    """A registered road: the left and right wheels meet its two tracks (the Belgian block's
+    at +0.75 and -0.75 m), the rear wheels what the front met a wheelbase later; the passage
+    ends the episode when the front wheels reach its end; its looped variant lasts the episode."""
+    from mr_suspension_env.roads import named_road
+
+    speed = 20.0
+    env = MRFullCarEnv(road="belgian_block", episode_seconds=10.0)
+    prof = named_road("belgian_block", speed)
+    left, right = prof.track(0.75), prof.track(-0.75)
+    dist = prof.spacing * np.arange(prof.n_samples)
+    env.reset(seed=0)
+    L = env.config.params.wheelbase
+    n, truncated = 0, False
+    while not truncated:
+        *_, truncated, info = env.step(np.zeros(4, np.float32))
+        n += 1
+        s_front = L + speed * 0.005 * n  # distance of the front axle from the profile's start
+        want = [np.interp(s_front, dist, left), np.interp(s_front, dist, right)]
+        np.testing.assert_allclose(info["road"][:2], want, atol=1e-12)
+        # the rear meets what the front met: the track as the front wheels sampled it (each
+        # physics step, linear between), a wheelbase back
+        g = L + speed * 0.001 * np.arange(-200, 5 * n + 1)
+        met = [np.interp(g, dist, left), np.interp(g, dist, right)]
+        want_rear = [np.interp(s_front - L, g, met[0]), np.interp(s_front - L, g, met[1])]
+        np.testing.assert_allclose(info["road"][2:], want_rear, atol=1e-12)
+    assert n == int((prof.length - L) / (speed * 0.005))
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros(4, np.float32))
+    looped = MRFullCarEnv(road="belgian_block_loop", episode_seconds=2.0)
+    looped.reset(seed=0)
+    steps = 0
+    truncated = False
+    while not truncated:
+        *_, truncated, _ = looped.step(np.zeros(4, np.float32))
+        steps += 1
+    assert steps == 400
+    with pytest.raises(ValueError, match="road"):
+        MRFullCarEnv(road="cobbles")

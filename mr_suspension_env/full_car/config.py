@@ -80,6 +80,7 @@ class FullCarConfig:
     observation: str = "state"
     sensors: Sensors | None = None
     wheelbase_preview_points: int = 0
+    road: object = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -153,6 +154,10 @@ class FullCarConfig:
             real("settle_seconds", self.settle_seconds, low=0.0, high=60.0, unit="s"),
         )
         choice("observation", self.observation, OBSERVATIONS)
+        if self.road is not None:
+            from ..roads import check_road
+
+            check_road("road", self.road)
         if self.observation == "sensors":
             set_(self, "sensors", Sensors.coerce(self.sensors))
             self.sensors.delay_periods(self.control_dt)

@@ -66,7 +66,7 @@ INFO_KEYS = (
     "commanded_yield_force",
     "road",
 )
-_RESET_OPTIONS = ("road_class", "road_profile", "road_spacing")
+_RESET_OPTIONS = ("road_class", "road_profile", "road_spacing", "road")
 _ROWS = {
     name: slice(getattr(core.OUT, name), getattr(core.OUT, name) + core.OUT.sizes[name])
     for name in INFO_KEYS
@@ -90,6 +90,7 @@ class _Shared:
         self._single_obs_space = spaces.Box(-np.inf, np.inf, (size,), dtype=np.float32)
         self._k1 = np.array([cfg.params.corner(i).k1 for i in range(4)])
         self._sensed = np.zeros((n, SENSOR_OBS.size))
+        self._end_step = np.full(n, cfg.n_steps, dtype=np.int64)  # a measured road may end
         self._prev_vel = np.zeros((n, 8))
 
     def _seed_sensors(self, cars: np.ndarray, seed: int | None) -> None:
@@ -187,35 +188,74 @@ class _Shared:
         cfg = self.config
         road = RoadParams(road_class=opts.get("road_class", cfg.road_class), speed=cfg.speed)
         self.sim.set_road(cars, road)
+        self._end_step[cars] = cfg.n_steps
+        road_opt = opts.get("road", cfg.road)
         profile = opts.get("road_profile")
-        if profile is None:
+        if road_opt is not None and profile is not None:
+            raise ValueError("pass road or road_profile, not both")
+        if road_opt is not None:
+            if "road_spacing" in opts:
+                raise ValueError("road_spacing is used only with road_profile (a road has its own)")
+            profile, spacing, loops = self._measured(road_opt)
+        elif profile is None:
             if "road_spacing" in opts:
                 raise ValueError("road_spacing is used only with road_profile")
             self.sim.set_profile(cars, None)
             return
-        profile = finite_array("road_profile", profile, ndim=2, max_abs=10.0, unit="m")
-        if profile.shape[1] != 2 or profile.shape[0] < 2:
-            raise ValueError(
-                "road_profile must be an (n, 2) array of left and right track heights, n >= 2, "
-                f"got shape {profile.shape}"
+        else:
+            profile = finite_array("road_profile", profile, ndim=2, max_abs=10.0, unit="m")
+            if profile.shape[1] != 2 or profile.shape[0] < 2:
+                raise ValueError(
+                    "road_profile must be an (n, 2) array of left and right track heights, "
+                    f"n >= 2, got shape {profile.shape}"
+                )
+            spacing = real(
+                "road_spacing",
+                opts.get("road_spacing", 0.01),
+                low=0.0,
+                low_open=True,
+                high=100.0,
+                unit="m",
             )
-        spacing = real(
-            "road_spacing",
-            opts.get("road_spacing", 0.01),
-            low=0.0,
-            low_open=True,
-            high=100.0,
-            unit="m",
-        )
+            loops = False
         need = cfg.params.wheelbase + cfg.speed * cfg.episode_seconds
         covered = spacing * (profile.shape[0] - 1)
-        if covered < need:
+        if covered < need and (loops or road_opt is None):
             raise ValueError(
                 f"road_profile covers {covered:.3f} m but the episode needs {need:.3f} m (the "
                 f"wheelbase, from the rear axle's start, plus {cfg.speed} m/s for "
                 f"{cfg.episode_seconds} s); pass a longer profile"
             )
+        if covered < need:  # a measured road that ends: the episode ends with it (truncated)
+            last = int((covered - cfg.params.wheelbase) / (cfg.speed * cfg.control_dt) + 1e-9)
+            if last < 1:
+                raise ValueError(
+                    f"road covers {covered:.3f} m: shorter than the wheelbase and one control "
+                    "period"
+                )
+            self._end_step[cars] = min(cfg.n_steps, last)
         self.sim.set_profile(cars, self.sim.front_samples(profile, spacing, int(cars[0])))
+
+    def _measured(self, road) -> tuple[np.ndarray, float, bool]:
+        """A measured or built road (:mod:`mr_suspension_env.roads`: a registered name or a
+        ``RoadProfile``) as the two tracks under the front wheels (at ``+-track_front / 2``,
+        or the road's own two wheel tracks where it holds just those; the rear wheels follow
+        the same tracks), looped to cover the episode where it loops."""
+        from ..roads import check_road, resolve
+
+        cfg = self.config
+        prof = resolve(check_road("road", road), cfg.speed)
+        half = cfg.params.track_front / 2.0
+        sides = (half, -half)  # left (+y), right
+        offsets = prof.lateral_offsets
+        if offsets is not None and not prof.interpolate and len(offsets) == 2:
+            sides = (max(offsets), min(offsets))  # a road of two separate wheel tracks
+        need = cfg.params.wheelbase + cfg.speed * cfg.episode_seconds + 1.0
+        if prof.ending == "loop":
+            tracks = [prof.covering(need, v) for v in sides]
+        else:
+            tracks = [prof.track(v) for v in sides]
+        return np.column_stack(tracks), prof.spacing, prof.ending == "loop"
 
     def _actions(self, action, n: int) -> np.ndarray:
         a = np.asarray(action, dtype=np.float64)
@@ -282,11 +322,11 @@ class MRFullCarEnv(_Shared, gym.Env):
         return self._observation()[0], self._one_info()
 
     def step(self, action):
-        if self.sim.step_index[0] >= self.config.n_steps:
+        if self.sim.step_index[0] >= self._end_step[0]:
             raise RuntimeError("the episode is over (truncated): call reset() first")
         reward = self.sim.step(self._actions(action, 1))
         self._sense(self._cars, reset=False)
-        truncated = bool(self.sim.step_index[0] >= self.config.n_steps)
+        truncated = bool(self.sim.step_index[0] >= self._end_step[0])
         return self._observation()[0], float(reward[0]), False, truncated, self._one_info()
 
     def _one_info(self) -> dict:
@@ -356,7 +396,7 @@ class MRFullCarVectorEnv(_Shared, VectorEnv):
         reward[restart] = 0.0
         for v in info["reward_components"].values():
             v[restart] = 0.0
-        truncated = sim.step_index >= self.config.n_steps
+        truncated = sim.step_index >= self._end_step
         truncated[restart] = False
         self._restart = truncated.copy()
         terminated = np.zeros(self.num_envs, dtype=bool)
