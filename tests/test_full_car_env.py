@@ -321,3 +321,27 @@ def test_measured_roads_drive_the_full_car_and_end_its_episode():
     assert steps == 400
     with pytest.raises(ValueError, match="road"):
         MRFullCarEnv(road="cobbles")
+
+
+def test_road_preview_is_the_road_the_front_wheels_meet_later_and_changes_nothing_else():
+    """4 points over 2 m at 20 m/s: point j is 0.5 j m ahead, 5 j control periods away. The
+    road generated ahead for it is the same road: rewards and roads equal the env's without
+    a preview, bit for bit."""
+    env = MRFullCarEnv(preview_distance=2.0, preview_points=4, episode_seconds=1.0)
+    plain = MRFullCarEnv(episode_seconds=1.0)
+    obs, info = env.reset(seed=6)
+    plain.reset(seed=6)
+    records = [(obs, info["road"])]
+    for _ in range(60):
+        a = np.full(4, 400.0, np.float32)
+        obs, r, _, _, info = env.step(a)
+        _, r0, _, _, info0 = plain.step(a)
+        assert r == r0 and np.array_equal(info["road"], info0["road"])
+        records.append((obs, info["road"]))
+    assert env.observation_space.shape == (OBS.size + 8,)
+    for t in range(30):
+        o, road = records[t]
+        for j in range(1, 5):
+            for side in range(2):
+                later = records[t + 5 * j][1][side] - road[side]
+                assert o[OBS.size + 4 * side + j - 1] == pytest.approx(later, abs=1e-7)

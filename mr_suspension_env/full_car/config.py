@@ -80,6 +80,8 @@ class FullCarConfig:
     observation: str = "state"
     sensors: Sensors | None = None
     wheelbase_preview_points: int = 0
+    preview_distance: float = 0.0
+    preview_points: int = 4
     road: object = None
 
     def __post_init__(self) -> None:
@@ -154,6 +156,16 @@ class FullCarConfig:
             real("settle_seconds", self.settle_seconds, low=0.0, high=60.0, unit="s"),
         )
         choice("observation", self.observation, OBSERVATIONS)
+        set_(
+            self,
+            "preview_distance",
+            real("preview_distance", self.preview_distance, low=0.0, high=50.0, unit="m"),
+        )
+        set_(
+            self,
+            "preview_points",
+            integer("preview_points", self.preview_points, low=1, high=MAX_PREVIEW_POINTS),
+        )
         if self.road is not None:
             from ..roads import check_road
 
@@ -204,6 +216,17 @@ class FullCarConfig:
     @property
     def n_steps(self) -> int:
         return round(self.episode_seconds / self.control_dt)
+
+    @property
+    def n_preview(self) -> int:
+        """Road heights ahead of each front wheel in the observation (0 without a preview)."""
+        return self.preview_points if self.preview_distance > 0 else 0
+
+    def preview_samples(self, speed: float) -> int:
+        """Road samples generated ahead of the front axle for the preview at ``speed``."""
+        if self.n_preview == 0:
+            return 0
+        return math.ceil(self.preview_distance / (speed * self.physics_dt)) + 1
 
     @property
     def settle_steps(self) -> int:

@@ -394,6 +394,7 @@ ROAD = layout(
     "delay_frac",
     "replay",  # 1: the front tracks come from the stored profile (replay[g - origin])
     "origin",  # the physics step of the stored profile's first sample
+    "ahead",  # samples generated ahead of the front axle (a road preview reads them)
 )
 STREAM = layout("road", "noise")
 
@@ -518,11 +519,12 @@ def advance(mp, h, n_sub, lag, cars, x, fy, cmd, rk, ou, ring, rng, replay, k_in
         for c in range(4):
             fyi[c] = fy[i, c]
         k = k_index[i]
+        ahead = np.int64(rk[ROAD.ahead, i])
         road_at(rk, ring, i, k, r0)
         for _ in range(n_sub):
             for c in range(4):
                 fyi[c] = lag * fyi[c] + (1.0 - lag) * cmd[i, c]
-            _generate(rk, ou, ring, rng, replay, i, k + 1)
+            _generate(rk, ou, ring, rng, replay, i, k + 1 + ahead)
             road_at(rk, ring, i, k + 1, r1)
             _breakpoint(rk, ring, i, k, yk)
             substep(m, h, fyi, r0, r1, xi, work, rk[ROAD.delay_frac, i], yk)
@@ -568,7 +570,8 @@ def reset(
             j = g % ring.shape[0]
             ring[j, 0, i] = a * ou[0, i] + b * ou[1, i]
             ring[j, 1, i] = a * ou[0, i] + b * ou[2, i]
-        for gg in range(g + 1, -settle_i + 1):
+        ahead = np.int64(rk[ROAD.ahead, i])
+        for gg in range(g + 1, -settle_i + 1 + ahead):
             _generate(rk, ou, ring, rng, replay, i, gg)
         k = -settle_i
         road_at(rk, ring, i, k, r0)
@@ -580,7 +583,7 @@ def reset(
                 acc += static[a, c] * r0[c]
             xi[NQ + a] = acc
         for _ in range(settle_i):
-            _generate(rk, ou, ring, rng, replay, i, k + 1)
+            _generate(rk, ou, ring, rng, replay, i, k + 1 + ahead)
             road_at(rk, ring, i, k + 1, r1)
             _breakpoint(rk, ring, i, k, yk)
             substep(m, h, zero, r0, r1, xi, work, rk[ROAD.delay_frac, i], yk)

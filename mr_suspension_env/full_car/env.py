@@ -86,7 +86,7 @@ class _Shared:
             None if cfg.observation == "state" else SensorBank(cfg.sensors, 4 * n, cfg.control_dt)
         )
         base = OBS.size if self.bank is None else SENSOR_OBS.size
-        size = base + 2 * cfg.wheelbase_preview_points
+        size = base + 2 * cfg.wheelbase_preview_points + 2 * cfg.n_preview
         self._single_obs_space = spaces.Box(-np.inf, np.inf, (size,), dtype=np.float32)
         self._k1 = np.array([cfg.params.corner(i).k1 for i in range(4)])
         self._sensed = np.zeros((n, SENSOR_OBS.size))
@@ -160,11 +160,36 @@ class _Shared:
             parts.append(ahead - sim.out[core.OUT.road + 2 + t][:, None])
         return np.hstack(parts)
 
+    def _road_ahead(self) -> np.ndarray:
+        """``(n, 2P)``: for each front wheel (FL, then FR) its track at ``j d / P`` ahead
+        (``j = 1 ... P``, ``d`` the preview distance), relative to the road under it."""
+        cfg, sim = self.config, self.sim
+        P = cfg.n_preview
+        steps = cfg.preview_distance / (cfg.speed * cfg.physics_dt)  # physics steps ahead
+        pos = sim.k_index[:, None] + steps * (np.arange(1, P + 1) / P)
+        lo = np.floor(pos)
+        w = pos - lo
+        lo = lo.astype(np.int64)
+        ring = sim.ring
+        R = ring.shape[0]
+        cars = np.arange(sim.n)[:, None]
+        parts = []
+        for t in range(2):
+            ahead = (1.0 - w) * ring[lo % R, t, cars] + w * ring[(lo + 1) % R, t, cars]
+            parts.append(ahead - sim.out[core.OUT.road + t][:, None])
+        return np.hstack(parts)
+
     def _observation(self) -> np.ndarray:
+        cfg = self.config
         base = self.sim.obs if self.bank is None else self._sensed
-        if not self.config.wheelbase_preview_points:
+        if not cfg.wheelbase_preview_points and not cfg.n_preview:
             return base.astype(np.float32)
-        return np.hstack([base, self._preview()]).astype(np.float32)
+        parts = [base]
+        if cfg.wheelbase_preview_points:
+            parts.append(self._preview())
+        if cfg.n_preview:
+            parts.append(self._road_ahead())
+        return np.hstack(parts).astype(np.float32)
 
     def _info(self) -> dict[str, Any]:
         """Every metric of every car, from one copy of the core's outputs: arrays ``(n, 4)``

@@ -75,7 +75,8 @@ class FullCarSimulator:
         rk[core.ROAD.mix_own, cars] = math.sqrt(1.0 - cfg.track_coherence)
         rk[core.ROAD.delay_steps, cars] = n_d
         rk[core.ROAD.delay_frac, cars] = delay - n_d
-        need = int(np.max(rk[core.ROAD.delay_steps])) + ROAD_RING_MIN
+        rk[core.ROAD.ahead, cars] = cfg.preview_samples(road.speed)
+        need = int(np.max(rk[core.ROAD.delay_steps] + rk[core.ROAD.ahead])) + ROAD_RING_MIN
         if self.ring.shape[0] < need:
             self.ring = np.zeros((need, 2, self.n))
         self.road_params[cars] = road
@@ -121,7 +122,8 @@ class FullCarSimulator:
         step = rp.speed * cfg.physics_dt
         back = int(self.rk[core.ROAD.delay_steps, car]) + 1
         delay = self.rk[core.ROAD.delay_steps, car] + self.rk[core.ROAD.delay_frac, car]
-        g = np.arange(-back, cfg.n_steps * cfg.n_sub + 2)
+        ahead = int(self.rk[core.ROAD.ahead, car])
+        g = np.arange(-back, cfg.n_steps * cfg.n_sub + 2 + ahead)
         s = delay * step + g * step  # distance from the profile's origin
         dist = spacing * np.arange(profile.shape[0])
         out = np.empty((g.size, 2))
