@@ -321,3 +321,29 @@ def test_the_lag_compensation_table_is_what_the_experiment_prints():
                 assert all(p == 0.0 for p in pct), (row[0], i, pct)
             else:
                 assert printed == " / ".join(f"{p:+.2f}" for p in pct), (row[0], i, pct)
+
+
+def test_the_other_lags_table_is_what_the_experiment_prints():
+    # columns 2-4 of every row (no prediction, 6 ms, the score at 6 ms), not the best horizon
+    # of the 2 ms grid: python -m experiments.prediction --lag-ms 5 10 20 30 --horizons 0 6
+    from agents.controllers.compensation import StatePredictor
+    from experiments.prediction import damper_cells, score
+    from experiments.road_sampling import draws_of, margin, per_road_squares, subset_margins
+
+    text = _section((DOCS / "sim_to_real.md").read_text(), "* **Other lags**")
+    rows = _table(text, "| lag (ms) |")
+    assert [r[0] for r in rows] == ["5", "10", "15", "20", "30"]
+    picks = draws_of(200, 20, 4000)
+    cells = damper_cells((5, 10, 20, 30))  # 15 ms: the benchmark's lag cell
+    policy = load_pretrained()
+    for row in rows:
+        kw = cells[f"{row[0]} ms lag"]
+        sky = per_road_squares(Skyhook(), 200, VALIDATION_SEED, **kw)
+        got = []
+        for h in (0, 6):
+            predictor = StatePredictor(policy, h * 1e-3)
+            mine = per_road_squares(predictor, 200, VALIDATION_SEED, **kw)
+            full = margin(mine, sky)
+            got.append(" / ".join(f"{m:+.2f}" for m in full))
+        got.append(f"{score(full, subset_margins(mine, sky, picks))[0]:.2f}")
+        assert row[1:4] == got, (row[0], row[1:4], got)
