@@ -166,7 +166,10 @@ def main(n: int = 10_000) -> None:
     one_torch_thread()
     steps = -(-n // N_CARS)
     print(f"{n} single-car decisions per policy and form ({N_CARS} cars x {steps} periods)\n")
-    print("| policy | form | median (µs) | p99 (µs) | p99.9 (µs) | max (µs) | max diff from predict (N) |")
+    print(
+        "| policy | form | median (µs) | p99 (µs) | p99.9 (µs) | max (µs) "
+        "| max diff from predict (N) |"
+    )
     print("|---|---|---:|---:|---:|---:|---:|")
     with tempfile.TemporaryDirectory() as folder:
         for name in POLICIES:
