@@ -103,9 +103,11 @@ def test_mpc_validation_table_is_what_the_sweep_gives():
     # every return of the table (16 rows, 26 settings), on the sweep's 20 validation roads;
     # and its claim that no box QP went to OSQP in any of them
     from agents.controllers.mpc import MPC
+    from experiments.mpc_validation import _Timed
 
     rows = _table((DOCS / "mpc.md").read_text(), "| controller | formulation, horizon |")
     assert len(rows) == 16
+    solves = {}
     for row in rows:
         settings = _validation_settings(row)
         printed = _numbers(row[4])
@@ -115,9 +117,19 @@ def test_mpc_validation_table_is_what_the_sweep_gives():
                 policy = Skyhook() if kind == "sky-hook" else ClippedLQR()
             else:
                 policy = MPC(preview=kind == "preview", **kw)
-            r = evaluate(policy, n_roads=20, seed=VALIDATION_SEED)
+            timed = _Timed(policy)
+            r = evaluate(timed, n_roads=20, seed=VALIDATION_SEED)
             assert text == f"{r['mean_return']:.1f}", (row, kw, r["mean_return"])
             assert getattr(policy, "fallbacks", 0) == 0, (row, kw)
+            default = {"formulation": "sqp", "horizon": 10 if kind == "causal" else 40,
+                       "r_force": 1.0, "stage_cost": "mean", "terminal": "passive"}  # fmt: skip
+            if kw is not None and {k: v for k, v in kw.items() if k != "sign_start"} == default:
+                key = (kind, kw.get("sign_start", "default"))
+                solves[key] = getattr(policy, "qp_solves", 0) / (timed.calls * 20)
+    # "1.24 vs 1.08 and 1.87 vs 1.54 per decision" (the first sign guess, under the table)
+    published = {("causal", "passive"): "1.24", ("causal", "default"): "1.08",
+                 ("preview", "passive"): "1.87", ("preview", "default"): "1.54"}  # fmt: skip
+    assert {k: f"{solves[k]:.2f}" for k in published} == published
 
 
 # --- docs/mpc.md: model mismatch (python -m benchmarks.mpc_benchmark, tables 2 and 3) -------
@@ -271,12 +283,16 @@ def test_the_prediction_table_is_what_the_experiment_prints():
             assert rows[h][2 * column : 2 * column + 2] == expected, (h, column, expected)
 
 
-CAR_CELL_ROWS = {"masses ×1.2": "mass x1.2", "stiffnesses ×1.2": "stiffness x1.2"}
+CAR_CELL_ROWS = {
+    "masses ×0.8": "mass x0.8",
+    "masses ×1.2": "mass x1.2",
+    "stiffnesses ×0.8": "stiffness x0.8",
+    "stiffnesses ×1.2": "stiffness x1.2",
+}
 
 
 def test_the_late_damper_car_cells_are_what_the_experiment_prints():
-    # the two rows of the 4 (masses and stiffnesses x1.2) that hold the cells worse than
-    # sky-hook, every column: python -m experiments.prediction --car-cells --horizons 0 6
+    # every cell: python -m experiments.prediction --car-cells --horizons 0 6
     from agents.controllers.compensation import StatePredictor
     from experiments.prediction import damper_cells
     from experiments.road_sampling import margin, per_road_squares
@@ -347,3 +363,51 @@ def test_the_other_lags_table_is_what_the_experiment_prints():
             got.append(" / ".join(f"{m:+.2f}" for m in full))
         got.append(f"{score(full, subset_margins(mine, sky, picks))[0]:.2f}")
         assert row[1:4] == got, (row[0], row[1:4], got)
+
+
+def test_the_mpc_decision_time_tables_counts_are_what_the_benchmark_counts():
+    # the deterministic columns of docs/mpc.md's decision-time table (QP solves per decision,
+    # budget hits, OSQP fallbacks over python -m benchmarks.mpc_speed's 10 000 single-car
+    # decisions); its times are wall times and not compared
+    from agents.controllers.mpc import MPC
+    from benchmarks.mpc_speed import SETTINGS, observations
+
+    rows = _table((DOCS / "mpc.md").read_text(), "| setting | one car, median (ms) |")
+    labels = {  # the table's row -> the benchmark's setting
+        "MPC() (causal, SQP, h = 10)": "causal, sqp, h=10 (MPC())",
+        "MPC(preview=True) (SQP, h = 40)": "preview, sqp, h=40 (MPC(preview=True))",
+        "causal, clipped": "causal, clipped",
+        "preview, clipped, h = 40": "preview, clipped, h=40",
+        'MPC(solver="osqp")': "causal, sqp, h=10, OSQP",
+        'MPC(preview=True, solver="osqp")': "preview, sqp, h=40, OSQP",
+    }
+    assert [r[0] for r in rows] == list(labels)
+    single = observations(1, 10_000)[:, 0]
+    for row in rows:
+        mpc = MPC(**SETTINGS[labels[row[0]]])
+        width = 9 + (mpc.preview_points if mpc.preview else 0)
+        for o in single[:20]:  # the benchmark's warm-up
+            mpc.predict(o[:width])
+        mpc.qp_solves = mpc.budget_hits = mpc.fallbacks = 0
+        for o in single:
+            mpc.predict(o[:width])
+        solves = f"{mpc.qp_solves / len(single):.2f}" if mpc.qp_solves else "0"
+        assert row[5:8] == [solves, str(mpc.budget_hits), str(mpc.fallbacks)], row[0]
+
+
+def test_the_learned_rows_of_the_mpc_evaluation_table_are_what_the_benchmark_gives():
+    # the two rows tests/test_mpc.py's recomputation of this table leaves out, every column
+    # but the gap closed (the bound's optimisation takes minutes without its cache):
+    # python -m benchmarks.mpc_benchmark, first table
+    text = (DOCS / "mpc.md").read_text()
+    section = _section(text, "## Results on the evaluation roads")
+    rows = {r[0]: r[1:] for r in _table(section, "| policy | body acc |")}
+    pair = {"preview": load_pretrained("preview"), "generalist": load_pretrained("generalist")}
+    by = {r["policy"]: r for r in compare({"skyhook": Skyhook(), **pair}, n_roads=20)}
+    sky = by["skyhook"]
+    for name in pair:
+        r, cells = by[name], rows[f'load_pretrained("{name}")']
+        cost = 100 * (r["mean_return"] / sky["mean_return"] - 1)
+        expected = [f"{p:+.1f}" for p in _pct(r, sky, METRICS)]
+        expected.append(f"{r['mean_return']:.1f} ({cost:+.1f} %)")
+        assert cells[:4] == expected, (name, cells, expected)
