@@ -1,5 +1,5 @@
-"""Tables of docs/mpc.md, docs/results.md and docs/sim_to_real.md, recomputed by the commands
-printed next to them (slow tier: ``pytest -m slow``).
+"""Tables of docs/mpc.md, docs/results.md, docs/sim_to_real.md and docs/sensors.md, recomputed
+by the commands printed next to them (slow tier: ``pytest -m slow``).
 
 Every quantity here is a deterministic computation (seeded roads, deterministic controllers,
 one thread), so each published cell must equal the recomputed value formatted at the
@@ -411,3 +411,18 @@ def test_the_learned_rows_of_the_mpc_evaluation_table_are_what_the_benchmark_giv
         expected = [f"{p:+.1f}" for p in _pct(r, sky, METRICS)]
         expected.append(f"{r['mean_return']:.1f} ({cost:+.1f} %)")
         assert cells[:4] == expected, (name, cells, expected)
+
+
+def test_the_sensor_error_and_fault_tables_are_what_the_benchmark_prints():
+    # docs/sensors.md's estimation errors (python -m benchmarks.partial_observability --only
+    # errors) and faults (--only faults) tables, every cell; and its standard table, which is
+    # the README's (recomputed by tests/test_headline_numbers.py)
+    from benchmarks.partial_observability import errors, faults, markdown
+
+    doc = (DOCS / "sensors.md").read_text()
+    readme = (DOCS.parent / "README.md").read_text()
+    header = "| policy | observes |"
+    assert _table(doc, header) == _table(readme, header)
+    printed = markdown({"errors": errors(20, EVAL_SEED), "faults": faults(20, EVAL_SEED)})
+    for header in ("| cell | KF body_vel |", "| policy | return, no faults |"):
+        assert _table(doc, header) == _table(printed, header), header
