@@ -38,7 +38,8 @@ def _table(text: str, header: str) -> list[list[str]]:
     for line in lines[start + 2 :]:
         if not line.strip().startswith("|"):
             break
-        rows.append([_clean(c) for c in line.strip().strip("|").split("|")])
+        cells = re.split(r"(?<!\\)\|", line.strip().strip("|"))  # not at escaped pipes
+        rows.append([_clean(c) for c in cells])
     return rows
 
 
@@ -426,3 +427,22 @@ def test_the_sensor_error_and_fault_tables_are_what_the_benchmark_prints():
     printed = markdown({"errors": errors(20, EVAL_SEED), "faults": faults(20, EVAL_SEED)})
     for header in ("| cell | KF body_vel |", "| policy | return, no faults |"):
         assert _table(doc, header) == _table(printed, header), header
+
+
+def test_the_bump_table_is_what_the_bump_test_gives():
+    # docs/results.md's bump table, every cell (python train.py evaluate's bump row): peaks at
+    # the decimals printed; settling times, multiples of the 5 ms period, to the millisecond
+    from agents.controllers.baselines import Passive
+    from agents.evaluation.scenarios import bump_test
+
+    text = _section((DOCS / "results.md").read_text(), "## Bump")
+    rows = {r[0].split(" (")[0]: r[1:] for r in _table(text, "| | passive |")}
+    policies = [Passive(), Skyhook(), load_pretrained(), load_pretrained("specialist")]
+    scores = [bump_test(p) for p in policies]
+    peaks = [
+        _as_printed(p, s["peak_body_acc"])
+        for p, s in zip(rows["peak body acceleration"], scores, strict=True)
+    ]
+    assert rows["peak body acceleration"] == peaks
+    settling = [round(s["settling_time"], 3) for s in scores]
+    assert [float(t) for t in rows["settling time"]] == settling, settling
