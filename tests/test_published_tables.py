@@ -446,3 +446,28 @@ def test_the_bump_table_is_what_the_bump_test_gives():
     assert rows["peak body acceleration"] == peaks
     settling = [round(s["settling_time"], 3) for s in scores]
     assert [float(t) for t in rows["settling time"]] == settling, settling
+
+
+def test_the_mpc_pages_quoted_design_numbers_are_what_the_sweep_prints(capsys):
+    # docs/mpc.md, "Formulation" and "The causal road expectation": the first table and the
+    # second line of python -m experiments.mpc_validation, and the zero-road-velocity return
+    from agents.controllers.mpc import MPC
+    from experiments.mpc_validation import SETTINGS, elevation_estimate, lqr_limit
+
+    text = (DOCS / "mpc.md").read_text().replace("\n", " ")
+    lqr_limit()
+    elevation_estimate()
+    out = capsys.readouterr().out
+    limits = {r[0]: r[1:] for r in _table(out, "| control period (ms) |")}
+    assert f"is {float(limits['5'][0]):.2f} (sampled) and {float(limits['5'][1]):.2f}" in text
+    assert f"({limits['0.1'][0]} and {limits['0.1'][1]} at 0.1 ms;" in text, limits
+    numbers = re.findall(r"\d+\.\d+", out.split("\n\n")[-2])
+    y, y_hat, share, drift = numbers
+    assert f"explains {share} % of the elevation's variance" in text
+    assert f"(RMS of `y_hat` {y_hat} mm" in text and f"against {y} mm for `y`)" in text
+    assert f"drift `a y_hat` is {drift} mm/s RMS" in text
+    zero = [kw for kind, kw in SETTINGS if kind == "causal" and "road_expectation" in kw]
+    zero = [kw for kw in zero if kw["terminal"] == "passive" and kw["horizon"] == 20]
+    assert len(zero) == 1
+    r = evaluate(MPC(**zero[0]), n_roads=20, seed=VALIDATION_SEED)["mean_return"]
+    assert f"against −{-r:.1f} with zero road velocity" in text, r
