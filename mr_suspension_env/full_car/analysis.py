@@ -27,13 +27,16 @@ OUTPUTS = (
     "roll_acc",
     *(f"tire_load_{c}" for c in ("FL", "FR", "RL", "RR")),
     *(f"susp_defl_{c}" for c in ("FL", "FR", "RL", "RR")),
+    *(f"susp_vel_{c}" for c in ("FL", "FR", "RL", "RR")),
 )
 
 
 def output_matrices(p: FullCarParams):
     """``(C, D)`` with ``[outputs] = C x + D r`` for the passive car (no MR force), rows
     :data:`OUTPUTS`: body heave, pitch and roll accelerations, each wheel's dynamic tire load
-    ``k1 (w - r)``, each corner's suspension deflection."""
+    ``k1 (w - r)``, each corner's suspension deflection and its rate (the suspension velocity,
+    whose passive RMS times ``c2`` is the passive damper's RMS force: a controller's force
+    scale)."""
     A, _, B_r = state_space(p)
     _, _, _, _, U = matrices(p)
     C = np.zeros((len(OUTPUTS), 2 * NQ))
@@ -44,6 +47,7 @@ def output_matrices(p: FullCarParams):
         C[3 + i, NQ + 3 + i] = k1
         D[3 + i, i] = -k1
         C[7 + i, NQ:] = U[:, i]
+        C[11 + i, :NQ] = U[:, i]
     return C, D
 
 
