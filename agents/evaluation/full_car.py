@@ -25,6 +25,7 @@ from agents.controllers.full_car import (
     PerCornerSHADD,
     PerCornerSkyhook,
 )
+from agents.controllers.full_car_lqr import FullCarClippedLQR
 from agents.seeds import EVAL_SEED, check
 from mr_suspension_env.full_car import FullCarConfig
 from mr_suspension_env.full_car.env import MRFullCarVectorEnv
@@ -53,6 +54,7 @@ def full_car_baselines(params=None) -> dict:
         "ground-hook (per corner)": PerCornerGroundhook(params=params),
         "ADD (per corner)": PerCornerADD(params=params),
         "SH-ADD (per corner)": PerCornerSHADD(params=params),
+        "clipped LQR": FullCarClippedLQR(params=params),
     }
 
 
