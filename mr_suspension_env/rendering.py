@@ -127,7 +127,91 @@ def _zigzag(x: float, y_top: float, y_bottom: float, half_width: float, coils: i
     return pts.ravel().tolist()
 
 
-class Renderer:
+class _Canvas:
+    """What every renderer of the package shares: the frame size, the fonts, centred labels,
+    the MR force's colour legend and the matplotlib window of ``human`` mode. ``u`` is the
+    layout's pixels per design pixel."""
+
+    _title = "MRQuarterCar-v0"
+
+    def __init__(self, human: bool, width: int, height: int, u_of_size) -> None:
+        for name, v in (("width", width), ("height", height)):
+            if int(v) != v or v < 64:
+                raise ValueError(f"{name} must be an integer >= 64 pixels, got {v!r}")
+        self.human = bool(human)
+        self.width, self.height = int(width), int(height)
+        u = u_of_size(self.width, self.height)
+        self._u = u
+        self._font = _load_font(max(8.0, 13.0 * u))
+        self._small = _load_font(max(7.0, 11.0 * u))
+        self._label_size = {}
+        self._fig = None
+        self._image = None
+
+    def _legend(self, d: ImageDraw.ImageDraw) -> None:
+        """The colour scale of the MR force and the scale note, at the frame's top right."""
+        u = self._u
+        x1 = self.width - 8.0 * u
+        x0 = x1 - 110.0 * u
+        y0, y1 = 8.0 * u, 18.0 * u
+        n = max(2, int(x1 - x0))
+        for i in range(n):
+            d.line(
+                [(x0 + i, y0), (x0 + i, y1)],
+                fill=mr_colour(FULL_COLOUR_FORCE * i / (n - 1)),
+            )
+        d.rectangle([x0, y0, x1, y1], outline=INK)
+        d.text((x0, y1 + 2 * u), "|F_MR|  0", font=self._small, fill=INK)
+        kn = f"{FULL_COLOUR_FORCE / 1000:g} kN"
+        d.text((x1 - self._size(kn, self._small)[0], y1 + 2 * u), kn, font=self._small, fill=INK)
+        note = f"vertical x{VERTICAL_EXAGGERATION:g}"
+        d.text(
+            (x1 - self._size(note, self._small)[0], y1 + 16 * u), note, font=self._small, fill=INK
+        )
+
+    def _size(self, text: str, font) -> tuple[float, float, float]:
+        """``(width, height, top offset)`` of a label, cached: labels are drawn every frame and
+        centring them by hand works with the bitmap fallback font too (no anchors there)."""
+        key = (text, id(font))
+        if key not in self._label_size:
+            left, top, right, bottom = font.getbbox(text)
+            self._label_size[key] = (right - left, bottom - top, top)
+        return self._label_size[key]
+
+    def _label(self, d: ImageDraw.ImageDraw, cx: float, cy: float, text: str, fill, font=None):
+        font = font or self._font
+        w, h, top = self._size(text, font)
+        d.text((cx - w / 2, cy - h / 2 - top), text, font=font, fill=fill)
+
+    def _show(self, frame: np.ndarray) -> None:
+        import matplotlib.pyplot as plt  # only here: rgb_array use must not need a GUI stack
+
+        if self._fig is None or not plt.fignum_exists(self._fig.number):
+            plt.ion()
+            dpi = 100
+            self._fig = plt.figure(figsize=(self.width / dpi, self.height / dpi), dpi=dpi)
+            ax = self._fig.add_axes((0, 0, 1, 1))
+            ax.set_axis_off()
+            self._image = ax.imshow(frame)
+            manager = self._fig.canvas.manager
+            if manager is not None:
+                manager.set_window_title(self._title)
+            plt.show(block=False)
+        else:
+            self._image.set_data(frame)
+        plt.pause(1 / 50)  # the env's render_fps; also lets the GUI process its events
+
+    def close(self) -> None:
+        """Close the window of ``human`` mode, if open (no-op otherwise)."""
+        if self._fig is not None:
+            import matplotlib.pyplot as plt
+
+            plt.close(self._fig)
+            self._fig = None
+            self._image = None
+
+
+class Renderer(_Canvas):
     """Draws frames of one quarter car; used by ``MRQuarterCarEnv.render()``.
 
     Parameters
@@ -157,66 +241,24 @@ class Renderer:
         width: int = 480,
         height: int = 480,
     ) -> None:
-        for name, v in (("width", width), ("height", height)):
-            if int(v) != v or v < 64:
-                raise ValueError(f"{name} must be an integer >= 64 pixels, got {v!r}")
+        super().__init__(human, width, height, lambda w, h: min(w, h) / _DESIGN)
         self.params = params
-        self.human = bool(human)
-        self.width, self.height = int(width), int(height)
-        u = min(self.width, self.height) / _DESIGN
-        self._u = u
+        u = self._u
         self.px_per_m = min(self.width, self.height) / (2.0 * HALF_WINDOW)
         self.vertical_px_per_m = VERTICAL_EXAGGERATION * self.px_per_m
         self._x_tire = _TIRE_X_FRACTION * self.width - 40.0 * u
         self._y0 = 0.5 * (self.height - _DESIGN * u)  # centres the design vertically
-        self._font = _load_font(max(8.0, 13.0 * u))
-        self._small = _load_font(max(7.0, 11.0 * u))
-        self._label_size = {}
         self._background = self._make_background()
         # Road sampled every few pixels: smooth enough, and a short point list keeps it fast.
         step = max(2.0, 4.0 * u)
         self._road_cols = np.arange(0.0, self.width + step, step)
-        self._fig = None
-        self._image = None
 
     # -- static parts ---------------------------------------------------------------------
     def _make_background(self) -> Image.Image:
         """Sky with the colour legend of the MR force and the scale note, drawn once."""
         img = Image.new("RGB", (self.width, self.height), SKY_COLOUR)
-        d = ImageDraw.Draw(img)
-        u = self._u
-        x1 = self.width - 8.0 * u
-        x0 = x1 - 110.0 * u
-        y0, y1 = 8.0 * u, 18.0 * u
-        n = max(2, int(x1 - x0))
-        for i in range(n):
-            d.line(
-                [(x0 + i, y0), (x0 + i, y1)],
-                fill=mr_colour(FULL_COLOUR_FORCE * i / (n - 1)),
-            )
-        d.rectangle([x0, y0, x1, y1], outline=INK)
-        d.text((x0, y1 + 2 * u), "|F_MR|  0", font=self._small, fill=INK)
-        kn = f"{FULL_COLOUR_FORCE / 1000:g} kN"
-        d.text((x1 - self._size(kn, self._small)[0], y1 + 2 * u), kn, font=self._small, fill=INK)
-        note = f"vertical x{VERTICAL_EXAGGERATION:g}"
-        d.text(
-            (x1 - self._size(note, self._small)[0], y1 + 16 * u), note, font=self._small, fill=INK
-        )
+        self._legend(ImageDraw.Draw(img))
         return img
-
-    def _size(self, text: str, font) -> tuple[float, float, float]:
-        """``(width, height, top offset)`` of a label, cached: labels are drawn every frame and
-        centring them by hand works with the bitmap fallback font too (no anchors there)."""
-        key = (text, id(font))
-        if key not in self._label_size:
-            left, top, right, bottom = font.getbbox(text)
-            self._label_size[key] = (right - left, bottom - top, top)
-        return self._label_size[key]
-
-    def _label(self, d: ImageDraw.ImageDraw, cx: float, cy: float, text: str, fill, font=None):
-        font = font or self._font
-        w, h, top = self._size(text, font)
-        d.text((cx - w / 2, cy - h / 2 - top), text, font=font, fill=fill)
 
     # -- one frame ------------------------------------------------------------------------
     def _road_heights(self, road, road_index, metres_per_sample, cols):
@@ -370,30 +412,3 @@ class Renderer:
             return frame
         self._show(frame)
         return None
-
-    def _show(self, frame: np.ndarray) -> None:
-        import matplotlib.pyplot as plt  # only here: rgb_array use must not need a GUI stack
-
-        if self._fig is None or not plt.fignum_exists(self._fig.number):
-            plt.ion()
-            dpi = 100
-            self._fig = plt.figure(figsize=(self.width / dpi, self.height / dpi), dpi=dpi)
-            ax = self._fig.add_axes((0, 0, 1, 1))
-            ax.set_axis_off()
-            self._image = ax.imshow(frame)
-            manager = self._fig.canvas.manager
-            if manager is not None:
-                manager.set_window_title("MRQuarterCar-v0")
-            plt.show(block=False)
-        else:
-            self._image.set_data(frame)
-        plt.pause(1 / 50)  # the env's render_fps; also lets the GUI process its events
-
-    def close(self) -> None:
-        """Close the window of ``human`` mode, if open (no-op otherwise)."""
-        if self._fig is not None:
-            import matplotlib.pyplot as plt
-
-            plt.close(self._fig)
-            self._fig = None
-            self._image = None
