@@ -17,7 +17,7 @@ from gymnasium.vector.utils import batch_space
 from ..layout import layout
 from ..params import RoadParams
 from ..sensors import SensorBank
-from ..validation import finite_array, integer, real
+from ..validation import choice, finite_array, integer, real
 from . import core
 from .config import FullCarConfig
 from .params import CORNERS
@@ -322,17 +322,19 @@ class MRFullCarEnv(_Shared, gym.Env):
     from ``spawn_key=(i,)``.
     """
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 200}
 
     def __init__(
         self, config: FullCarConfig | None = None, render_mode: str | None = None, **kwargs
     ):
-        if render_mode is not None:
-            raise ValueError(f"render_mode must be None, got {render_mode!r}")
+        render_mode = choice("render_mode", render_mode, [None, *self.metadata["render_modes"]])
         self._setup(1, config, kwargs)
         self.observation_space = self._single_obs_space
         self.action_space = self._single_act_space
-        self.render_mode = None
+        # the control rate: a recorded video plays in real time (as MRQuarterCar-v0)
+        self.metadata = dict(self.metadata, render_fps=1.0 / self.config.control_dt)
+        self.render_mode = render_mode
+        self._renderer = None
         self._cars = np.zeros(1, dtype=np.int64)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -344,6 +346,8 @@ class MRFullCarEnv(_Shared, gym.Env):
         self._episode_road(self._cars, options)
         self.sim.reset(self._cars)
         self._sense(self._cars, reset=True)
+        if self.render_mode == "human":
+            self.render()
         return self._observation()[0], self._one_info()
 
     def step(self, action):
@@ -352,6 +356,8 @@ class MRFullCarEnv(_Shared, gym.Env):
         reward = self.sim.step(self._actions(action, 1))
         self._sense(self._cars, reset=False)
         truncated = bool(self.sim.step_index[0] >= self._end_step[0])
+        if self.render_mode == "human":
+            self.render()
         return self._observation()[0], float(reward[0]), False, truncated, self._one_info()
 
     def _one_info(self) -> dict:
@@ -359,6 +365,36 @@ class MRFullCarEnv(_Shared, gym.Env):
         if self.bank is not None:
             info["true_observation"] = self.sim.obs[0].copy()
         return info
+
+    def render(self):
+        """The frame of :class:`mr_suspension_env.full_car.rendering.FullCarRenderer` (side
+        and rear views): an RGB array for ``"rgb_array"``, a window for ``"human"``."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
+            return None
+        from .rendering import FullCarRenderer, track_window
+
+        if self._renderer is None:
+            human = self.render_mode == "human"
+            self._renderer = FullCarRenderer(self.config.params, human=human)
+        sim, O = self.sim, core.OUT
+        tracks, spacing, travelled, ahead = track_window(sim, 0)
+        return self._renderer.draw(
+            state=sim.x[0],
+            tracks=tracks,
+            spacing=spacing,
+            travelled=travelled,
+            road=sim.out[O.road : O.road + 4, 0],
+            mr_force=sim.out[O.mr_force : O.mr_force + 4, 0],
+            time=float(sim.step_index[0]) * self.config.control_dt,
+            speed=float(sim.road_params[0].speed),
+            ahead=ahead,
+        )
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
 
 
 def _one(info: dict) -> dict:
