@@ -73,7 +73,13 @@ def test_relative_model_matches_the_absolute_one_at_random_states():
         np.testing.assert_allclose(A @ _xi_of(p, x, r) + B @ u + G @ rdot, want, atol=1e-8)
         y = Co[:11] @ x + Do[:11] @ r + np.concatenate([B_F[:3] @ u, np.zeros(8)])
         np.testing.assert_allclose(C @ _xi_of(p, x, r) + D @ u, y, rtol=1e-10, atol=1e-8)
-    # the warp: exactly one marginal mode, invisible to u
+    # the warp: s = n^T (d + tire_defl) has s' = -n^T r' (no state, no input) ...
+    n = warp_vector(p)
+    rows = slice(NQ, NQ + 4), slice(NQ + 8, NQ + 12)
+    for M in (A, B):
+        assert np.abs(n @ (M[rows[0]] + M[rows[1]])).max() < 1e-9 * np.abs(M).max()
+    np.testing.assert_allclose(n @ (G[rows[0]] + G[rows[1]]), -n, atol=1e-12)
+    # ... exactly one marginal mode, invisible to u
     eig = np.linalg.eigvals(A)
     assert np.sum(np.abs(eig) < 1e-9) == 1
     assert np.sort(eig.real)[-2] < -0.1
