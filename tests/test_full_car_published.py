@@ -11,16 +11,33 @@ import pytest
 DOC = Path(__file__).resolve().parents[1] / "docs" / "full_car.md"
 
 
-def _published_table() -> tuple[list[str], dict[str, list[str]]]:
+def _tables(text: str) -> list[tuple[list[str], dict[str, list[str]]]]:
+    """Every markdown table of ``text``: (header cells after the first, {row name: cells})."""
+    out, lines = [], text.splitlines()
+    i = 0
+    while i < len(lines):
+        if lines[i].startswith("|") and i + 1 < len(lines) and lines[i + 1].startswith("|---"):
+            header = [c.strip() for c in lines[i].strip("|").split("|")]
+            rows, i = {}, i + 2
+            while i < len(lines) and lines[i].startswith("|"):
+                cells = [c.strip() for c in lines[i].strip("|").split("|")]
+                rows[cells[0]] = cells[1:]
+                i += 1
+            out.append((header[1:], rows))
+        else:
+            i += 1
+    return out
+
+
+def _section(name: str) -> str:
     text = DOC.read_text()
-    block = text[text.index("## Baselines") :]
-    lines = [ln for ln in block.splitlines() if ln.startswith("|")]
-    header = [c.strip() for c in lines[0].strip("|").split("|")]
-    rows = {}
-    for ln in lines[2:]:
-        cells = [c.strip() for c in ln.strip("|").split("|")]
-        rows[cells[0]] = cells[1:]
-    return header[1:], rows
+    start = text.index(name)
+    end = text.find("\n## ", start + 1)
+    return text[start : None if end < 0 else end]
+
+
+def _published_table() -> tuple[list[str], dict[str, list[str]]]:
+    return _tables(_section("## Baselines"))[0]
 
 
 @pytest.mark.slow
@@ -42,3 +59,28 @@ def test_full_car_baseline_table_is_reproduced():
             key = names[label.replace("²", "^2")]
             value = float(re.match(r"-?[\d.]+", cell).group())
             assert f"{rows[name][key]:.4g}" == f"{value:.4g}", (name, label)
+
+
+@pytest.mark.slow
+def test_full_car_measured_road_tables_are_reproduced():
+    """docs/full_car.md's measured-road tables, every cell at its printed digits
+    (``python -m benchmarks.full_car_measured_roads``, 21 s)."""
+    from agents.controllers.full_car import PerCorner
+    from agents.evaluation.full_car import full_car_baselines
+    from agents.training.runs import load_pretrained
+    from benchmarks.full_car_measured_roads import COLUMNS, run, scenarios
+
+    section = _section("## Measured roads and events")
+    names = [ln[4:].strip() for ln in section.splitlines() if ln.startswith("### ")]
+    tables = _tables(section)
+    assert len(names) == len(tables) == len(scenarios())
+    controllers = full_car_baselines()
+    controllers["generalist (per corner)"] = PerCorner(load_pretrained("generalist"), name="g")
+    for case, name, (header, published) in zip(scenarios(), names, tables, strict=True):
+        assert case["name"] == name
+        assert header == [c[1] for c in COLUMNS]
+        assert set(published) == set(controllers)
+        for row, controller in controllers.items():
+            got = run(controller, case)
+            for (key, _, fmt), cell in zip(COLUMNS, published[row], strict=True):
+                assert fmt.format(got[key]) == cell, (name, row, key)
