@@ -94,13 +94,18 @@ class _Shared:
         preview = [f"road_ahead_{p + 1}" for p in range(cfg.n_preview)]
         self.observation_names = (*OBSERVATION_NAMES, *preview)
         self.sensors = None
+        low = -np.inf
         if cfg.observation == "sensors":
             self.sensors = SensorBank(cfg.sensors, num_cars, cfg.control_dt)
-            self.observation_names = SENSOR_OBSERVATION_NAMES
-            self._sensed = np.zeros((num_cars, len(SENSOR_OBSERVATION_NAMES)), np.float32)
+            self.observation_names = cfg.sensors.observation_names
+            self._sensed = np.zeros((num_cars, len(self.observation_names)), np.float32)
             self._sensed_vel = np.zeros((num_cars, 2))
+            # the reception flags (Sensors(flag_invalid=True)) are 0 or 1
+            low = np.full(len(self.observation_names), -np.inf, np.float32)
+            low[len(SENSOR_OBSERVATION_NAMES) :] = 0.0
         n_obs = len(self.observation_names)
-        self._single_obs_space = spaces.Box(-np.inf, np.inf, (n_obs,), np.float32)
+        high = np.inf if np.isscalar(low) else np.where(low == 0.0, 1.0, np.inf).astype(np.float32)
+        self._single_obs_space = spaces.Box(low, high, (n_obs,), np.float32)
         self._single_act_space = spaces.Box(0.0, self.max_yield_force, (1,), np.float32)
 
     def _episode_road(self, options: dict | None):
@@ -125,15 +130,21 @@ class _Shared:
 
         The accelerometers read the mean acceleration over the period just ended, the
         velocity change over ``control_dt`` (a boxcar decimation filter: exact for any
-        motion within the period); at a reset, the acceleration of the instant."""
+        motion within the period); at a reset, or with ``Sensors(sampling="instant")``, the
+        acceleration of the instant. With ``Sensors(flag_invalid=True)`` a dropped-out
+        reading is 0 and its reception flag 0."""
         info, obs = self.sim.info, self.sim.obs
         true = info[_SENSED_ROWS][:, cars].T
         vel = obs[cars][:, _SENSED_VELOCITIES]
-        if not reset:
+        bank = self.sensors
+        if not reset and bank.sensors.sampling == "mean":
             true[:, :2] = (vel - self._sensed_vel[cars]) / self.config.control_dt
         self._sensed_vel[cars] = vel
-        bank = self.sensors
         readings = bank.reset(cars, true) if reset else bank.advance(cars, true)
+        if bank.sensors.flag_invalid:
+            received = ~np.isnan(readings)
+            self._sensed[cars, 4:] = received
+            readings = np.where(received, readings, 0.0)
         self._sensed[cars, :3] = readings
         self._sensed[cars, 3] = info[_core.INFO.commanded_yield_force, cars]
 

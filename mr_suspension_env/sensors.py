@@ -11,7 +11,8 @@ depend on the batch it is in.
 
 Readings, per control period ``k`` (``t_k = k control_dt``):
 
-    reading_k = fault(saturate(quantize(true(t_k - delay) + offset + noise)))
+    reading_k = fault(saturate(quantize((1 + scale) lowpass(true)(t_k - delay)
+                                        + offset + drift t_k + noise)))
 
 ``true`` is the simulated signal: the body and wheel accelerations ``x2''``, ``x1''`` as their
 means over the period that ends at ``t_k`` (the velocity change over ``control_dt``, what an
@@ -34,14 +35,27 @@ from typing import Any
 
 import numpy as np
 
+from .linalg import held_input_discretisation
 from .params import GRAVITY
-from .validation import real
+from .validation import choice, integer, real
 
-__all__ = ["FAULT_KINDS", "SENSOR_NAMES", "SensorBank", "Sensors", "reading_valid"]
+__all__ = [
+    "DEFAULT_FAULT_KINDS",
+    "FAULT_KINDS",
+    "SENSOR_NAMES",
+    "SensorBank",
+    "Sensors",
+    "lowpass_system",
+    "reading_valid",
+]
 
 SENSOR_NAMES = ("body_acc", "wheel_acc", "susp_defl")
 OBSERVATION_NAMES = (*SENSOR_NAMES, "last_command")
-FAULT_KINDS = ("dropout", "freeze", "out_of_range")
+# with Sensors(flag_invalid=True): whether each sensor's frame arrived (1) or dropped out (0)
+FLAG_NAMES = tuple(f"{name}_received" for name in SENSOR_NAMES)
+FAULT_KINDS = ("dropout", "freeze", "out_of_range", "stuck", "offset_step", "ramp")
+DEFAULT_FAULT_KINDS = FAULT_KINDS[:3]  # the kinds drawn unless fault_kinds says otherwise
+SAMPLINGS = ("mean", "instant")
 # A faulty sensor out of range reads this multiple of its range (sign drawn): a short to a
 # supply rail, which no healthy reading reaches.
 OUT_OF_RANGE_READING = 1.5
@@ -70,7 +84,8 @@ class Sensors:
         Full scale, g, in (0, 1e4]: readings saturate at ``±range``.
     bandwidth : float
         The accelerometers' internal low-pass corner, Hz, in (0, 1e5]: sets the noise
-        bandwidth only (its phase lag is within the delay).
+        bandwidth, and with ``lowpass_order`` the filter applied to the signal (by default
+        none: its phase lag is taken to be within the delay).
     defl_resolution_mm : float
         Ride-height quantization step, mm, in [0, 100] (0: none).
     defl_offset_mm : float
@@ -87,8 +102,42 @@ class Sensors:
         Mean duration of a fault, s, in (0, 1e3]: exponential, at least one period.
     fault_kinds : tuple of str
         The kinds drawn (uniformly) for each fault, among ``"dropout"`` (the reading is NaN:
-        no valid frame), ``"freeze"`` (the last reading repeats) and ``"out_of_range"`` (the
-        reading is ±1.5 x the sensor's range). Default all three.
+        no valid frame), ``"freeze"`` (the last reading repeats, bit for bit),
+        ``"out_of_range"`` (the reading is ±1.5 x the sensor's range), ``"stuck"`` (the
+        reading stays at the last one plus fresh noise of the sensor's own per-sample
+        standard deviation, the ride height's one resolution step: a stuck element, not a
+        repeated frame), ``"offset_step"`` (the offset jumps by ``fault_step`` bounds, sign
+        drawn) and ``"ramp"`` (the offset grows at ``fault_ramp`` bounds per second from the
+        fault's start, sign drawn). Default the first three (``DEFAULT_FAULT_KINDS``).
+    fault_step : float
+        Size of an ``"offset_step"`` fault, in offset bounds (``*_offset_*``), in [0, 1e4].
+        Default 6 (0.3 g on the body accelerometer, 6 mm on the ride height).
+    fault_ramp : float
+        Rate of a ``"ramp"`` fault, offset bounds per second, in [0, 1e4]. Default 5.
+    acc_resolution_mg : float
+        Accelerometers' quantization step (one LSB), mg, in [0, 1e4] (0: none, the default).
+    scale_error : float
+        Bound of each sensor's scale-factor (sensitivity) error, a fraction in [0, 0.5]:
+        drawn uniformly in ``[-b, b]`` per sensor and episode; the reading is
+        ``(1 + e)`` times the signal. Default 0.
+    offset_drift : float
+        Bound of each sensor's offset drift rate, offset bounds per second, in [0, 100]:
+        drawn uniformly in ``[-b, b]`` per sensor and episode, the offset then
+        ``offset + rate t``. Default 0.
+    lowpass_order : int
+        The accelerometers' internal low-pass at ``bandwidth`` applied to the signal, in
+        [0, 2]: 0 (default) none (the bandwidth sets the noise only), 1 first order
+        ``1 / (1 + s tau)``, 2 second-order Butterworth; sampled exactly for a signal linear
+        between control instants (first-order hold), so its phase lag is the analogue one.
+    sampling : str
+        ``"mean"`` (default: the accelerometers read the period's mean acceleration) or
+        ``"instant"`` (the acceleration at the instant, as an undecimated sample).
+    flag_invalid : bool
+        Default False: a dropped-out reading is NaN. True: it reads 0 and the observation
+        gets three more entries, ``body_acc_received``, ``wheel_acc_received``,
+        ``susp_defl_received`` (1.0, or 0.0 for a dropout), so that every observation lies
+        in the declared space. Frozen, stuck or out-of-range readings are not flagged: a
+        control unit cannot know them from the frame.
     """
 
     body_acc_noise_ug: float = 150.0
@@ -104,7 +153,15 @@ class Sensors:
     delay: float = 0.005
     fault_rate: float = 0.0
     fault_duration: float = 0.2
-    fault_kinds: tuple[str, ...] = FAULT_KINDS
+    fault_kinds: tuple[str, ...] = DEFAULT_FAULT_KINDS
+    fault_step: float = 6.0
+    fault_ramp: float = 5.0
+    acc_resolution_mg: float = 0.0
+    scale_error: float = 0.0
+    offset_drift: float = 0.0
+    lowpass_order: int = 0
+    sampling: str = "mean"
+    flag_invalid: bool = False
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -122,6 +179,11 @@ class Sensors:
             "delay": (0.0, 1.0, False, "s"),
             "fault_rate": (0.0, 1e3, False, "1/s"),
             "fault_duration": (0.0, 1e3, True, "s"),
+            "fault_step": (0.0, 1e4, False, "offset bounds"),
+            "fault_ramp": (0.0, 1e4, False, "offset bounds/s"),
+            "acc_resolution_mg": (0.0, 1e4, False, "mg"),
+            "scale_error": (0.0, 0.5, False, ""),
+            "offset_drift": (0.0, 100.0, False, "offset bounds/s"),
         }
         for name, (low, high, low_open, unit) in bounds.items():
             value = real(
@@ -143,6 +205,16 @@ class Sensors:
                 f"sensors.fault_kinds must be a non-empty tuple among {FAULT_KINDS}, got {kinds}"
             )
         set_(self, "fault_kinds", kinds)
+        set_(self, "lowpass_order", integer("sensors.lowpass_order", self.lowpass_order, low=0,
+                                            high=2))  # fmt: skip
+        set_(self, "sampling", choice("sensors.sampling", self.sampling, SAMPLINGS))
+        set_(self, "flag_invalid", choice("sensors.flag_invalid", self.flag_invalid,
+                                          [False, True]))  # fmt: skip
+
+    @property
+    def observation_names(self) -> tuple[str, ...]:
+        """The entries of the sensor observation (with the reception flags where asked)."""
+        return (*OBSERVATION_NAMES, *FLAG_NAMES) if self.flag_invalid else OBSERVATION_NAMES
 
     @classmethod
     def coerce(cls, value: Sensors | Mapping[str, Any] | None) -> Sensors:
@@ -193,7 +265,8 @@ class Sensors:
         return round(ratio)
 
     def noise_std(self) -> np.ndarray:
-        """Per-sample noise standard deviation of each sensor (SI: m/s^2, m/s^2, m)."""
+        """Per-sample noise standard deviation of each sensor (SI: m/s^2, m/s^2, m); the
+        accelerometers' quantization is not included (see :meth:`measurement_variance`)."""
         band = math.sqrt(math.pi / 2.0 * self.bandwidth)
         ug = 1e-6 * GRAVITY
         return np.array(
@@ -226,7 +299,42 @@ class Sensors:
         quantization's ``step^2 / 12``), SI: what a Kalman filter takes as ``R``."""
         var = self.noise_std() ** 2
         var[2] += (1e-3 * self.defl_resolution_mm) ** 2 / 12.0
+        if self.acc_resolution_mg > 0.0:
+            var[:2] += (1e-3 * GRAVITY * self.acc_resolution_mg) ** 2 / 12.0
         return var
+
+    def resolutions(self) -> np.ndarray:
+        """Quantization steps (SI; 0: none)."""
+        acc = 1e-3 * GRAVITY * self.acc_resolution_mg
+        return np.array([acc, acc, 1e-3 * self.defl_resolution_mm])
+
+
+def lowpass_system(order: int, bandwidth: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The accelerometers' low-pass at ``bandwidth`` Hz as ``x' = A x + B u``, ``y = C x``:
+    order 1 ``1 / (1 + s tau)`` (``tau = 1 / (2 pi bandwidth)``), order 2 the Butterworth
+    ``w^2 / (s^2 + sqrt(2) w s + w^2)``."""
+    w = 2.0 * math.pi * bandwidth
+    if order == 1:
+        return np.array([[-w]]), np.array([w]), np.array([1.0])
+    if order == 2:
+        return (
+            np.array([[0.0, 1.0], [-w * w, -math.sqrt(2.0) * w]]),
+            np.array([0.0, w * w]),
+            np.array([1.0, 0.0]),
+        )
+    raise ValueError(f"lowpass order must be 1 or 2, got {order!r}")
+
+
+def _first_order_hold(order: int, bandwidth: float, dt: float):
+    """Exact sampling of :func:`lowpass_system` for an input linear between samples:
+    ``x_k = Phi x_{k-1} + g0 u_{k-1} + g1 u_k``."""
+    A, B, C = lowpass_system(order, bandwidth)
+    # the input and its slope [u, s] with u' = s, s' = 0 over the period (Van Loan)
+    Phi, Gam = held_input_discretisation(
+        A, np.stack([B, np.zeros_like(B)], axis=1), dt, np.array([[0.0, 1.0], [0.0, 0.0]])
+    )
+    g1 = Gam[:, 1] / dt
+    return Phi, Gam[:, 0] - g1, g1, C
 
 
 def reading_valid(readings: np.ndarray, ranges: np.ndarray) -> np.ndarray:
@@ -241,7 +349,9 @@ class SensorBank:
     """The sensors of ``n`` cars: offsets, delay lines, noise and faults, car by car.
 
     Each car draws from its own numpy Generator (seeded with the car's other streams), in
-    chunks of control periods; a car's readings depend only on its own seed and steps.
+    chunks of control periods; a car's readings depend only on its own seed and steps. The
+    options of :class:`Sensors` draw from the same stream only when they are on, after the
+    defaults' draws, so that the default readings do not depend on them.
     """
 
     def __init__(self, sensors: Sensors, n: int, control_dt: float) -> None:
@@ -253,11 +363,16 @@ class SensorBank:
         self.offset_bound = sensors.offset_bound()
         self.ranges = sensors.ranges()
         self.resolution = 1e-3 * sensors.defl_resolution_mm
+        self.resolutions = sensors.resolutions()
         self.fault_p = 1.0 - math.exp(-sensors.fault_rate * control_dt)
         self.fault_steps = sensors.fault_duration / control_dt  # mean, in periods
         self.kinds = np.array([FAULT_KINDS.index(k) for k in sensors.fault_kinds])
+        # a stuck sensor's noise: its own, the ride height's one resolution step
+        self.stuck_std = np.where(self.noise_std > 0.0, self.noise_std, self.resolutions)
         self.gens: list[np.random.Generator | None] = [None] * self.n
         self.offset = np.zeros((self.n, 3))
+        self.scale = np.ones((self.n, 3))
+        self.drift = np.zeros((self.n, 3))  # offset change per period
         # delay line: the last delay + 1 true samples, slot t % (delay + 1)
         self.history = np.zeros((self.delay + 1, self.n, 3))
         self.count = np.zeros(self.n, dtype=np.int64)  # samples taken this episode
@@ -266,8 +381,14 @@ class SensorBank:
         self.used = np.full(self.n, _CHUNK, dtype=np.int64)
         self.fault_left = np.zeros((self.n, 3), dtype=np.int64)  # periods of fault to go
         self.fault_kind = np.zeros((self.n, 3), dtype=np.int64)
-        self.fault_value = np.zeros((self.n, 3))  # what a faulty sensor reads
+        self.fault_age = np.zeros((self.n, 3), dtype=np.int64)  # periods since it started
+        self.fault_value = np.zeros((self.n, 3))  # what a faulty sensor reads (or adds)
         self.last = np.zeros((self.n, 3))  # last delivered readings
+        self.lowpass = None
+        if sensors.lowpass_order > 0:
+            self.lowpass = _first_order_hold(sensors.lowpass_order, sensors.bandwidth, control_dt)
+            self.lp_state = np.zeros((self.n, 2, sensors.lowpass_order))
+            self.lp_input = np.zeros((self.n, 2))
 
     def seed(self, cars, generators) -> None:
         """Streams of ``cars``: a Generator of their own, drawn from each car's Generator."""
@@ -289,16 +410,44 @@ class SensorBank:
         d[:, 3:] = gen.random((_CHUNK, 12))
         self.used[car] = 0
 
+    def _filtered(self, cars: np.ndarray, true: np.ndarray, reset: bool) -> np.ndarray:
+        """The accelerometers' signal through their low-pass (where asked): at a reset its
+        steady state for the present signal, then one exact first-order-hold sample."""
+        if self.lowpass is None:
+            return true
+        Phi, g0, g1, C = self.lowpass
+        u = true[:, :2]
+        if reset:
+            x = np.zeros((len(cars), 2, len(C)))
+            x[..., 0] = u  # at rest: y = u, y' = 0
+        else:
+            x = (
+                self.lp_state[cars] @ Phi.T
+                + self.lp_input[cars][..., None] * g0
+                + u[..., None] * g1
+            )
+        self.lp_state[cars], self.lp_input[cars] = x, u
+        out = true.copy()
+        out[:, :2] = x @ C
+        return out
+
     def reset(self, cars: np.ndarray, true: np.ndarray) -> np.ndarray:
         """New episodes for ``cars`` whose true signals now are ``true`` (len(cars), 3):
-        offsets drawn, the delay line filled with the present (the car is taken to have sat
-        in this state), no fault. Returns the readings (len(cars), 3)."""
+        offsets (and the options' scale factors and drift rates) drawn, the delay line filled
+        with the present (the car is taken to have sat in this state), no fault. Returns the
+        readings (len(cars), 3)."""
         cars = np.asarray(cars, dtype=np.int64)
+        s = self.sensors
         for car in cars:
             gen = self.gens[int(car)]
             self.offset[car] = (2.0 * gen.random(3) - 1.0) * self.offset_bound
+            if s.scale_error > 0.0:
+                self.scale[car] = 1.0 + (2.0 * gen.random(3) - 1.0) * s.scale_error
+            if s.offset_drift > 0.0:
+                rate = (2.0 * gen.random(3) - 1.0) * s.offset_drift * self.offset_bound
+                self.drift[car] = rate * self.control_dt
             self._refill(int(car))
-        self.history[:, cars] = true
+        self.history[:, cars] = self._filtered(cars, true, reset=True)
         self.count[cars] = 0
         self.fault_left[cars] = 0
         return self._deliver(cars)
@@ -308,8 +457,17 @@ class SensorBank:
         deliver the readings of ``delay`` periods ago (len(cars), 3)."""
         cars = np.asarray(cars, dtype=np.int64)
         self.count[cars] += 1
-        self.history[self.count[cars] % (self.delay + 1), cars] = true
+        slot = self.count[cars] % (self.delay + 1)
+        self.history[slot, cars] = self._filtered(cars, true, reset=False)
         return self._deliver(cars)
+
+    def _finish(self, x: np.ndarray) -> np.ndarray:
+        """Quantize and saturate (in place)."""
+        if self.resolution > 0.0:
+            x[:, 2] = np.round(x[:, 2] / self.resolution) * self.resolution
+        if self.resolutions[0] > 0.0:
+            x[:, :2] = np.round(x[:, :2] / self.resolutions[0]) * self.resolutions[0]
+        return np.clip(x, -self.ranges, self.ranges)
 
     def _deliver(self, cars: np.ndarray) -> np.ndarray:
         for car in cars[self.used[cars] >= _CHUNK]:
@@ -318,17 +476,24 @@ class SensorBank:
         self.used[cars] += 1
         slot = (self.count[cars] - self.delay) % (self.delay + 1)
         true = self.history[slot, cars]
+        s = self.sensors
+        if s.scale_error > 0.0:
+            true = true * self.scale[cars]
         x = true + self.offset[cars] + self.noise_std * d[:, :3]
-        if self.resolution > 0.0:
-            x[:, 2] = np.round(x[:, 2] / self.resolution) * self.resolution
-        x = np.clip(x, -self.ranges, self.ranges)
+        if s.offset_drift > 0.0:
+            x = x + self.drift[cars] * self.count[cars][:, None]
+        raw = x.copy() if self.fault_p > 0.0 else x
+        x = self._finish(x)
         if self.fault_p > 0.0:
-            x = self._faults(cars, x, d)
+            x = self._faults(cars, x, raw, d)
         self.last[cars] = x
         return x
 
-    def _faults(self, cars: np.ndarray, x: np.ndarray, d: np.ndarray) -> np.ndarray:
+    def _faults(self, cars: np.ndarray, x: np.ndarray, raw: np.ndarray, d: np.ndarray):
+        """Faults on the healthy readings ``x`` (``raw``: before quantization and
+        saturation)."""
         left, kind, value = self.fault_left[cars], self.fault_kind[cars], self.fault_value[cars]
+        age = self.fault_age[cars] + 1
         start = (left == 0) & (d[:, 3:6] < self.fault_p)
         if start.any():
             # exponential duration of mean fault_steps, at least one period
@@ -337,14 +502,30 @@ class SensorBank:
                 np.minimum(len(self.kinds) - 1, (d[:, 9:12] * len(self.kinds))).astype(np.int64)
             ]
             sign = np.where(d[:, 12:15] < 0.5, -1.0, 1.0)
-            rails = OUT_OF_RANGE_READING * self.ranges * sign
-            frozen = self.last[cars]
+            s, bound = self.sensors, self.offset_bound
+            start_value = np.select(
+                [new_kind == 1, new_kind == 2, new_kind == 3, new_kind == 4, new_kind == 5],
+                [
+                    self.last[cars],  # freeze, stuck: the last reading
+                    OUT_OF_RANGE_READING * self.ranges * sign,
+                    self.last[cars],
+                    sign * s.fault_step * bound,  # offset step: added
+                    sign * s.fault_ramp * bound * self.control_dt,  # ramp: added per period
+                ],
+                np.nan,  # dropout
+            )
             left = np.where(start, steps.astype(np.int64), left)
             kind = np.where(start, new_kind, kind)
-            start_value = np.where(new_kind == 1, frozen, np.where(new_kind == 2, rails, np.nan))
             value = np.where(start, start_value, value)
+            age = np.where(start, 1, age)
         faulty = left > 0
         out = np.where(faulty, value, x)
+        if self.kinds.max() >= 3:  # the kinds that act on the signal
+            stuck = self._finish(value + self.stuck_std * d[:, :3])
+            added = self._finish(raw + value * np.where(kind == 5, age, 1))
+            out = np.where(faulty & (kind == 3), stuck, out)
+            out = np.where(faulty & (kind >= 4), added, out)
         self.fault_left[cars] = np.maximum(left - 1, 0)
         self.fault_kind[cars], self.fault_value[cars] = kind, value
+        self.fault_age[cars] = age
         return out

@@ -191,7 +191,7 @@ def test_same_step_autoreset_keeps_the_final_sensor_observation():
         (dict(sensors=dict(delay=0.0025)), "sensors.delay"),
         (dict(sensors=dict(body_acc_noise_ug=-1.0)), "sensors.body_acc_noise_ug"),
         (dict(sensors=dict(defl_range_mm=0.0)), "sensors.defl_range_mm"),
-        (dict(sensors=dict(fault_kinds=("stuck",))), "sensors.fault_kinds"),
+        (dict(sensors=dict(fault_kinds=("jammed",))), "sensors.fault_kinds"),
         (dict(sensors=dict(noise=1.0)), "unknown sensors field"),
         (dict(preview_distance=4.0), "preview_distance"),
         (dict(observation_noise=0.1), "observation_noise"),
