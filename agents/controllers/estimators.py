@@ -23,11 +23,13 @@ An estimator's memory is one float64 array per car, shape ``(N, estimator.memory
 :func:`agents.evaluation.episodes.evaluate` and everywhere a policy goes.
 
 Invalid readings (NaN, outside the sensor's range, or frozen: an accelerometer's reading
-three times the same off its rails, ``freeze_samples`` identical ride heights in a row) never
-enter an estimate: that channel's innovation is zero (the filter
-predicts through), and :class:`Estimated` commands its ``fallback_force`` (default 0 N: the
-damper's off state, the passive car, which is also what an MR damper does when its current is
-cut) until every reading is valid again.
+three times the same off its rails, ``freeze_samples`` identical ride heights in a row,
+:func:`agents.controllers.detection.repeat_validity`) never enter an estimate: that channel's
+innovation is zero (the filter predicts through), and :class:`Estimated` commands its
+``fallback_force`` (default 0 N: the damper's off state, the passive car, which is also what
+an MR damper does when its current is cut) until every reading is valid again. With
+``Estimated(..., detector=FaultDetector())`` stuck readings, offset steps and ramps are
+caught too (:mod:`agents.controllers.detection`).
 """
 
 from __future__ import annotations
@@ -38,10 +40,11 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg
-import scipy.signal
 import scipy.special
 
 from agents.controllers.baselines import Skyhook, float32_cap
+from agents.controllers.detection import FaultDetector, repeat_validity
+from agents.controllers.integrating import IntegratingEstimator
 from mr_suspension_env.layout import OBS, RELATIVE, observation_of_relative
 from mr_suspension_env.linalg import (
     held_input_discretisation,
@@ -51,11 +54,12 @@ from mr_suspension_env.linalg import (
 )
 from mr_suspension_env.params import QuarterCarParams, RoadParams
 from mr_suspension_env.sensors import OBSERVATION_NAMES as SENSOR_NAMES
-from mr_suspension_env.sensors import Sensors, reading_valid
+from mr_suspension_env.sensors import Sensors
 from mr_suspension_env.validation import real
 
 __all__ = [
     "Estimated",
+    "FaultDetector",
     "IntegratingEstimator",
     "KalmanEstimator",
     "integrated_skyhook",
@@ -241,12 +245,13 @@ class KalmanEstimator:
             return np.linalg.solve(H @ P @ H.T + R, H @ P).T
 
         K_inf = None if P_inf is None else gain(P_inf)
-        gains, posts = [], []
+        gains, posts, innov = [], [], []
         P = P0
         for _ in range(max_steps):
             K = gain(P)
             gains.append(K)
             posts.append((eye - K @ H) @ P)
+            innov.append(np.diag(H @ P @ H.T + R))
             if K_inf is not None and np.allclose(K, K_inf, rtol=1e-4, atol=1e-9):
                 break
             if (
@@ -261,7 +266,9 @@ class KalmanEstimator:
         else:
             gains.append(K_inf)
             posts.append((eye - K_inf @ H) @ P_inf)
+            innov.append(np.diag(H @ P_inf @ H.T + R))
         posts = np.array(posts)
+        self.innovation_std = np.sqrt(np.array(innov))  # (step, 2): what a test normalises by
         self.posterior_variance = np.einsum("kii->ki", posts)
         vrel_var = np.einsum("i,kij,j->k", vrel, posts, vrel)
         return np.array(gains), np.sqrt(np.maximum(vrel_var, 0.0)), P_inf
@@ -300,24 +307,27 @@ class KalmanEstimator:
         return cmd + (fy - cmd) * self.lag_mean, cmd + (fy - cmd) * self.lag
 
     def validity(self, readings: np.ndarray, frozen: np.ndarray, last: np.ndarray, freeze: int):
-        """Per channel: finite, in range and not frozen; and the updated counts of repeats.
-        A noisy accelerometer's reading does not repeat exactly, so three identical readings
-        in a row off its rails mark it frozen (a float32 reading may repeat once by chance);
-        the ride height's quantized steps do repeat: ``freeze`` identical readings."""
-        valid = reading_valid(readings, self.ranges)
-        repeat = (readings == last) & (np.abs(readings) < self.ranges)
-        frozen = np.where(repeat, frozen + 1, 0.0)
-        return valid & (frozen < np.array([2.0, 2.0, freeze - 1.0])), frozen
+        """:func:`agents.controllers.detection.repeat_validity` with these sensors' ranges."""
+        return repeat_validity(readings, frozen, last, self.ranges, freeze)
 
     def step(
-        self, mem: np.ndarray, sensed: np.ndarray, freeze_samples: int = 20
+        self,
+        mem: np.ndarray,
+        sensed: np.ndarray,
+        freeze_samples: int = 20,
+        invalid: np.ndarray | None = None,
+        innovations: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """One control period for a batch: memory ``(N, memory_size)`` (updated in place) and
         the sensor observation ``(N, 4)``. Returns ``(estimate, valid)``: the full-state
-        observation ``(N, 9)`` now, and which readings ``(N, 3)`` were valid."""
+        observation ``(N, 9)`` now, and which readings ``(N, 3)`` were valid. ``invalid``
+        (N, 3): readings a detector rejects besides; ``innovations`` (N, 2), if given, gets the
+        normalised innovations (ride height, momentum balance; 0 where not used)."""
         s, fy, cmds, count, frozen, last = self._split(mem)
         readings = sensed[:, :3]
         valid, frozen[:] = self.validity(readings, frozen, last, freeze_samples)
+        if invalid is not None:
+            valid &= ~invalid
         last[:] = readings
         cmds[:, :-1] = cmds[:, 1:].copy()  # cmds[:, 0]: the period the readings end
         cmds[:, -1] = sensed[:, 3]
@@ -338,6 +348,8 @@ class KalmanEstimator:
         innovation = measured - prior @ self.H.T
         innovation[:, 0] = np.where(usable[:, 2], innovation[:, 0], 0.0)
         innovation[:, 1] = np.where(usable[:, :2].all(axis=1), innovation[:, 1], 0.0)
+        if innovations is not None:
+            innovations[:] = innovation / self.innovation_std[k]
         post = prior + np.einsum("nij,nj->ni", self.gains[k], innovation)
         s[:] = post
         fy[:] = fy_now
@@ -371,105 +383,6 @@ def _passive_covariance(Am: np.ndarray, G: np.ndarray, sigma: float) -> np.ndarr
     return stationary_covariance(Am, noise)
 
 
-class IntegratingEstimator:
-    """Body velocity as the band-limited integral of the body accelerometer,
-    ``s / (s + w_h)^2`` (an integrator behind a second-order high-pass at ``highpass`` Hz,
-    which removes the offset and the drift), and the relative velocity ``x2' - x1'`` as the
-    derivative of the ride height through a first-order low-pass at ``lowpass`` Hz,
-    ``s w_l / (s + w_l)``; both sampled by the bilinear transform at ``control_dt``. The
-    other entries of the estimate are NaN: only sky-hook-like laws can use it.
-
-    Parameters
-    ----------
-    highpass : float
-        Hz, in (0, 50]. Default 0.3: chosen on validation roads (``docs/sensors.md``).
-    lowpass : float
-        Hz, in (0, 500]. Default 20.
-    sensors, control_dt
-        As :class:`KalmanEstimator` (only the ranges and the delay are used: the delay is
-        not compensated).
-    """
-
-    def __init__(
-        self,
-        highpass: float = 0.3,
-        lowpass: float = 20.0,
-        sensors: Sensors | Mapping[str, Any] | None = None,
-        control_dt: float = 0.005,
-    ) -> None:
-        self.highpass = real("highpass", highpass, low=0.0, high=50.0, low_open=True)
-        self.lowpass = real("lowpass", lowpass, low=0.0, high=500.0, low_open=True)
-        self.sensors = Sensors.coerce(sensors)
-        self.control_dt = real("control_dt", control_dt, low=0.0, high=1.0, low_open=True)
-        self.delay = self.sensors.delay_periods(self.control_dt)
-        self.ranges = self.sensors.ranges()
-        wh, wl = 2 * math.pi * self.highpass, 2 * math.pi * self.lowpass
-        self._vel = self._discrete(([1.0, 0.0], [1.0, 2 * wh, wh * wh]))
-        self._rel = self._discrete(([wl, 0.0], [1.0, wl]))
-
-    def _discrete(self, tf):
-        A, B, C, D, _ = scipy.signal.cont2discrete(
-            scipy.signal.tf2ss(*tf), self.control_dt, method="bilinear"
-        )
-        return A, B[:, 0], C[0], float(D[0, 0])
-
-    @property
-    def memory_size(self) -> int:
-        return 2 + 1 + 1 + 3 + 3  # filter states, started, frozen counts, last readings
-
-    def initial(self, n: int) -> np.ndarray:
-        mem = np.zeros((int(n), self.memory_size))
-        mem[:, -3:] = np.nan
-        return mem
-
-    validity = KalmanEstimator.validity
-
-    @staticmethod
-    def _filter(
-        system,
-        x: np.ndarray,
-        u: np.ndarray,
-        start: np.ndarray,
-        hold: np.ndarray,
-        steady_start: bool,
-    ):
-        """One sample of a discrete filter for a batch; a car's first sample starts it at
-        rest, or in the steady state of its first input held forever (``steady_start``);
-        held where ``hold``."""
-        A, B, C, D = system
-        steady = np.linalg.solve(np.eye(len(A)) - A, B) if steady_start else 0.0 * B
-        x[:] = np.where(start[:, None], u[:, None] * steady, x)
-        y = x @ C + D * u
-        x[:] = np.where(hold[:, None], x, x @ A.T + u[:, None] * B)
-        return y
-
-    def step(self, mem: np.ndarray, sensed: np.ndarray, freeze_samples: int = 20):
-        """As :meth:`KalmanEstimator.step`."""
-        readings = sensed[:, :3]
-        started, frozen, last = mem[:, 3], mem[:, 4:7], mem[:, 7:10]
-        valid, new_frozen = self.validity(readings, frozen, last, freeze_samples)
-        frozen[:] = new_frozen
-        last[:] = readings
-        out = np.full((len(sensed), N_OBS), np.nan)
-        # an invalid reading holds its filter: its output is the last valid estimate's. The
-        # integrator starts at rest (a steady start would take the car's acceleration at the
-        # reset for an offset and integrate its change into a drift); the ride height's
-        # derivative in the steady state of the first deflection (no start-up kick).
-        for col, entry, xs, system, steady in (
-            (0, OBS.body_vel, slice(0, 2), self._vel, False),
-            (2, OBS.susp_vel, slice(2, 3), self._rel, True),
-        ):
-            ok = valid[:, col]
-            u = np.where(ok, readings[:, col], 0.0)
-            start = (started == 0) & ok
-            out[:, entry] = self._filter(system, mem[:, xs], u, start, ~ok, steady)
-        started[:] = np.where(valid[:, [0, 2]].all(axis=1) | (started > 0), 1.0, 0.0)
-        return out, valid
-
-    def __repr__(self) -> str:
-        return f"IntegratingEstimator(highpass={self.highpass:g}, lowpass={self.lowpass:g})"
-
-
 class Estimated:
     """A full-state controller behind an estimator: a sensor controller with SB3's
     ``predict``.
@@ -482,9 +395,12 @@ class Estimated:
     (``observation="sensors"`` and its sensors, and the inner controller's own).
 
     While any reading is invalid (NaN, out of range, or frozen: an accelerometer reading
-    three times the same, or ``freeze_samples`` identical ride heights) the command is
+    three times the same, or ``freeze_samples`` identical ride heights; with a ``detector``
+    also stuck, or while its innovation tests are in alarm) the command is
     ``fallback_force`` (N, default 0: the damper's off state); it recovers with the first
-    period of valid readings. The command is always finite and in ``[0, Fy_max]``.
+    period of valid readings. The command is always finite and in ``[0, Fy_max]``. The
+    observation may carry the reception flags of ``Sensors(flag_invalid=True)`` (``(7,)``
+    or ``(N, 7)``): a reading flagged 0 is taken as missing.
 
     Parameters
     ----------
@@ -501,6 +417,10 @@ class Estimated:
         Default 20 (0.1 s; its 0.1 mm steps repeat for a few periods at most on a rough
         road). A noisy accelerometer's reading does not repeat: three identical ones in a
         row (off its rails) mark it frozen.
+    detector : FaultDetector or None
+        Default None (the repeat test alone, as shipped). A
+        :class:`agents.controllers.detection.FaultDetector` adds the stuck and innovation
+        tests; its memory travels in ``state`` after the estimator's.
     """
 
     def __init__(
@@ -510,6 +430,7 @@ class Estimated:
         sensors: Sensors | Mapping[str, Any] | None = None,
         fallback_force: float = 0.0,
         freeze_samples: int = 20,
+        detector: FaultDetector | None = None,
     ) -> None:
         if estimator is None:
             params = getattr(controller, "params", None)
@@ -527,6 +448,10 @@ class Estimated:
                 f"freeze_samples must be an integer in [2, 10000], got {freeze_samples!r}"
             )
         self.freeze_samples = int(freeze_samples)
+        if detector is not None and not isinstance(detector, FaultDetector):
+            raise TypeError(f"detector must be a FaultDetector or None, got {detector!r}")
+        self.detector = detector
+        self.memory_size = estimator.memory_size + (0 if detector is None else detector.memory_size)
         inner = dict(getattr(controller, "env_kwargs", None) or {})
         self.env_kwargs = {
             **inner,
@@ -537,24 +462,28 @@ class Estimated:
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         obs = np.asarray(observation, dtype=np.float64)
-        if obs.ndim not in (1, 2) or obs.shape[-1] != N_SENSED:
+        if obs.ndim not in (1, 2) or obs.shape[-1] not in (N_SENSED, N_SENSED + 3):
             raise ValueError(
                 f"observation must be the sensor observation, shape ({N_SENSED},) or "
-                f"(N, {N_SENSED}), got {obs.shape}"
+                f"(N, {N_SENSED}) (or {N_SENSED + 3} with reception flags), got {obs.shape}"
             )
         batch = np.atleast_2d(obs)
+        if batch.shape[1] > N_SENSED:  # reception flags: a reading flagged 0 is missing
+            flags = batch[:, N_SENSED:] > 0.5
+            batch = batch[:, :N_SENSED].copy()
+            batch[:, :3] = np.where(flags, batch[:, :3], np.nan)
         n = len(batch)
         mem, inner = (None, None) if state is None else state
-        if mem is None or mem.shape != (n, self.estimator.memory_size):
-            mem, inner = self.estimator.initial(n), None
+        if mem is None or mem.shape != (n, self.memory_size):
+            mem, inner = self.initial(n), None
         elif episode_start is not None:
             new = np.asarray(episode_start, dtype=bool).reshape(n)
             if new.any():
                 mem = mem.copy()
-                mem[new] = self.estimator.initial(int(new.sum()))
+                mem[new] = self.initial(int(new.sum()))
         else:
             mem = mem.copy()
-        estimate, valid = self.estimator.step(mem, batch, self.freeze_samples)
+        estimate, valid = self._estimate(mem, batch)
         action, inner = self.controller.predict(
             np.nan_to_num(estimate),
             state=inner,
@@ -567,8 +496,29 @@ class Estimated:
         action = fy.astype(np.float32)[:, None]
         return (action[0] if obs.ndim == 1 else action), (mem, inner)
 
+    def initial(self, n: int) -> np.ndarray:
+        """The memory of ``n`` cars at an episode's start: the estimator's, the detector's."""
+        parts = [self.estimator.initial(n)]
+        if self.detector is not None:
+            parts.append(self.detector.initial(n))
+        return np.concatenate(parts, axis=1)
+
+    def _estimate(self, mem: np.ndarray, batch: np.ndarray):
+        """The estimator's step (memory in place) behind the detector, if any: ``(estimate,
+        valid (N, 3))``, every reading of a car in alarm invalid."""
+        if self.detector is None:
+            return self.estimator.step(mem, batch, self.freeze_samples)
+        m = self.estimator.memory_size
+        est_mem, det_mem = mem[:, :m], mem[:, m:]
+        stuck = self.detector.stuck(det_mem, batch[:, :3])
+        nu = np.zeros((len(batch), 2))
+        estimate, valid = self.estimator.step(est_mem, batch, self.freeze_samples, stuck, nu)
+        alarm = self.detector.alarm(det_mem, nu)  # both memories are views of mem
+        return estimate, valid & ~alarm[:, None]
+
     def __repr__(self) -> str:
-        return f"Estimated({self.controller!r}, {self.estimator!r})"
+        det = "" if self.detector is None else f", {self.detector!r}"
+        return f"Estimated({self.controller!r}, {self.estimator!r}{det})"
 
 
 def integrated_skyhook(

@@ -49,7 +49,7 @@ def _kalman_module(estimator, freeze_samples: int):
                 "ranges": est.ranges,
                 "Phi_model": est.Phi_model,
                 "Gamma_model": est.Gamma_model,
-                # the repeats that mark a sensor frozen (KalmanEstimator.validity)
+                # the repeats that mark a sensor frozen (detection.repeat_validity)
                 "freeze": [2.0, 2.0, freeze_samples - 1.0],
             }.items():
                 self.register_buffer(name, f64(value))
@@ -117,6 +117,11 @@ def _sensor_graph_module(policy):
 
     from agents.controllers.baselines import float32_cap
 
+    if getattr(policy, "detector", None) is not None:
+        raise ValueError(
+            "policy.detector must be None for the ONNX export (the graph holds the Kalman "
+            "filter and its repeat test, not the FaultDetector)"
+        )
     kalman = _kalman_module(policy.estimator, policy.freeze_samples)
     inner = graph_module(policy.controller)
     cap = float(float32_cap(policy.max_yield_force))
