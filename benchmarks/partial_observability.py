@@ -13,7 +13,9 @@ Tables (the standard benchmark's 20 evaluation roads, seeds 10000-10019, unless 
 2. **Robustness** (the 11 cells of :func:`agents.evaluation.scenarios.robustness_scenarios`, the
    estimators keeping the nominal car and road): the sensor policy against the Kalman
    sky-hook, body acceleration / tire load / travel RMS in % of the latter's; then the same
-   with twice the sensor noise and twice the delay (``Sensors().scaled(2, 2)``).
+   with twice the sensor noise and twice the delay (``Sensors().scaled(2, 2)``) in the env,
+   the estimators still those of the default sensors (a car's filter is tuned for its
+   nominal parts, not for the degraded ones it meets).
 3. **Estimation errors** per entry, against ``info["true_observation"]`` (RMS error in % of
    the true signal's RMS), under the Kalman sky-hook and the integrated sky-hook, on the
    standard road and in each cell.
@@ -61,11 +63,14 @@ def standard(n_roads: int, seed: int, with_bound: bool) -> list[dict]:
 
 
 def robustness(n_roads: int, seed: int, sensors: Sensors | None) -> dict[str, dict]:
-    pols = sensor_controllers(load_pretrained, sensors)
+    """The robustness cells on the env's ``sensors`` (default the defaults), every estimator
+    tuned for the default sensors: a car's filter is designed for its nominal parts."""
+    pols = sensor_controllers(load_pretrained)
+    env = {} if sensors is None else {"sensors": Sensors.coerce(sensors).as_dict()}
     out = {}
     cells = {"nominal": {}, **{k: v for k, v in robustness_scenarios().items() if k != "nominal"}}
     for label, kwargs in cells.items():
-        out[label] = {name: evaluate(p, n_roads, seed, **kwargs) for name, p in pols.items()}
+        out[label] = {name: evaluate(p, n_roads, seed, **kwargs, **env) for name, p in pols.items()}
     return out
 
 

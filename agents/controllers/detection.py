@@ -16,14 +16,18 @@ Two layers:
     signal moves far more than its noise in a period; a stuck one's increments are noise. The
     channel is invalid while the test fires (the filter predicts through it).
   * **offset steps, ramps, frozen or stuck ride heights**: a two-sided CUSUM on each of the
-    Kalman filter's two normalised innovations (ride height; the car's momentum balance),
-    ``g+ = max(0, g+ + nu - drift)``, ``g- = max(0, g- - nu - drift)``, alarm while either
-    exceeds ``threshold``. On the nominal sensors ``nu`` is white and unit-variance (the
-    filter's own covariance, tested), so the thresholds set the false-alarm rate; a
-    persistent shift ``delta`` (in innovation standard deviations) is found after about
-    ``threshold / (delta - drift)`` periods. While the alarm lasts the command is the
-    fallback; the filter keeps running, and the alarm ends when its innovations are white
-    again.
+    Kalman filter's two innovations (ride height; the car's momentum balance), each divided
+    by the filter's own innovation standard deviation and by a running RMS of itself
+    (``z = nu / r``, ``r^2`` an exponential mean of ``nu^2`` over ``memory`` seconds, from
+    ``scale^2``): ``g+ = max(0, g+ + z - drift)``, ``g- = max(0, g- - z - drift)``, alarm
+    while either exceeds ``threshold``. The running RMS is there because the ride height's
+    innovations are not the filter's claim: 3.5 times it on the class C road the filter
+    models, 1.3 times on class A, 33 times on class E (its road model's roughness is the
+    standard road's), where a fixed normalisation would alarm all the time. A persistent
+    shift ``delta`` (in running RMS) is found after about ``threshold / (delta - drift)``
+    periods; the running RMS then grows with the fault, so a fault that lasts many
+    ``memory`` periods is eventually taken as the new normal. While the alarm lasts the
+    command is the fallback; the filter keeps running.
 
 What neither catches: a scale-factor error of a few per cent, and a drift slower than the
 Kalman filter's own offset walk (``KalmanEstimator.offset_walk``), which the filter follows
@@ -70,57 +74,73 @@ class FaultDetector:
     sensors : Sensors or mapping
         The nominal sensors (their noise floors; default the defaults).
     window : int
-        Increments in the stuck test, in [2, 200]. Default 4 (20 ms).
+        Increments in the stuck test, in [2, 200]. Default 8 (40 ms).
     stuck_ratio : float
         The stuck test fires when the mean square of the last ``window`` increments is below
-        this multiple of the noise floor's, in (0, 1e6]. Default 4.
-    drift : float
-        The CUSUM's allowance per period, innovation standard deviations, in [0, 100].
-        Default 1.
-    threshold : float
-        The CUSUM's alarm level, innovation standard deviations, in (0, 1e6]. Default 15.
+        this multiple of the noise floor's, in (0, 1e6]. Default 3.
+    drift : tuple of float
+        The CUSUMs' allowance per period (ride height, momentum balance), running RMS, each
+        in [0, 100]. Default (2, 1): the ride height's innovations are correlated from period
+        to period (lag-one correlation 0.4), the momentum balance's white.
+    threshold : tuple of float
+        The CUSUMs' alarm levels (ride height, momentum balance), running RMS, each in
+        (0, 1e6]. Default (30, 8.5): 1.5 times the largest values in 200 s of validation
+        driving on nominal sensors (19.7 and 5.5).
+    memory : float
+        Time constant of the innovations' running RMS, s, in (0, 1e4]. Default 2.
+    scale : tuple of float
+        Its start, the innovations' RMS over the filter's claim on nominal sensors and road
+        (validation roads: 3.5 for the ride height, 1.0 for the momentum balance), each in
+        (0, 1e6].
+    control_dt : float
+        The control period, s (default 0.005).
     """
 
     def __init__(
         self,
         sensors: Sensors | Mapping[str, Any] | None = None,
-        window: int = 4,
-        stuck_ratio: float = 4.0,
-        drift: float = 1.0,
-        threshold: float = 15.0,
+        window: int = 8,
+        stuck_ratio: float = 3.0,
+        drift: tuple[float, float] = (2.0, 1.0),
+        threshold: tuple[float, float] = (30.0, 8.5),
+        memory: float = 2.0,
+        scale: tuple[float, float] = (3.5, 1.0),
+        control_dt: float = 0.005,
     ) -> None:
         self.sensors = Sensors.coerce(sensors)
         self.window = integer("window", window, low=2, high=200)
         self.stuck_ratio = real("stuck_ratio", stuck_ratio, low=0.0, high=1e6, low_open=True)
-        self.drift = real("drift", drift, low=0.0, high=100.0)
-        self.threshold = real("threshold", threshold, low=0.0, high=1e6, low_open=True)
+        self.drift = np.array(_pair("drift", drift, 0.0, 100.0, False))
+        self.threshold = np.array(_pair("threshold", threshold, 0.0, 1e6, True))
+        self.memory = real("memory", memory, low=0.0, high=1e4, low_open=True)
+        self.control_dt = real("control_dt", control_dt, low=0.0, high=1.0, low_open=True)
+        self.scale = _pair("scale", scale, 0.0, 1e6, True)
+        self.beta = min(1.0, self.control_dt / self.memory)
         var = self.sensors.noise_std()[:2] ** 2 + self.sensors.resolutions()[:2] ** 2 / 12.0
         self.floor = 2.0 * var  # the mean square of a noise-only increment
         self.ranges = self.sensors.ranges()
 
-    # memory: squared increments (window x 2), last readings (2), periods seen, CUSUM (2 x 2)
+    # memory: squared increments (window x 2), last readings (2), periods seen, CUSUM (2 x 2),
+    # running mean squares of the innovations (2)
     @property
     def memory_size(self) -> int:
-        return 2 * self.window + 2 + 1 + 4
+        return 2 * self.window + 2 + 1 + 4 + 2
 
     def initial(self, n: int) -> np.ndarray:
         mem = np.zeros((int(n), self.memory_size))
         mem[:, 2 * self.window : 2 * self.window + 2] = np.nan
+        mem[:, -2:] = np.square(self.scale)
         return mem
 
     def _split(self, mem: np.ndarray):
         w = 2 * self.window
-        return (
-            mem[:, :w].reshape(-1, self.window, 2),
-            mem[:, w : w + 2],
-            mem[:, w + 2],
-            mem[:, w + 3 :],
-        )
+        inc = mem[:, :w].reshape(-1, self.window, 2)
+        return inc, mem[:, w : w + 2], mem[:, w + 2], mem[:, w + 3 : w + 7], mem[:, w + 7 :]
 
     def stuck(self, mem: np.ndarray, readings: np.ndarray) -> np.ndarray:
         """Update the increments (memory in place) with ``readings`` (N, 3); which channels
         (N, 3) read stuck (the ride height never: its test is the innovations')."""
-        inc, last, seen, _ = self._split(mem)
+        inc, last, seen, _, _ = self._split(mem)
         acc = readings[:, :2]
         d2 = (acc - last) ** 2
         live = np.isfinite(d2) & (np.abs(np.nan_to_num(acc)) < self.ranges[:2])
@@ -140,14 +160,28 @@ class FaultDetector:
     def alarm(self, mem: np.ndarray, innovations: np.ndarray) -> np.ndarray:
         """Update the CUSUMs (memory in place) with the normalised innovations (N, 2); the
         cars (N,) in alarm."""
-        _, _, _, g = self._split(mem)
+        _, _, _, g, ms = self._split(mem)
         nu = np.nan_to_num(innovations)
-        g[:, :2] = np.maximum(0.0, g[:, :2] + nu - self.drift)
-        g[:, 2:] = np.maximum(0.0, g[:, 2:] - nu - self.drift)
-        return (g > self.threshold).any(axis=1)
+        z = nu / np.sqrt(ms)
+        g[:, :2] = np.maximum(0.0, g[:, :2] + z - self.drift)
+        g[:, 2:] = np.maximum(0.0, g[:, 2:] - z - self.drift)
+        # an unused channel's innovation is 0: it leaves the running RMS alone
+        ms[:] = np.where(nu != 0.0, ms + self.beta * (nu * nu - ms), ms)
+        return (g > np.tile(self.threshold, 2)).any(axis=1)
 
     def __repr__(self) -> str:
         return (
             f"FaultDetector(window={self.window}, stuck_ratio={self.stuck_ratio:g}, "
-            f"drift={self.drift:g}, threshold={self.threshold:g})"
+            f"drift={tuple(self.drift.tolist())}, threshold={tuple(self.threshold.tolist())})"
         )
+
+
+def _pair(name: str, value, low: float, high: float, low_open: bool) -> tuple[float, float]:
+    """Two reals (ride height, momentum balance), each validated."""
+    if isinstance(value, str) or not hasattr(value, "__len__") or len(value) != 2:
+        raise ValueError(
+            f"{name} must be two numbers (ride height, momentum balance), got {value!r}"
+        )
+    return tuple(
+        real(f"{name}[{i}]", v, low=low, high=high, low_open=low_open) for i, v in enumerate(value)
+    )
