@@ -143,7 +143,8 @@ def fault_table(
     from the onset to the first fallback, over the roads where caught), ``rms_error_n`` and
     ``max_error_n`` (the RMS and the largest command difference from the fault-free run
     before the fallback, N, pooled over the roads: against the fault-free run's own
-    commands, not the car's response to the faulty ones). ``detector``: ``"default"`` a :class:`FaultDetector`, or None (the repeat test alone)."""
+    commands, not the car's response to the faulty ones). ``detector``: ``"default"`` a
+    :class:`FaultDetector`, or None (the repeat test alone)."""
     det = FaultDetector() if detector == "default" else detector
     # a fallback force sky-hook never commands on its own marks the periods of fallback
     policy = Estimated(Skyhook(2000), detector=det, fallback_force=_MARK)
