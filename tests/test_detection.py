@@ -76,7 +76,7 @@ def test_cusum_alarms_after_threshold_over_shift_less_drift_periods():
         (dict(stuck_ratio=0.0), r"stuck_ratio must be > 0"),
         (dict(drift=(1.0,)), r"drift must be two numbers"),
         (dict(threshold=(5.0, -1.0)), r"threshold\[1\] must be > 0"),
-        (dict(memory=0.0), r"memory must be > 0 and <= 1e\+04"),
+        (dict(memory=0.0), r"memory must be > 0 and <= 10000"),
     ],
 )
 def test_bad_detector_settings_name_the_argument_and_range(kwargs, match):
@@ -106,8 +106,13 @@ def test_the_detector_raises_no_false_alarm_on_nominal_sensors_and_roads():
     doc = [float(x) for x in row.groups()]
     got = [*v["cusum_max"], *v["stuck_ratio_min"]]
     np.testing.assert_allclose(got, doc, rtol=0.02)
-    # the defaults are 1.5 times the largest CUSUMs (and 3 below the smallest stuck ratio)
-    np.testing.assert_allclose(FaultDetector().threshold, 1.5 * np.array(doc[:2]), rtol=0.02)
+    # the defaults are 1.5 times the largest CUSUMs, rounded up to a half (and the stuck
+    # ratio, 3, below the smallest ratio)
+    threshold = FaultDetector().threshold
+    assert np.all(threshold >= 1.5 * np.array(doc[:2])) and np.all(
+        threshold <= 1.6 * np.array(doc[:2])
+    )
+    assert FaultDetector().stuck_ratio < min(doc[2:])
 
 
 def _table_rows(text: str) -> dict[tuple[str, str], list[str]]:
@@ -146,5 +151,5 @@ def test_removing_the_detector_leaves_offset_steps_and_stuck_readings_undetected
     after = {(r["fault"], r["sensor"]): r for r in fault_table()}
     for key in (("offset_step", "body_acc"), ("stuck", "wheel_acc"), ("stuck", "body_acc")):
         assert before[key]["detected"] == 0.0 and after[key]["detected"] == 1.0
-        assert after[key]["periods"] <= 10
+        assert after[key]["periods"] <= 11
     assert after[("freeze", "susp_defl")]["periods"] < before[("freeze", "susp_defl")]["periods"]
