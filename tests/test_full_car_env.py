@@ -345,3 +345,29 @@ def test_road_preview_is_the_road_the_front_wheels_meet_later_and_changes_nothin
             for side in range(2):
                 later = records[t + 5 * j][1][side] - road[side]
                 assert o[OBS.size + 4 * side + j - 1] == pytest.approx(later, abs=1e-7)
+
+
+def test_sensor_dropouts_flagged_inside_the_observation_space():
+    """Sensors(flag_invalid=True): dropped readings are 0 with a 0 flag, so every
+    observation lies in the declared space (Gymnasium's passive checker stays silent)."""
+    import warnings
+
+    from mr_suspension_env import Sensors
+    from mr_suspension_env.full_car.env import SENSOR_OBS
+
+    spec = Sensors(
+        fault_rate=20.0, fault_duration=0.05, fault_kinds=("dropout",), flag_invalid=True
+    )
+    env = gym.make("MRFullCar-v0", observation="sensors", sensors=spec, episode_seconds=1.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        obs, _ = env.reset(seed=1)
+        dropped = 0
+        for _ in range(199):
+            obs, *_ = env.step(np.zeros(4, np.float32))
+            assert env.observation_space.contains(obs)
+            flags = obs[SENSOR_OBS.size :]
+            dropped += np.count_nonzero(flags == 0)
+            readings = obs[:12].reshape(3, 4)
+            assert np.all(readings[flags.reshape(3, 4) == 0] == 0)
+    assert obs.shape == (SENSOR_OBS.size + 12,) and dropped > 20

@@ -56,6 +56,9 @@ class FullCarConfig:
         body accelerometer (on the body above the wheel), wheel accelerometer and ride-height
         sensor, through ``sensors`` (each corner's own noise, offset, delay and faults), and
         the four commands it sent; the full state is then in ``info["true_observation"]``.
+        With ``Sensors(flag_invalid=True)`` a dropped-out reading is 0 and 12 reception flags
+        follow (body, wheel, ride height; FL ... RR each), as the quarter car's; with
+        ``sampling="instant"`` the accelerometers read the instant's acceleration.
     sensors : Sensors, mapping or None
         The sensor set of ``observation="sensors"`` (the same at every corner). Default
         (None): :class:`mr_suspension_env.Sensors` ``()``.

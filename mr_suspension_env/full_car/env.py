@@ -85,11 +85,12 @@ class _Shared:
         self.bank = (
             None if cfg.observation == "state" else SensorBank(cfg.sensors, 4 * n, cfg.control_dt)
         )
-        base = OBS.size if self.bank is None else SENSOR_OBS.size
+        flags = 12 if self.bank is not None and cfg.sensors.flag_invalid else 0
+        base = OBS.size if self.bank is None else SENSOR_OBS.size + flags
         size = base + 2 * cfg.wheelbase_preview_points + 2 * cfg.n_preview
         self._single_obs_space = spaces.Box(-np.inf, np.inf, (size,), dtype=np.float32)
         self._k1 = np.array([cfg.params.corner(i).k1 for i in range(4)])
-        self._sensed = np.zeros((n, SENSOR_OBS.size))
+        self._sensed = np.zeros((n, SENSOR_OBS.size + flags))
         self._end_step = np.full(n, cfg.n_steps, dtype=np.int64)  # a measured road may end
         self._prev_vel = np.zeros((n, 8))
 
@@ -117,7 +118,7 @@ class _Shared:
         sim, O = self.sim, core.OUT
         x = sim.x[cars]
         vel = np.hstack([x[:, :3] @ sim._uc.T, x[:, 3:7]])
-        if reset:
+        if reset or self.bank.sensors.sampling == "instant":
             acc = np.hstack(
                 [
                     sim.out[O.corner_acc : O.corner_acc + 4, cars].T,
@@ -133,6 +134,12 @@ class _Shared:
         readings = (self.bank.reset if reset else self.bank.advance)(corners, true)
         r = readings.reshape(len(cars), 4, 3)
         sensed = self._sensed
+        if self.bank.sensors.flag_invalid:  # a dropped-out reading reads 0, its flag 0
+            received = ~np.isnan(r)
+            r = np.where(received, r, 0.0)
+            for j in range(3):
+                first = SENSOR_OBS.size + 4 * j
+                sensed[cars, first : first + 4] = received[:, :, j]
         sensed[cars, 0:4], sensed[cars, 4:8], sensed[cars, 8:12] = (
             r[:, :, 0],
             r[:, :, 1],
