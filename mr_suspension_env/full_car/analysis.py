@@ -14,6 +14,7 @@ variance ``int S_y dw / 2 pi`` with ``S_y = H T S_track T^H H^H``.
 from __future__ import annotations
 
 import numpy as np
+import scipy.integrate
 
 from ..params import RoadParams
 from .model import NQ, matrices, state_space
@@ -88,7 +89,7 @@ def passive_rms(
     Sy = np.einsum("wij,jk,wik->wi", HT, St, HT.conj()).real * S[:, None]
     # two-sided: variance = 2 int_0^inf S_y dw / (2 pi)
     integrand = Sy * w[:, None]  # d w = w d ln w
-    var_y = np.trapezoid(integrand, np.log(w), axis=0) / np.pi
+    var_y = scipy.integrate.trapezoid(integrand, np.log(w), axis=0) / np.pi  # (numpy 1.26 too)
     # Beyond the grid only the feed-through D (the tire's k1 on its own road) responds:
     # S_y -> D T S_track T^H D^H S(w), and D pairs no front with a rear input, so the delay
     # drops out; the OU tail int_wmax^inf S dw / pi in closed form.
