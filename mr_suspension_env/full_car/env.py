@@ -317,14 +317,21 @@ class MRFullCarEnv(_Shared, gym.Env):
     Action: ``Box(0, Fy_max, (4,))``, the yield forces of FL, FR, RL, RR in N, held over a
     control period; values outside the dampers' physical range are clipped to it (a
     semi-active damper cannot do otherwise), NaN or inf raise. Observation
-    (``observation="state"``): :data:`OBS`, 34 named entries in SI units. Reward: see
+    (``observation="state"``): :data:`OBS`, 34 named entries in SI units; with
+    ``observation="sensors"`` :data:`SENSOR_OBS` (and the state in
+    ``info["true_observation"]``); then, where configured, the wheelbase preview (``2 x
+    wheelbase_preview_points``) and the road preview (``2 x preview_points``), see
+    :class:`~mr_suspension_env.full_car.FullCarConfig`. Reward: see
     :mod:`mr_suspension_env.full_car.reward`. Episodes end by truncation after
-    ``episode_seconds``. ``info``: every metric per corner (:data:`INFO_KEYS`, arrays of 4, the
-    body's three accelerations in ``body_acc``) and ``reward_components``.
+    ``episode_seconds``, or where a measured road (``road=``) ends. ``info``: every metric per
+    corner (:data:`INFO_KEYS`, arrays of 4, the body's three accelerations in ``body_acc``)
+    and ``reward_components``. ``render_mode``: ``"rgb_array"`` or ``"human"`` (side and
+    rear view).
 
-    ``reset(options=...)``: ``road_class`` for that episode; ``road_profile`` (an ``(n, 2)``
-    array of left and right track heights, m, sample 0 under the rear axle at the start) with
-    ``road_spacing`` (m): a stored road, replayed from rest. Seeding: the env seeded ``s``
+    ``reset(options=...)``: ``road_class`` for that episode; ``road`` (a registered name or a
+    ``RoadProfile``), or ``road_profile`` (an ``(n, 2)`` array of left and right track heights,
+    m, sample 0 under the rear axle at the start) with ``road_spacing`` (m): a stored road,
+    replayed from rest. Seeding: the env seeded ``s``
     draws from ``SeedSequence(s, spawn_key=(0,))``; car ``i`` of the vector env seeded ``s``
     from ``spawn_key=(i,)``.
     """
