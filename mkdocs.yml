@@ -30,6 +30,7 @@ nav:
       - Sim-to-real: sim_to_real.md
       - Production sensors: sensors.md
       - The Bouc-Wen damper: bouc_wen.md
+      - Mutation testing: mutation.md
   - Model and numerics:
       - The model: model.md
       - Speed and numerics: speed.md

@@ -4,8 +4,10 @@ check loads no learning library."""
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
+import typing
 
 import pytest
 
@@ -97,3 +99,64 @@ def test_training_refuses_a_config_whose_cars_leave_the_training_roads(tmp_path)
     with pytest.raises(UserError, match="training"):
         train(config, tmp_path / "run", progress_bar=False, tensorboard=False)
     assert not (tmp_path / "run").exists()
+
+
+def test_a_block_as_large_as_its_range_fits_and_the_default_block_is_one_seed():
+    """A block that fills its range exactly lies wholly inside it; ``count`` defaults to one
+    seed, so the last seed of a range is a valid first seed on its own."""
+    assert seeds.check("training", 0, seeds.TRAINING_SEED_LIMIT) == 0
+    assert seeds.check("validation", seeds.VALIDATION_SEED, 8_000) == seeds.VALIDATION_SEED
+    assert seeds.check("evaluation", seeds.EVAL_SEED, 10_000) == seeds.EVAL_SEED
+    assert seeds.check("training", seeds.TRAINING_SEED_LIMIT - 1) == seeds.TRAINING_SEED_LIMIT - 1
+    assert seeds.check("validation", seeds.EVAL_SEED - 1) == seeds.EVAL_SEED - 1
+    with pytest.raises(UserError, match="9999"):
+        seeds.check("validation", seeds.EVAL_SEED - 1, 2)
+
+
+def _refusal(*args, **kwargs) -> str:
+    with pytest.raises(UserError) as e:
+        seeds.check(*args, **kwargs)
+    return str(e.value)
+
+
+def _names(message: str, word: str) -> bool:
+    """Whether ``word`` stands in ``message`` as a word of its own (not glued to other text)."""
+    return re.search(rf"(?<![\w-]){re.escape(word)}(?![\w-])", message) is not None
+
+
+@pytest.mark.parametrize(
+    ("args", "culprit", "facts", "last"),
+    [
+        (("final", 0), "kind", ["'final'", "evaluation", "final_test"], "got 'final'"),
+        (("training", 1.5), "--seed", ["1.5"], "got 1.5"),
+        (("training", 0, 2.5), "--seed", ["2.5"], "got 2.5"),
+        (("training", 0, 0), "--seed", ["0"], "got 0"),
+        (("final_test", 19_999), "--seed", ["20000", "final_test"], "got 19999"),
+        (("validation", 2000, 8001), "--seed", ["8001", "[2000, 10000)", "(8000 seeds)"], None),
+        (("training", 1985, 16), "--seed", ["[0, 1984]", "16", "1985..2000", "[0, 2000)"],
+         "got 1985"),
+    ],
+)  # fmt: skip
+def test_every_refusal_names_its_culprit_and_ends_with_the_value_it_got(args, culprit, facts, last):
+    """The message names the culprit and what is accepted, each as a word of its own, and
+    (the project's convention for a refused value, ``... got <value>``) ends with the value
+    that was refused, so the command line's one-line error reads as a sentence."""
+    message = _refusal(*args, name="--seed")
+    assert _names(message, culprit), message
+    for fact in facts:
+        assert _names(message, fact), (fact, message)
+    if last is not None:
+        assert message.endswith(last), message
+
+
+def test_the_default_name_of_the_seed_is_seed():
+    assert _names(_refusal("training", -1), "seed")
+    assert _names(_refusal("training", 1.5), "seed")
+
+
+def test_the_public_names_exist_and_their_annotations_resolve():
+    """Every name in ``__all__`` is defined, and the annotations the API reference renders are
+    valid types."""
+    assert all(hasattr(seeds, n) for n in seeds.__all__)
+    assert typing.get_type_hints(seeds)["RANGES"] == dict[str, tuple[int, int | None]]
+    assert typing.get_type_hints(seeds.check)["count"] is int
