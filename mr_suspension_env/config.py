@@ -16,13 +16,57 @@ from .roads import RoadProfile, check_road
 from .sensors import Sensors
 from .validation import choice, integer, real
 
-__all__ = ["DEFAULT_REWARD_WEIGHTS", "EnvConfig"]
+__all__ = ["DEFAULT_REWARD_WEIGHTS", "EnvConfig", "reward_weights", "timing"]
 
 MAX_SUBSTEPS = 10_000  # per control period: the packed period map grows with it
 MAX_WEIGHT = 1e12  # reward weights beyond this overflow the reward of a rough road
 MAX_NOISE = 1e6  # observation noise in units of the passive RMS
 DAMPERS = ("bingham", "bouc_wen")
 OBSERVATIONS = ("state", "sensors")
+
+
+def timing(control_dt, physics_dt, episode_seconds) -> tuple[float, float, float]:
+    """The checked ``(control_dt, physics_dt, episode_seconds)`` of an env, s: each positive
+    (the steps at most 1 s, the episode at most 1e9 s), ``physics_dt`` dividing
+    ``control_dt`` into 1 to ``MAX_SUBSTEPS`` substeps and the episode a whole number >= 1 of
+    control periods (whole within float32 rounding: float32 times are valid input). Shared by
+    every env's configuration."""
+    control_dt = real("control_dt", control_dt, low=0.0, low_open=True, high=1.0, unit="s")
+    physics_dt = real("physics_dt", physics_dt, low=0.0, low_open=True, high=1.0, unit="s")
+    episode_seconds = real(
+        "episode_seconds", episode_seconds, low=0.0, low_open=True, high=1e9, unit="s"
+    )
+    ratio = control_dt / physics_dt
+    if abs(ratio - round(ratio)) > 1e-6 * ratio or not 1 <= round(ratio) <= MAX_SUBSTEPS:
+        raise ValueError(
+            f"physics_dt ({physics_dt} s) must divide control_dt ({control_dt} s) "
+            f"into a whole number of substeps, 1 to {MAX_SUBSTEPS}"
+        )
+    steps = episode_seconds / control_dt
+    if round(steps) < 1 or abs(steps - round(steps)) > 1e-6 * steps:
+        raise ValueError(
+            f"episode_seconds ({episode_seconds} s) must be a whole number >= 1 of "
+            f"control periods ({control_dt} s)"
+        )
+    return control_dt, physics_dt, episode_seconds
+
+
+def reward_weights(given: Mapping[str, float] | None) -> dict[str, float]:
+    """The reward weights: :data:`DEFAULT_REWARD_WEIGHTS` with ``given`` (a mapping of some of
+    its keys to numbers in [0, ``MAX_WEIGHT``]) in place. Shared by every env's
+    configuration."""
+    weights = dict(DEFAULT_REWARD_WEIGHTS)
+    given = {} if given is None else given
+    if not isinstance(given, Mapping):
+        raise TypeError(
+            f"reward_weights must be a mapping of {sorted(weights)} to numbers, "
+            f"got {type(given).__name__}"
+        )
+    for key, w in given.items():
+        if key not in weights:
+            raise ValueError(f"reward_weights keys must be among {sorted(weights)}, got {key!r}")
+        weights[key] = real(f"reward_weights[{key!r}]", w, low=0.0, high=MAX_WEIGHT)
+    return weights
 
 
 @dataclass(frozen=True)
@@ -110,47 +154,14 @@ class EnvConfig:
             raise TypeError(f"params must be a QuarterCarParams, got {type(self.params).__name__}")
         set_ = object.__setattr__
         set_(self, "speed", RoadParams(road_class=self.road_class, speed=self.speed).speed)
-        for name in ("control_dt", "physics_dt"):
-            set_(
-                self,
-                name,
-                real(name, getattr(self, name), low=0.0, low_open=True, high=1.0, unit="s"),
-            )
-        set_(
-            self,
-            "episode_seconds",
-            real(
-                "episode_seconds", self.episode_seconds, low=0.0, low_open=True, high=1e9, unit="s"
-            ),
-        )
-        # whole numbers within float32 rounding (float32 times are valid input)
-        ratio = self.control_dt / self.physics_dt
-        if abs(ratio - round(ratio)) > 1e-6 * ratio or not 1 <= round(ratio) <= MAX_SUBSTEPS:
-            raise ValueError(
-                f"physics_dt ({self.physics_dt} s) must divide control_dt ({self.control_dt} s) "
-                f"into a whole number of substeps, 1 to {MAX_SUBSTEPS}"
-            )
-        steps = self.episode_seconds / self.control_dt
-        if round(steps) < 1 or abs(steps - round(steps)) > 1e-6 * steps:
-            raise ValueError(
-                f"episode_seconds ({self.episode_seconds} s) must be a whole number >= 1 of "
-                f"control periods ({self.control_dt} s)"
-            )
+        for name, value in zip(
+            ("control_dt", "physics_dt", "episode_seconds"),
+            timing(self.control_dt, self.physics_dt, self.episode_seconds),
+            strict=True,
+        ):
+            set_(self, name, value)
         check_physics_dt(self.params, self.physics_dt)
-        weights = dict(DEFAULT_REWARD_WEIGHTS)
-        given = {} if self.reward_weights is None else self.reward_weights
-        if not isinstance(given, Mapping):
-            raise TypeError(
-                f"reward_weights must be a mapping of {sorted(weights)} to numbers, "
-                f"got {type(given).__name__}"
-            )
-        for key, w in given.items():
-            if key not in weights:
-                raise ValueError(
-                    f"reward_weights keys must be among {sorted(weights)}, got {key!r}"
-                )
-            weights[key] = real(f"reward_weights[{key!r}]", w, low=0.0, high=MAX_WEIGHT)
-        set_(self, "reward_weights", weights)
+        set_(self, "reward_weights", reward_weights(self.reward_weights))
         set_(
             self,
             "preview_distance",

@@ -6,16 +6,14 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 
+from ..config import reward_weights, timing
 from ..params import RoadParams
-from ..reward import DEFAULT_REWARD_WEIGHTS
 from ..sensors import Sensors
 from ..validation import choice, integer, real
 from .params import FullCarParams
 
 __all__ = ["FullCarConfig"]
 
-MAX_SUBSTEPS = 10_000
-MAX_WEIGHT = 1e12
 OBSERVATIONS = ("state", "sensors")
 MAX_PREVIEW_POINTS = 64
 
@@ -101,51 +99,19 @@ class FullCarConfig:
                 f"{p.rear.mr_time_constant!r} s"
             )
         set_(self, "speed", RoadParams(road_class=self.road_class, speed=self.speed).speed)
-        for name in ("control_dt", "physics_dt"):
-            set_(
-                self,
-                name,
-                real(name, getattr(self, name), low=0.0, low_open=True, high=1.0, unit="s"),
-            )
-        set_(
-            self,
-            "episode_seconds",
-            real(
-                "episode_seconds", self.episode_seconds, low=0.0, low_open=True, high=1e9, unit="s"
-            ),
-        )
-        ratio = self.control_dt / self.physics_dt
-        if abs(ratio - round(ratio)) > 1e-6 * ratio or not 1 <= round(ratio) <= MAX_SUBSTEPS:
-            raise ValueError(
-                f"physics_dt ({self.physics_dt} s) must divide control_dt ({self.control_dt} s) "
-                f"into a whole number of substeps, 1 to {MAX_SUBSTEPS}"
-            )
-        steps = self.episode_seconds / self.control_dt
-        if round(steps) < 1 or abs(steps - round(steps)) > 1e-6 * steps:
-            raise ValueError(
-                f"episode_seconds ({self.episode_seconds} s) must be a whole number >= 1 of "
-                f"control periods ({self.control_dt} s)"
-            )
+        for name, value in zip(
+            ("control_dt", "physics_dt", "episode_seconds"),
+            timing(self.control_dt, self.physics_dt, self.episode_seconds),
+            strict=True,
+        ):
+            set_(self, name, value)
         fastest = p.fastest_mode_period
         if self.physics_dt > fastest / 8.0:
             raise ValueError(
                 f"physics_dt must be at most 1/8 of the car's fastest mode period "
                 f"({fastest:.4g} s), i.e. <= {fastest / 8.0:.4g} s, got {self.physics_dt} s"
             )
-        weights = dict(DEFAULT_REWARD_WEIGHTS)
-        given = {} if self.reward_weights is None else self.reward_weights
-        if not isinstance(given, Mapping):
-            raise TypeError(
-                f"reward_weights must be a mapping of {sorted(weights)} to numbers, "
-                f"got {type(given).__name__}"
-            )
-        for key, w in given.items():
-            if key not in weights:
-                raise ValueError(
-                    f"reward_weights keys must be among {sorted(weights)}, got {key!r}"
-                )
-            weights[key] = real(f"reward_weights[{key!r}]", w, low=0.0, high=MAX_WEIGHT)
-        set_(self, "reward_weights", weights)
+        set_(self, "reward_weights", reward_weights(self.reward_weights))
         set_(
             self,
             "track_coherence",
