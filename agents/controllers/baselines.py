@@ -40,6 +40,7 @@ __all__ = [
     "ADD",
     "SHADD",
     "BaselineController",
+    "Gains",
     "ClippedLQR",
     "Groundhook",
     "Hybrid",
@@ -66,7 +67,18 @@ def realisable_yield_force(u: np.ndarray, susp_vel: np.ndarray) -> np.ndarray:
     return np.where(u * susp_vel >= 0.0, np.abs(u), 0.0)
 
 
-class BaselineController:
+class Gains:
+    """The controllers' ``repr``: the class name and its gains (``_gains()``)."""
+
+    def __repr__(self) -> str:
+        gains = ", ".join(f"{k}={v:g}" for k, v in self._gains().items())
+        return f"{type(self).__name__}({gains})"
+
+    def _gains(self) -> dict[str, float]:
+        return {}
+
+
+class BaselineController(Gains):
     """Base of the hand-written controllers: SB3's ``predict`` over :meth:`yield_force`.
 
     Subclasses implement ``yield_force(obs) -> Fy`` for a float64 batch ``obs`` of shape
@@ -100,13 +112,6 @@ class BaselineController:
         fy = self.yield_force(np.atleast_2d(obs))
         action = np.clip(fy, 0.0, self._cap).astype(np.float32)[:, None]
         return (action[0] if obs.ndim == 1 else action), state
-
-    def __repr__(self) -> str:
-        gains = ", ".join(f"{k}={v:g}" for k, v in self._gains().items())
-        return f"{type(self).__name__}({gains})"
-
-    def _gains(self) -> dict[str, float]:
-        return {}
 
 
 class Passive(BaselineController):

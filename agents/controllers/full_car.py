@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from agents.controllers.baselines import float32_cap, realisable_yield_force
+from agents.controllers.baselines import Gains, float32_cap, realisable_yield_force
 from mr_suspension_env.full_car import FullCarParams
 from mr_suspension_env.full_car.env import OBS
 from mr_suspension_env.layout import OBS as QUARTER_OBS
@@ -44,7 +44,7 @@ def _corner_map(params: FullCarParams) -> np.ndarray:
     return np.array([[1.0, -x, y] for x, y in params.corner_positions])
 
 
-class FullCarController:
+class FullCarController(Gains):
     """Base: ``predict`` over ``yield_force(obs) -> (N, 4)`` for a float64 batch ``(N, 34)``,
     capped at each damper's ``Fy_max``."""
 
@@ -82,13 +82,6 @@ class FullCarController:
         fy = self.yield_force(np.atleast_2d(obs))
         action = np.clip(fy, 0.0, self._cap).astype(np.float32)
         return (action[0] if obs.ndim == 1 else action), state
-
-    def __repr__(self) -> str:
-        gains = ", ".join(f"{k}={v:g}" for k, v in self._gains().items())
-        return f"{type(self).__name__}({gains})"
-
-    def _gains(self) -> dict[str, float]:
-        return {}
 
 
 class Passive(FullCarController):
