@@ -27,16 +27,13 @@ import numpy as np
 
 from agents.controllers.full_car import PerCorner
 from agents.evaluation.full_car import full_car_baselines
+from benchmarks.measured_roads import CONTROL_DT
+from benchmarks.measured_roads import scenarios as quarter_car_scenarios
 from mr_suspension_env import metrics
 from mr_suspension_env.full_car import FullCarParams
 from mr_suspension_env.full_car.env import MRFullCarEnv
 from mr_suspension_env.params import GRAVITY
 
-CONTROL_DT = 0.005
-LOOP_SECONDS, LOOP_SKIP = 10.0, 2.0
-EVENTS = ("speed_bump", "pothole", "kerb", "level_crossing")
-EVENT_SPEEDS = (8.0, 14.0)
-BLOCK_SPEEDS = (10.0, 15.0, 20.0)
 COLUMNS = (
     ("peak_heave", "peak heave m/s2", "{:.2f}"),
     ("peak_pitch", "peak pitch rad/s2", "{:.2f}"),
@@ -50,31 +47,18 @@ COLUMNS = (
 
 
 def scenarios() -> list[dict]:
-    out = [
+    """The quarter car's measured-road scenarios (:func:`benchmarks.measured_roads.scenarios`),
+    each ``{"name", "road", "speed", "seconds", "skip"}``."""
+    return [
         {
-            "name": f"belgian_block {v:g} m/s",
-            "road": "belgian_block",
-            "speed": v,
-            "seconds": 60.0,
-            "skip": 0,
+            "name": f"{case['name']} m/s",
+            "road": case["road"],
+            "speed": case["speed"],
+            "seconds": case["env"]["episode_seconds"],
+            "skip": case["skip"],
         }
-        for v in BLOCK_SPEEDS
+        for case in quarter_car_scenarios()
     ]
-    out.append(
-        {
-            "name": "belgian_block_loop 20 m/s",
-            "road": "belgian_block_loop",
-            "speed": 20.0,
-            "seconds": LOOP_SECONDS,
-            "skip": round(LOOP_SKIP / CONTROL_DT),
-        }
-    )
-    for road in EVENTS:
-        for v in EVENT_SPEEDS:
-            out.append(
-                {"name": f"{road} {v:g} m/s", "road": road, "speed": v, "seconds": 60.0, "skip": 0}
-            )
-    return out
 
 
 def static_loads(p: FullCarParams) -> np.ndarray:
