@@ -61,8 +61,8 @@ VENV_OLDEST := .venv-oldest
 BIN_OLDEST := $(VENV_OLDEST)/bin
 STAMP_OLDEST := $(VENV_OLDEST)/.installed
 CORE_TESTS := $(addprefix tests/test_,$(addsuffix .py,analysis bouc_wen bouc_wen_env core env \
-	fuzz metrics model mr_damper params preview reference_trajectories rendering road sensors \
-	stationary vector_env))
+	fuzz full_car_env full_car_physics metrics model mr_damper params preview \
+	reference_trajectories rendering road sensors stationary vector_env))
 
 $(STAMP_OLDEST): pyproject.toml tests/oldest-constraints.txt
 	test -d $(VENV_OLDEST) || $(PY) -m venv $(VENV_OLDEST)

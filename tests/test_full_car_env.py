@@ -286,6 +286,7 @@ def test_measured_roads_drive_the_full_car_and_end_its_episode():
     """A registered road: the left and right wheels meet its two tracks (the Belgian block's
     at +0.75 and -0.75 m), the rear wheels what the front met a wheelbase later; the passage
     ends the episode when the front wheels reach its end; its looped variant lasts the episode."""
+    pytest.importorskip("pycrg", reason="the Belgian block is read with the roads extra")
     from mr_suspension_env.roads import named_road
 
     speed = 20.0
