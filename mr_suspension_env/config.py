@@ -16,7 +16,7 @@ from .roads import RoadProfile, check_road
 from .sensors import Sensors
 from .validation import choice, integer, real
 
-__all__ = ["DEFAULT_REWARD_WEIGHTS", "EnvConfig", "reward_weights", "timing"]
+__all__ = ["DEFAULT_REWARD_WEIGHTS", "EnvConfig", "Timing", "reward_weights", "timing"]
 
 MAX_SUBSTEPS = 10_000  # per control period: the packed period map grows with it
 MAX_WEIGHT = 1e12  # reward weights beyond this overflow the reward of a rough road
@@ -69,8 +69,50 @@ def reward_weights(given: Mapping[str, float] | None) -> dict[str, float]:
     return weights
 
 
+class Timing:
+    """What every env configuration derives from its fields (``control_dt``, ``physics_dt``,
+    ``episode_seconds``, ``preview_distance``, ``preview_points``), and its construction from
+    the env constructors' keywords. A base of :class:`EnvConfig` and of the four-corner car's
+    configuration."""
+
+    @classmethod
+    def from_kwargs(cls, config, kwargs: dict):
+        """``config`` with ``kwargs`` replacing its fields (the env constructors' keywords)."""
+        names = [f.name for f in fields(cls)]
+        unknown = sorted(set(kwargs) - set(names))
+        if unknown:
+            raise TypeError(f"unknown env argument(s) {unknown}; accepted: {names}")
+        if config is None:
+            return cls(**kwargs)
+        if not isinstance(config, cls):
+            article = "an" if cls.__name__[0] in "AEIOU" else "a"
+            raise TypeError(f"config must be {article} {cls.__name__}, got {type(config).__name__}")
+        return cls(**{**{n: getattr(config, n) for n in names}, **kwargs})
+
+    @property
+    def n_sub(self) -> int:
+        """Physics substeps per control period."""
+        return round(self.control_dt / self.physics_dt)
+
+    @property
+    def n_steps(self) -> int:
+        """Control periods per episode."""
+        return round(self.episode_seconds / self.control_dt)
+
+    @property
+    def n_preview(self) -> int:
+        """Road elevations ahead (per previewing wheel) in the observation (0: no preview)."""
+        return self.preview_points if self.preview_distance > 0 else 0
+
+    def preview_samples(self, speed: float) -> int:
+        """Road samples the preview needs generated ahead of the wheel at ``speed``."""
+        if self.n_preview == 0:
+            return 0
+        return math.ceil(self.preview_distance / (speed * self.physics_dt)) + 1
+
+
 @dataclass(frozen=True)
-class EnvConfig:
+class EnvConfig(Timing):
     """Everything that defines ``MRQuarterCar-v0`` but the random seed, validated on
     construction.
 
@@ -209,19 +251,6 @@ class EnvConfig:
             )
         check_road("road", self.road)
 
-    @classmethod
-    def from_kwargs(cls, config: EnvConfig | None, kwargs: dict) -> EnvConfig:
-        """``config`` with ``kwargs`` replacing its fields (the env constructors' keywords)."""
-        names = [f.name for f in fields(cls)]
-        unknown = sorted(set(kwargs) - set(names))
-        if unknown:
-            raise TypeError(f"unknown env argument(s) {unknown}; accepted: {names}")
-        if config is None:
-            return cls(**kwargs)
-        if not isinstance(config, cls):
-            raise TypeError(f"config must be an EnvConfig, got {type(config).__name__}")
-        return cls(**{**{n: getattr(config, n) for n in names}, **kwargs})
-
     @property
     def road_params(self) -> RoadParams:
         return RoadParams(road_class=self.road_class, speed=self.speed)
@@ -234,24 +263,3 @@ class EnvConfig:
         if self.damper != "bouc_wen":
             return None
         return BoucWen.for_car(self.params) if self.bouc_wen is None else self.bouc_wen
-
-    @property
-    def n_sub(self) -> int:
-        """Physics substeps per control period."""
-        return round(self.control_dt / self.physics_dt)
-
-    @property
-    def n_steps(self) -> int:
-        """Control periods per episode."""
-        return round(self.episode_seconds / self.control_dt)
-
-    @property
-    def n_preview(self) -> int:
-        """Road elevations ahead in the observation (0 without a preview)."""
-        return self.preview_points if self.preview_distance > 0 else 0
-
-    def preview_samples(self, speed: float) -> int:
-        """Road samples the preview needs generated ahead of the tire at ``speed``."""
-        if self.n_preview == 0:
-            return 0
-        return math.ceil(self.preview_distance / (speed * self.physics_dt)) + 1

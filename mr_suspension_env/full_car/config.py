@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
-from ..config import reward_weights, timing
+from ..config import Timing, reward_weights, timing
 from ..params import RoadParams
 from ..sensors import Sensors
 from ..validation import choice, integer, real
@@ -19,7 +19,7 @@ MAX_PREVIEW_POINTS = 64
 
 
 @dataclass(frozen=True)
-class FullCarConfig:
+class FullCarConfig(Timing):
     """Everything that defines ``MRFullCar-v0`` but the random seed.
 
     Parameters
@@ -162,40 +162,9 @@ class FullCarConfig:
                 "the rear wheels' road the front wheels')"
             )
 
-    @classmethod
-    def from_kwargs(cls, config: FullCarConfig | None, kwargs: dict) -> FullCarConfig:
-        names = [f.name for f in fields(cls)]
-        unknown = sorted(set(kwargs) - set(names))
-        if unknown:
-            raise TypeError(f"unknown env argument(s) {unknown}; accepted: {names}")
-        if config is None:
-            return cls(**kwargs)
-        if not isinstance(config, cls):
-            raise TypeError(f"config must be a FullCarConfig, got {type(config).__name__}")
-        return cls(**{**{n: getattr(config, n) for n in names}, **kwargs})
-
     @property
     def road_params(self) -> RoadParams:
         return RoadParams(road_class=self.road_class, speed=self.speed)
-
-    @property
-    def n_sub(self) -> int:
-        return round(self.control_dt / self.physics_dt)
-
-    @property
-    def n_steps(self) -> int:
-        return round(self.episode_seconds / self.control_dt)
-
-    @property
-    def n_preview(self) -> int:
-        """Road heights ahead of each front wheel in the observation (0 without a preview)."""
-        return self.preview_points if self.preview_distance > 0 else 0
-
-    def preview_samples(self, speed: float) -> int:
-        """Road samples generated ahead of the front axle for the preview at ``speed``."""
-        if self.n_preview == 0:
-            return 0
-        return math.ceil(self.preview_distance / (speed * self.physics_dt)) + 1
 
     @property
     def settle_steps(self) -> int:
